@@ -1,0 +1,122 @@
+"""Interfaces between the coupling master, the vehicles and the pavement.
+
+Conventions used everywhere in vpcosim
+--------------------------------------
+* SI units: m, N, Pa, s, kg.
+* World frame: ``x`` longitudinal (direction of travel), ``y`` lateral, ``z`` up.
+  The undeformed pavement surface is ``z = 0``; the pavement occupies ``z < 0``.
+* Displacements and velocities are positive along the axes (a downward
+  deflection has ``u_z < 0``). "Deflection" in tables and plots is the
+  downward displacement ``-u_z`` (positive down).
+* Stresses and strains are positive in tension (continuum/ABAQUS convention),
+  so vertical compression under a wheel gives ``e_zz < 0`` and ``s_zz < 0``.
+* A contact force ``fz`` is the vertical force the pavement exerts on a tyre,
+  positive up (compression of the tyre, never negative: tyres cannot pull).
+  The pavement receives ``-fz`` (downward) spread over the contact patch.
+
+Two causalities of vehicles
+---------------------------
+``"force"``  (tyres live in the coupling; our Exudyn vehicles, FMU causality b)
+    The vehicle reports, for every contact point, the vertical position and
+    velocity of the *undeformed tyre's lowest point* (``contact_motion``). The
+    coupling computes the tyre compression ``delta = z_surface - z_tyre``, the
+    tyre force from the tyre law (:mod:`cosim.tyre`) and hands it back with
+    ``set_contact_forces``.
+``"motion"`` (tyres inside the vehicle; FMU causality a)
+    The coupling hands the surface height and vertical velocity under every
+    contact point to the vehicle (``set_surface_motion``) and reads the
+    contact forces back (``contact_forces``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal, Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import NDArray
+
+Causality = Literal["force", "motion"]
+
+
+@dataclass(frozen=True)
+class TyreSet:
+    """Tyre parameters of all contact points of a vehicle, shape ``(n_contacts,)`` each.
+
+    Attributes
+    ----------
+    stiffness : ndarray
+        Vertical tyre stiffness [N/m].
+    damping : ndarray
+        Vertical tyre damping [N s/m].
+    pressure : ndarray
+        Inflation pressure [Pa]; the contact area is ``fz / pressure``.
+    width : ndarray
+        Nominal tread width [m] (used by patch shapes that need it).
+    """
+
+    stiffness: NDArray[np.float64]
+    damping: NDArray[np.float64]
+    pressure: NDArray[np.float64]
+    width: NDArray[np.float64]
+
+
+@runtime_checkable
+class VehicleModel(Protocol):
+    """What the coupling master needs from a vehicle (Exudyn, FMU or NumPy).
+
+    Every array is indexed by contact point, in the order of ``contact_names``.
+    """
+
+    contact_names: tuple[str, ...]
+    causality: Causality
+
+    def initialize(self, start_time: float) -> None:
+        """Prepare for time stepping from ``start_time`` [s]."""
+
+    def contact_xy(self, t: float) -> NDArray[np.float64]:
+        """Contact-point positions in the world frame at time ``t``, shape ``(n, 2)`` [m]."""
+
+    def tyres(self) -> TyreSet:
+        """Tyre parameters (causality ``"force"``; also used for patch sizes)."""
+
+    def contact_motion(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(z, vz) of each undeformed tyre's lowest point [m], [m/s] (causality ``"force"``)."""
+
+    def set_contact_forces(self, fz: NDArray[np.float64]) -> None:
+        """Vertical contact forces on the tyres, ``(n,)`` [N], positive up (causality ``"force"``)."""
+
+    def set_surface_motion(self, z: NDArray[np.float64], vz: NDArray[np.float64]) -> None:
+        """Surface height and vertical velocity under each contact (causality ``"motion"``)."""
+
+    def contact_forces(self) -> NDArray[np.float64]:
+        """Contact forces the vehicle computed, ``(n,)`` [N] (causality ``"motion"``)."""
+
+    def static_equilibrium(self, surface_z: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Put the vehicle at rest in static equilibrium on a surface.
+
+        Parameters
+        ----------
+        surface_z : ndarray (n,)
+            Surface height under each contact point [m] (held fixed).
+
+        Returns
+        -------
+        ndarray (n,)
+            Static contact forces [N], positive up; they sum to ``m g``.
+        """
+
+    def step(self, t: float, dt: float) -> None:
+        """Advance from ``t`` to ``t + dt`` [s] with the inputs last set."""
+
+    def outputs(self) -> dict[str, float]:
+        """Named scalar outputs (e.g. ``cg_z``, ``cg_az``, ``pitch``, ``roll``) [SI]."""
+
+    def get_state(self) -> dict[str, NDArray[np.float64]]:
+        """A copy of the full dynamic state (for checkpoints)."""
+
+    def set_state(self, state: dict[str, NDArray[np.float64]]) -> None:
+        """Restore a state returned by :meth:`get_state`."""
+
+    def terminate(self) -> None:
+        """Release resources."""
