@@ -214,6 +214,7 @@ def layered_mesh(
     layer_names: Sequence[str] = (),
     *,
     h_fine: float = 0.05,
+    h_fine_y: float | None = None,
     h_max: float = 0.5,
     h_surface: float | None = None,
     h_max_z: float | None = None,
@@ -234,6 +235,8 @@ def layered_mesh(
         Names, same length as ``thicknesses``.
     h_fine : float
         In-plane element size in the fine regions [m].
+    h_fine_y : float, optional
+        Lateral size in the fine regions [m] (default ``h_fine``).
     h_max : float
         Largest in-plane element size [m].
     h_surface : float, optional
@@ -261,7 +264,7 @@ def layered_mesh(
     fx = [xr] if fine_x is None else list(fine_x)
     fy = [] if fine_y is None else list(fine_y)
     x = graded_axis(*xr, h_fine, h_max, growth, fx)
-    y = graded_axis(*yr, h_fine, h_max, growth, fy)
+    y = graded_axis(*yr, h_fine if h_fine_y is None else h_fine_y, h_max, growth, fy)
     hs = h_fine if h_surface is None else h_surface
     hz = h_max if h_max_z is None else h_max_z
     interfaces = list(-np.cumsum(thicknesses)[:-1])
@@ -286,15 +289,15 @@ PRESETS: dict[str, dict] = {
     "small": dict(length=8.0, width=4.0, thicknesses=_TABLE1, h_fine=0.1, h_max=0.6, growth=1.3, fine_y=[_WHEEL_BAND]),
     # Coupled demo: finishes in a few minutes on 2 cores.
     "demo": dict(length=16.0, width=4.0, thicknesses=_TABLE1, h_fine=0.1, h_max=0.8, h_surface=0.05, growth=1.3, fine_y=[_WHEEL_BAND]),
-    # Paper Table 2, Model 1 (static, 15 m x 10 m x 2.69 m), fine under the parked truck.
-    "model1": dict(length=(-5.0, 10.0), width=10.0, thicknesses=_TABLE1, h_fine=0.06, h_max=1.0, h_surface=0.05, growth=1.3,
+    # Paper Table 2, Model 1 (static, 15 m x 10 m x 2.69 m, about 60 000 elements), fine under the parked truck.
+    "model1": dict(length=(-5.0, 10.0), width=10.0, thicknesses=_TABLE1, h_fine=0.045, h_max=1.0, h_surface=0.05, growth=1.3,
                    fine_x=[(-0.4, 0.4), (5.2, 6.0)], fine_y=[(-1.3, -0.6), (0.6, 1.3)]),
-    # Model 2 (80 m x 5 m), dense under the contact area along the wheel paths.
-    "model2": dict(length=80.0, width=5.0, thicknesses=_TABLE1, h_fine=0.1, h_max=0.8, h_surface=0.05, growth=1.3,
+    # Model 2 (80 m x 5 m, about 1.0e6 elements), dense along the wheel paths.
+    "model2": dict(length=80.0, width=5.0, thicknesses=_TABLE1, h_fine=0.05, h_max=0.8, h_surface=0.04, growth=1.3,
                    fine_y=[(-1.3, -0.6), (0.6, 1.3)]),
-    # Model 3 (200 m x 10 m), about 640 000 elements.
-    "model3": dict(length=200.0, width=10.0, thicknesses=_TABLE1, h_fine=0.2, h_max=1.0, h_surface=0.08, h_max_z=0.5,
-                   growth=1.35, fine_y=[(-1.3, 1.3)]),
+    # Model 3 (200 m x 10 m), about 644 000 elements.
+    "model3": dict(length=200.0, width=10.0, thicknesses=_TABLE1, h_fine=0.1, h_fine_y=0.25, h_max=1.0, h_surface=0.04,
+                   h_max_z=0.5, growth=1.25, fine_y=[(-1.3, 1.3)]),
 }
 
 
