@@ -1,0 +1,248 @@
+"""Road roughness: smooth, or an ISO 8608 random profile of class A-H.
+
+:class:`RoadProfile` is only the roughness height added on top of the
+pavement surface under each tyre (``z_surface = w_pavement(x, y) +
+roughness(x)``); the master decides where the road is rigid (approach
+section) and where it is the FE pavement. The roughness is the same across
+the lane (one longitudinal profile, as in ISO 8608).
+
+ISO 8608 profile
+----------------
+Displacement PSD (one-sided, spatial frequency ``n`` in cycles/m)::
+
+    G_d(n) = G_d(n0) (n / n0)^(-w),   n0 = 0.1 cycles/m,  w = 2
+
+with the geometric-mean class values ``G_d(n0) = 16e-6 * 4^k`` m^3 for
+classes A (k = 0) to H (k = 7): each class has four times the PSD of the
+previous one, i.e. twice the amplitude.
+
+Realisation by harmonic superposition (Shinozuka)::
+
+    h(x) = sum_k sqrt(2 G_d(n_k) dn) cos(2 pi n_k x + phi_k)
+
+with ``N`` spectral lines at the midpoints ``n_k = n_min + (k + 1/2) dn`` of
+``[n_min, n_max]``, ``dn = (n_max - n_min) / N``, and phases ``phi_k``
+uniform on ``[0, 2 pi)`` from ``numpy.random.default_rng(seed)``. The default
+band 0.011-2.83 cycles/m (wavelengths 0.35-90 m) is the band of ISO 8608's
+own classification tables (0.011 <= n <= 2.83 cycles/m); shorter waves are
+enveloped by the tyre patch, longer ones are seen as slope, not roughness.
+The variance of the realisation is exactly ``sum_k G_d(n_k) dn``. Because the
+class enters only as the factor ``2^k`` on every amplitude, two profiles with
+the same seed differ by exactly that factor (B is twice A, bit for bit).
+
+Each profile is a deterministic function of its parameters: every run that
+shares ``(iso_class, seed, band, n_lines)`` sees the same road.
+
+For stepping, :meth:`RoadProfile.tabulated` precomputes heights and slopes on
+a grid and interpolates with cubic Hermite polynomials (O(1) per point
+instead of O(N)).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = ["ISO8608_CLASSES", "iso8608_gd0", "iso8608_psd", "RoadProfile", "TabulatedRoad"]
+
+ISO8608_CLASSES = "ABCDEFGH"
+N0 = 0.1
+"""Reference spatial frequency of ISO 8608 [cycles/m]."""
+
+_CHUNK = 1 << 21  # elements of the (points x lines) phase matrix evaluated at once
+
+
+def iso8608_gd0(iso_class: str) -> float:
+    """Geometric-mean ``G_d(n0)`` of an ISO 8608 class [m^3]: ``16e-6 * 4^k`` for A..H."""
+    if not isinstance(iso_class, str) or len(iso_class) != 1 or iso_class.upper() not in ISO8608_CLASSES:
+        raise ValueError(f"iso_class = {iso_class!r} is not one of {list(ISO8608_CLASSES)}")
+    return 16.0e-6 * 4.0 ** ISO8608_CLASSES.index(iso_class.upper())
+
+
+def iso8608_psd(n: ArrayLike, iso_class: str, waviness: float = 2.0) -> NDArray[np.float64]:
+    """One-sided displacement PSD ``G_d(n)`` [m^3] at spatial frequencies ``n`` [cycles/m]."""
+    n = np.asarray(n, dtype=float)
+    return iso8608_gd0(iso_class) * (n / N0) ** (-waviness)
+
+
+@dataclass(frozen=True, eq=False)
+class RoadProfile:
+    """Longitudinal road-roughness profile ``h(x)`` [m].
+
+    Parameters
+    ----------
+    iso_class : str or None
+        ``"A"`` .. ``"H"``, or ``None`` for a smooth road (``h = 0``).
+    seed : int
+        Seed of the random phases.
+    n_min, n_max : float
+        Spatial-frequency band [cycles/m], ``0 < n_min < n_max``.
+    n_lines : int
+        Number of spectral lines ``N``.
+    waviness : float
+        PSD exponent ``w`` (ISO 8608: 2).
+    x_start : float
+        Shift of the profile: ``h(x) = h_0(x - x_start)`` [m].
+    """
+
+    iso_class: str | None = None
+    seed: int = 0
+    n_min: float = 0.011
+    n_max: float = 2.83
+    n_lines: int = 2048
+    waviness: float = 2.0
+    x_start: float = 0.0
+    _n: NDArray[np.float64] = field(init=False, repr=False)
+    _amp: NDArray[np.float64] = field(init=False, repr=False)
+    _phase: NDArray[np.float64] = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        if self.iso_class is not None:
+            iso8608_gd0(self.iso_class)
+        if not (0.0 < self.n_min < self.n_max and math.isfinite(self.n_max)):
+            raise ValueError(
+                f"RoadProfile.n_min = {self.n_min!r}, n_max = {self.n_max!r}: need 0 < n_min < n_max < inf")
+        if not (isinstance(self.n_lines, int) and 1 <= self.n_lines <= 1_000_000):
+            raise ValueError(f"RoadProfile.n_lines = {self.n_lines!r} is outside the allowed range [1, 1000000]")
+        if not (math.isfinite(self.waviness) and 0.0 <= self.waviness <= 5.0):
+            raise ValueError(f"RoadProfile.waviness = {self.waviness!r} is outside the allowed range [0, 5]")
+        dn = (self.n_max - self.n_min) / self.n_lines
+        n = self.n_min + (np.arange(self.n_lines) + 0.5) * dn
+        if self.iso_class is None:
+            amp = np.zeros(self.n_lines)
+        else:
+            # class factor 2^k applied last and exactly, so classes scale bit for bit
+            k = ISO8608_CLASSES.index(self.iso_class.upper())
+            amp = np.sqrt(2.0 * 16.0e-6 * (n / N0) ** (-self.waviness) * dn) * 2.0**k
+        phase = np.random.default_rng(self.seed).uniform(0.0, 2.0 * np.pi, self.n_lines)
+        for name, a in (("_n", n), ("_amp", amp), ("_phase", phase)):
+            a.setflags(write=False)
+            object.__setattr__(self, name, a)
+
+    @property
+    def smooth(self) -> bool:
+        return self.iso_class is None
+
+    @property
+    def frequencies(self) -> NDArray[np.float64]:
+        """Spectral lines ``n_k`` [cycles/m]."""
+        return self._n
+
+    @property
+    def amplitudes(self) -> NDArray[np.float64]:
+        """Line amplitudes ``sqrt(2 G_d(n_k) dn)`` [m]."""
+        return self._amp
+
+    def rms(self) -> float:
+        """Exact RMS height of the realisation, ``sqrt(sum A_k^2 / 2)`` [m]."""
+        return float(np.sqrt(0.5 * np.sum(self._amp**2)))
+
+    def psd(self, n: ArrayLike) -> NDArray[np.float64]:
+        """Target one-sided PSD [m^3] at ``n`` [cycles/m] (0 for a smooth road)."""
+        if self.iso_class is None:
+            return np.zeros_like(np.asarray(n, dtype=float))
+        return iso8608_psd(n, self.iso_class, self.waviness)
+
+    def _sum(self, x: ArrayLike, derivative: bool) -> NDArray[np.float64]:
+        x = np.asarray(x, dtype=float)
+        out = np.zeros(x.shape)
+        if self.iso_class is None or x.size == 0:
+            return out
+        xf = x.reshape(-1) - self.x_start
+        of = out.reshape(-1)
+        w = 2.0 * np.pi * self._n
+        step = max(1, _CHUNK // self.n_lines)
+        for i in range(0, xf.size, step):
+            arg = np.multiply.outer(xf[i:i + step], w)
+            arg += self._phase
+            if derivative:
+                of[i:i + step] = -(np.sin(arg) @ (self._amp * w))
+            else:
+                of[i:i + step] = np.cos(arg) @ self._amp
+        return out
+
+    def height(self, x: ArrayLike) -> NDArray[np.float64]:
+        """Roughness height [m] at longitudinal positions ``x`` [m] (any shape)."""
+        return self._sum(x, derivative=False)
+
+    def slope(self, x: ArrayLike) -> NDArray[np.float64]:
+        """``dh/dx`` [-] at ``x`` [m]; the surface vertical velocity under a tyre at speed ``V`` is ``V dh/dx``."""
+        return self._sum(x, derivative=True)
+
+    def tabulated(self, x_min: float, x_max: float, dx: float = 0.01) -> "TabulatedRoad":
+        """Precompute on ``[x_min, x_max]`` with spacing ``dx`` [m] for O(1) lookups.
+
+        Cubic Hermite interpolation of exact heights and slopes: the error is
+        of order ``(2 pi n_max dx)^4 / 384`` of the short-wave amplitude
+        (about 1e-7 relative at ``dx = 0.01`` m and ``n_max = 2.83``).
+        """
+        m = int(math.ceil((x_max - x_min) / dx)) + 1
+        h, s = self.sample_grid(x_min, dx, m)
+        return TabulatedRoad(x_min=float(x_min), dx=float(dx), h=h, s=s)
+
+    def sample_grid(self, x_min: float, dx: float, m: int, block: int = 512
+                    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Heights [m] and slopes [-] at ``x_j = x_min + j dx``, ``j = 0 .. m-1``.
+
+        Same values as :meth:`height` / :meth:`slope` (to round-off) but
+        much faster on long grids: with ``x = x_b + x_l`` (block start plus
+        offset in the block), ``exp(i w_k x) = exp(i w_k x_b) exp(i w_k x_l)``,
+        so the ``cos`` of every (point, line) pair becomes one complex
+        matrix-vector product per block.
+        """
+        h = np.zeros(m)
+        s = np.zeros(m)
+        if self.iso_class is None or m == 0:
+            return h, s
+        w = 2.0 * np.pi * self._n
+        c = self._amp * np.exp(1j * self._phase)
+        nb = min(block, m)
+        local = np.exp(1j * np.multiply.outer(dx * np.arange(nb), w))          # (nb, N)
+        for j0 in range(0, m, nb):
+            xb = x_min + j0 * dx - self.x_start
+            cb = c * np.exp(1j * w * xb)
+            k = min(nb, m - j0)
+            z = local[:k] @ cb
+            zd = local[:k] @ (1j * w * cb)
+            h[j0:j0 + k] = z.real
+            s[j0:j0 + k] = zd.real
+        return h, s
+
+
+@dataclass(frozen=True, eq=False)
+class TabulatedRoad:
+    """A :class:`RoadProfile` sampled on a uniform grid, cubic-Hermite interpolated.
+
+    Outside the grid the end values are held (height) and the slope is 0.
+    """
+
+    x_min: float
+    dx: float
+    h: NDArray[np.float64]
+    s: NDArray[np.float64]
+
+    def _locate(self, x: ArrayLike) -> tuple[NDArray[np.intp], NDArray[np.float64], NDArray[np.bool_]]:
+        x = np.asarray(x, dtype=float)
+        u = (x - self.x_min) / self.dx
+        inside = (u >= 0.0) & (u <= self.h.size - 1)
+        i = np.clip(np.floor(u).astype(np.intp), 0, self.h.size - 2)
+        t = np.clip(u - i, 0.0, 1.0)
+        return i, t, inside
+
+    def height(self, x: ArrayLike) -> NDArray[np.float64]:
+        i, t, _ = self._locate(x)
+        h0, h1 = self.h[i], self.h[i + 1]
+        m0, m1 = self.s[i] * self.dx, self.s[i + 1] * self.dx
+        t2, t3 = t * t, t * t * t
+        return (2 * t3 - 3 * t2 + 1) * h0 + (t3 - 2 * t2 + t) * m0 + (-2 * t3 + 3 * t2) * h1 + (t3 - t2) * m1
+
+    def slope(self, x: ArrayLike) -> NDArray[np.float64]:
+        i, t, inside = self._locate(x)
+        h0, h1 = self.h[i], self.h[i + 1]
+        m0, m1 = self.s[i] * self.dx, self.s[i + 1] * self.dx
+        t2 = t * t
+        d = (6 * t2 - 6 * t) * h0 + (3 * t2 - 4 * t + 1) * m0 + (-6 * t2 + 6 * t) * h1 + (3 * t2 - 2 * t) * m1
+        return np.where(inside, d / self.dx, 0.0)

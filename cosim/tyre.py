@@ -1,0 +1,298 @@
+"""Tyre contact: the vertical force law and the contact-patch geometry.
+
+Force law
+---------
+A point-contact penalty spring-dashpot that cannot pull::
+
+    delta = z_surface - z_tyre          (compression of the undeformed tyre, > 0 in contact)
+    fz    = max(0, k delta + c delta')  if delta > 0, else 0
+
+:func:`tyre_force` evaluates it for all contacts at once.
+
+Contact patch
+-------------
+The patch area follows from the inflation pressure, ``A = fz / p`` (the
+paper's basis, section 3.3). :class:`PatchModel` turns the area into a
+rectangle or an ellipse with one of these rules (``length`` along ``x``, the
+direction of travel; ``width`` along ``y``):
+
+``"ratio"`` (default)
+    Fixed length/width ratio ``aspect``. Default 0.8712/0.6 = 1.452: the
+    equivalent rectangle of the Portland Cement Association (PCA, 1966;
+    Huang, *Pavement Analysis and Design*, section 1.2.3), ``0.8712 L`` long
+    and ``0.6 L`` wide for the tyre-print length ``L``.
+``"width"``
+    Fixed width = the tyre's tread width, ``length = A / width``.
+``"paper"``
+    Eq. (1) of Cao et al., ``L_x = W g / (2.16 P)`` (``W`` wheel load in kg,
+    ``g`` in m/s^2, ``P`` in Pa). As printed it is dimensionally an *area*
+    (``W g / P`` is the contact area in m^2), so it cannot be a length as it
+    stands. We read it as the area divided by a fixed contact width of
+    0.216 m (the constant "2.16" in decimetres; 0.216 m is the tread width of
+    the 10.00-20 / 11.00-20 tyres of the EQ1168G1): ``L_x = W g / (P *
+    0.216 m)``, width 0.216 m. This keeps ``A = W g / P`` exactly and gives
+    the standard 26.2 kN wheel load at 0.7 MPa a 0.173 m x 0.216 m patch.
+``"paper_sqrt"``
+    The other dimensionally consistent reading, ``L_x^2 = W g / (2.16 P)``
+    with width ``2.16 L_x`` (a print 2.16 times wider than long, 0.131 m x
+    0.284 m for the same load), which fits a wide-base single tyre (the
+    paper's Fig. 3). Offered for comparison.
+
+Pressure profile
+----------------
+On the normalised patch ``xi = 2 (x - x_c)/length``, ``eta = 2 (y -
+y_c)/width`` in ``[-1, 1]^2`` (rectangle) or the unit disc (ellipse):
+
+``"uniform"``
+    ``p = fz / A``.
+``"bowl"``
+    The "upside-down bowl" of the paper's Fig. 9: about 0.7 MPa over most of
+    the patch and 2 MPa at the centre at 0.7 MPa inflation. We use a
+    plateau plus a compact central dome, ``p = (fz/A) (c0 + c1 (1 -
+    rho^2/r0^2)^2)`` for ``rho = sqrt(xi^2 + eta^2) < r0`` and ``(fz/A) c0``
+    outside, with ``c0 + c1 = peak_ratio`` (centre / mean, default 2/0.7)
+    and ``c0, c1`` chosen so that the profile integrates exactly to ``fz``.
+    With ``r0 = 0.25`` the plateau is 0.678 MPa (rectangle) or 0.672 MPa
+    (ellipse) at 0.7 MPa.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = [
+    "tyre_force",
+    "contact_area",
+    "PCA_ASPECT",
+    "PAPER_PATCH_WIDTH",
+    "PatchModel",
+    "bowl_shape",
+]
+
+PCA_ASPECT = 0.8712 / 0.6
+"""Length/width of the PCA equivalent rectangle (0.8712 L x 0.6 L) [-]."""
+
+PAPER_PATCH_WIDTH = 0.216
+"""Contact width [m] implied by our reading of eq. (1) of Cao et al. (see module docstring)."""
+
+PAPER_SQRT_RATIO = 2.16
+"""Width/length of the patch under the alternative reading ``L_x^2 = W g / (2.16 P)`` [-]."""
+
+
+def tyre_force(delta: ArrayLike, delta_dot: ArrayLike, k: ArrayLike, c: ArrayLike,
+               out: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+    """Vertical contact force of penalty spring-dashpot tyres that cannot pull.
+
+    Parameters
+    ----------
+    delta : array_like (n,)
+        Tyre compression ``z_surface - z_tyre`` [m] (> 0 in contact).
+    delta_dot : array_like (n,)
+        Its rate [m/s].
+    k, c : array_like (n,) or scalar
+        Tyre stiffness [N/m] and damping [N s/m].
+    out : ndarray (n,), optional
+        Preallocated result.
+
+    Returns
+    -------
+    ndarray (n,)
+        ``fz`` [N], positive up on the tyre, never negative; zero where
+        ``delta <= 0`` (no contact) and where the dashpot would pull the
+        tyre down (``k delta + c delta_dot < 0``).
+    """
+    d = np.asarray(delta, dtype=float)
+    f = np.multiply(k, d, out=out)
+    if not isinstance(f, np.ndarray):    # scalar inputs
+        f = np.array(f)
+    f += np.multiply(c, np.asarray(delta_dot, dtype=float))
+    np.maximum(f, 0.0, out=f)
+    np.multiply(f, d > 0.0, out=f)
+    return f
+
+
+def contact_area(fz: ArrayLike, pressure: ArrayLike) -> NDArray[np.float64]:
+    """Contact area ``fz / pressure`` [m^2] (0 for ``fz <= 0``)."""
+    return np.maximum(np.asarray(fz, dtype=float), 0.0) / np.asarray(pressure, dtype=float)
+
+
+def bowl_shape(xi: ArrayLike, eta: ArrayLike, shape: Literal["rectangle", "ellipse"] = "rectangle",
+               peak_ratio: float = 2.0 / 0.7, radius: float = 0.25) -> NDArray[np.float64]:
+    """Dimensionless bowl profile with mean 1 over the normalised patch.
+
+    Parameters
+    ----------
+    xi, eta : array_like
+        Normalised patch coordinates (broadcast together).
+    shape : {"rectangle", "ellipse"}
+        Normalised domain ``[-1, 1]^2`` (area 4) or the unit disc (area pi).
+    peak_ratio : float
+        Centre value (= centre pressure / mean pressure).
+    radius : float
+        Dome radius ``r0`` in normalised units, ``0 < r0 <= 1``.
+
+    Returns
+    -------
+    ndarray
+        ``c0 + c1 (1 - rho^2/r0^2)^2`` inside the dome, ``c0`` elsewhere on the
+        patch, 0 outside the patch; its integral over the domain equals the
+        domain's area.
+    """
+    xi = np.asarray(xi, dtype=float)
+    eta = np.asarray(eta, dtype=float)
+    dome_mean = (math.pi * radius**2 / 3.0) / (4.0 if shape == "rectangle" else math.pi)
+    c1 = (peak_ratio - 1.0) / (1.0 - dome_mean)
+    c0 = 1.0 - c1 * dome_mean
+    r2 = xi * xi + eta * eta
+    u = np.clip(1.0 - r2 / radius**2, 0.0, None)
+    s = c0 + c1 * u * u
+    return np.where(_inside(xi, eta, shape), s, 0.0)
+
+
+def _inside(xi: NDArray[np.float64], eta: NDArray[np.float64], shape: str) -> NDArray[np.bool_]:
+    if shape == "rectangle":
+        return (np.abs(xi) <= 1.0) & (np.abs(eta) <= 1.0)
+    return xi * xi + eta * eta <= 1.0
+
+
+@dataclass(frozen=True)
+class PatchModel:
+    """Contact-patch shape, size rule and pressure profile.
+
+    Attributes
+    ----------
+    shape : {"rectangle", "ellipse"}
+    length_rule : {"ratio", "width", "paper", "paper_sqrt"}
+        How the area ``fz / p`` becomes length and width (module docstring).
+    aspect : float
+        Length/width for ``"ratio"`` [-]; default :data:`PCA_ASPECT`.
+    profile : {"uniform", "bowl"}
+    bowl_peak_ratio : float
+        Centre pressure / mean pressure of the bowl [-]; default 2/0.7.
+    bowl_radius : float
+        Normalised radius of the bowl's central dome, in (0, 1].
+    """
+
+    shape: Literal["rectangle", "ellipse"] = "rectangle"
+    length_rule: Literal["ratio", "width", "paper", "paper_sqrt"] = "ratio"
+    aspect: float = PCA_ASPECT
+    profile: Literal["uniform", "bowl"] = "uniform"
+    bowl_peak_ratio: float = 2.0 / 0.7
+    bowl_radius: float = 0.25
+
+    def __post_init__(self) -> None:
+        allowed = {"shape": ("rectangle", "ellipse"), "length_rule": ("ratio", "width", "paper", "paper_sqrt"),
+                   "profile": ("uniform", "bowl")}
+        for name, values in allowed.items():
+            if getattr(self, name) not in values:
+                raise ValueError(f"PatchModel.{name} = {getattr(self, name)!r} is not one of {list(values)}")
+        if not (math.isfinite(self.aspect) and 0.05 <= self.aspect <= 20.0):
+            raise ValueError(f"PatchModel.aspect = {self.aspect!r} is outside the allowed range [0.05, 20]")
+        if not (math.isfinite(self.bowl_peak_ratio) and 1.0 <= self.bowl_peak_ratio <= 20.0):
+            raise ValueError(
+                f"PatchModel.bowl_peak_ratio = {self.bowl_peak_ratio!r} is outside the allowed range [1, 20]")
+        if not (math.isfinite(self.bowl_radius) and 0.0 < self.bowl_radius <= 1.0):
+            raise ValueError(f"PatchModel.bowl_radius = {self.bowl_radius!r} is outside the allowed range (0, 1]")
+
+    @property
+    def _shape_factor(self) -> float:
+        """Area / (length * width): 1 for the rectangle, pi/4 for the ellipse."""
+        return 1.0 if self.shape == "rectangle" else math.pi / 4.0
+
+    def dimensions(self, fz: ArrayLike, pressure: ArrayLike, width: ArrayLike
+                   ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Patch length (along x) and width (along y) [m].
+
+        Parameters
+        ----------
+        fz : array_like (n,)
+            Contact forces [N].
+        pressure : array_like (n,) or scalar
+            Inflation pressures [Pa].
+        width : array_like (n,) or scalar
+            Tyre tread widths [m] (used by ``length_rule="width"``).
+
+        Returns
+        -------
+        length, width : ndarray (n,)
+            With ``area = shape_factor * length * width = fz / pressure``
+            (zero length for zero force).
+        """
+        fz_arr = np.asarray(fz, dtype=float)
+        a = contact_area(fz_arr, pressure) / self._shape_factor   # length * width
+        rule = self.length_rule
+        if rule == "ratio":
+            w = np.sqrt(a / self.aspect)
+            return self.aspect * w, w
+        if rule == "paper_sqrt":
+            ln = np.sqrt(a / PAPER_SQRT_RATIO)
+            return ln, PAPER_SQRT_RATIO * ln
+        w = np.broadcast_to(np.asarray(PAPER_PATCH_WIDTH if rule == "paper" else width, dtype=float),
+                            fz_arr.shape).copy()
+        return a / w, w
+
+    def area(self, fz: ArrayLike, pressure: ArrayLike) -> NDArray[np.float64]:
+        """Patch area ``fz / pressure`` [m^2]."""
+        return contact_area(fz, pressure)
+
+    def pressure(self, xi: ArrayLike, eta: ArrayLike, fz: ArrayLike, pressure: ArrayLike) -> NDArray[np.float64]:
+        """Contact pressure [Pa] on the normalised patch.
+
+        Parameters
+        ----------
+        xi, eta : array_like (m,)
+            Normalised coordinates of the evaluation points.
+        fz : array_like (n,)
+            Contact forces [N].
+        pressure : array_like (n,) or scalar
+            Inflation pressures [Pa].
+
+        Returns
+        -------
+        ndarray (n, m)
+            Pressure (compressive, positive) of contact ``i`` at point ``j``;
+            ``integral p dA = fz`` with ``dA = (length width / 4) dxi deta``,
+            zero outside the patch.
+        """
+        fz_arr = np.atleast_1d(np.asarray(fz, dtype=float))
+        p_mean = np.broadcast_to(np.asarray(pressure, dtype=float), fz_arr.shape)
+        p_mean = np.where(fz_arr > 0.0, p_mean, 0.0)
+        xi = np.atleast_1d(np.asarray(xi, dtype=float))
+        eta = np.atleast_1d(np.asarray(eta, dtype=float))
+        if self.profile == "uniform":
+            s = np.where(_inside(xi, eta, self.shape), 1.0, 0.0)
+        else:
+            s = bowl_shape(xi, eta, self.shape, self.bowl_peak_ratio, self.bowl_radius)
+        return p_mean[:, None] * s[None, :]
+
+    def pressure_xy(self, x: ArrayLike, y: ArrayLike, xc: ArrayLike, yc: ArrayLike, fz: ArrayLike,
+                    pressure: ArrayLike, width: ArrayLike) -> NDArray[np.float64]:
+        """Contact pressure [Pa] at world points ``(x, y)`` (m,) from patches centred at ``(xc, yc)`` (n,).
+
+        Returns
+        -------
+        ndarray (n, m)
+            Pressure of patch ``i`` at point ``j`` (0 outside the patch).
+        """
+        fz_arr = np.atleast_1d(np.asarray(fz, dtype=float))
+        length, w = self.dimensions(fz_arr, pressure, width)
+        x = np.atleast_1d(np.asarray(x, dtype=float))
+        y = np.atleast_1d(np.asarray(y, dtype=float))
+        xc = np.broadcast_to(np.asarray(xc, dtype=float), fz_arr.shape)
+        yc = np.broadcast_to(np.asarray(yc, dtype=float), fz_arr.shape)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            xi = 2.0 * (x[None, :] - xc[:, None]) / length[:, None]
+            eta = 2.0 * (y[None, :] - yc[:, None]) / w[:, None]
+        xi = np.where(np.isfinite(xi), xi, 2.0)
+        eta = np.where(np.isfinite(eta), eta, 2.0)
+        p_mean = np.where(fz_arr > 0.0, np.broadcast_to(np.asarray(pressure, dtype=float), fz_arr.shape), 0.0)
+        if self.profile == "uniform":
+            s = np.where(_inside(xi, eta, self.shape), 1.0, 0.0)
+        else:
+            s = bowl_shape(xi, eta, self.shape, self.bowl_peak_ratio, self.bowl_radius)
+        return p_mean[:, None] * s
