@@ -35,6 +35,9 @@ _LAZY = {
     "ExudynHalfTruck": "exudyn_vehicle",
     "ExudynTruck": "exudyn_vehicle",
     "FmuVehicle": "fmu_vehicle",
+    "ContactMap": "fmu_vehicle",
+    "FmuError": "fmu_vehicle",
+    "inspect_fmu": "fmu_vehicle",
 }
 
 __all__ = [

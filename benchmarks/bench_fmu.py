@@ -1,0 +1,181 @@
+"""Cost of one coupled vehicle step: FMU vehicles vs the in-process Exudyn vehicles vs NumPy.
+
+One "coupled step" is what the master does per explicit step for the vehicle:
+
+* causality "force" (in-process Exudyn, NumPy quarter car): ``contact_motion``,
+  ``tyre_force``, ``set_contact_forces``, ``step``;
+* causality "motion" (FMUs through :class:`FmuVehicle`): ``set_surface_motion``,
+  ``contact_forces``, ``step`` (= setReal, getReal, doStep);
+* "raw fmpy": the same three FMI calls on the exported FMU without the adapter.
+
+Usage::
+
+    python benchmarks/bench_fmu.py [--steps 20000] [--dt 2e-5] [--outputs]
+
+``--outputs`` adds one ``outputs()`` call per step (recording every step).
+Prints microseconds per step and the ratios to the NumPy quarter car and to
+the in-process Exudyn vehicle of the same kind. The machines are shared and
+noisy (+-10-30 %); the best of ``--repeat`` runs is reported.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:  # run from a checkout without installing
+    sys.path.insert(0, str(ROOT))
+
+
+def _time_force(veh, n: int, dt: float, outputs: bool) -> float:
+    from cosim.tyre import tyre_force
+
+    t = veh.tyres()
+    k, c = np.asarray(t.stiffness), np.asarray(t.damping)
+    nc = len(veh.contact_names)
+    zs, vs = np.zeros(nc), np.zeros(nc)
+    t0 = time.perf_counter()
+    for i in range(n):
+        z, vz = veh.contact_motion()
+        veh.set_contact_forces(tyre_force(zs - z, vs - vz, k, c))
+        veh.step(i * dt, dt)
+        if outputs:
+            veh.outputs()
+    return (time.perf_counter() - t0) / n * 1e6
+
+
+def _time_motion(veh, n: int, dt: float, outputs: bool) -> float:
+    nc = len(veh.contact_names)
+    zs, vs = np.zeros(nc), np.zeros(nc)
+    t0 = time.perf_counter()
+    for i in range(n):
+        veh.set_surface_motion(zs, vs)
+        veh.contact_forces()
+        veh.step(i * dt, dt)
+        if outputs:
+            veh.outputs()
+    return (time.perf_counter() - t0) / n * 1e6
+
+
+def _time_raw_fmpy(path: Path, n: int, dt: float) -> float:
+    """setReal / getReal / doStep straight on fmpy's FMU2Slave (lists built per call, as fmpy does)."""
+    import fmpy
+    from fmpy.fmi2 import FMU2Slave
+
+    md = fmpy.read_model_description(str(path))
+    d = fmpy.extract(str(path))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier, instanceName="raw")
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    inputs = [v.name for v in md.modelVariables if v.causality == "input"]
+    zin = [vr[n_] for n_ in inputs if n_.endswith(".z")]
+    vin = [vr[n_] for n_ in inputs if n_.endswith(".vz")]
+    fout = [vr[v.name] for v in md.modelVariables if v.causality == "output" and v.name.endswith(".fz")]
+    zeros = [0.0] * len(zin)
+    t0 = time.perf_counter()
+    for i in range(n):
+        fmu.setReal(zin, zeros)
+        fmu.setReal(vin, zeros)
+        fmu.getReal(fout)
+        fmu.doStep(i * dt, dt)
+    us = (time.perf_counter() - t0) / n * 1e6
+    fmu.terminate()
+    fmu.freeInstance()
+    return us
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--steps", type=int, default=20000)
+    ap.add_argument("--dt", type=float, default=2e-5)
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--outputs", action="store_true", help="also call outputs() every step")
+    args = ap.parse_args(argv)
+    n, dt = args.steps, args.dt
+
+    from cosim.fmu_export import export_vehicle_fmu, exported_fmu_vehicle
+    from vehicle_models import QuarterCar
+    from vehicle_models.exudyn_vehicle import ExudynQuarterCar, ExudynTruck
+
+    sys.path.insert(0, str(ROOT / "tests"))
+    from fmu_helpers import build_test_fmu, quarter_car_source
+    from vehicle_models.fmu_vehicle import ContactMap, FmuVehicle
+
+    rows: list[tuple[str, str, float]] = []
+    with tempfile.TemporaryDirectory(prefix="bench_fmu_") as tmp:
+        tmp = Path(tmp)
+        qc_fmu = export_vehicle_fmu("quarter_car", out=tmp / "qc.fmu")
+        truck_fmu = export_vehicle_fmu("eq1168g1", out=tmp / "truck.fmu")
+        py_fmu = build_test_fmu(quarter_car_source("BenchQcMotion", "motion"), "bench_qc_motion", tmp)
+
+        def best(make, timer, *a):
+            res = []
+            for _ in range(args.repeat):
+                veh = make()
+                veh.initialize(0.0)
+                veh.static_equilibrium(np.zeros(len(veh.contact_names)))
+                res.append(timer(veh, n, dt, args.outputs, *a))
+                veh.terminate()
+            return min(res)
+
+        rows.append(("NumPy QuarterCar (force)", "qc", best(QuarterCar, _time_force)))
+        rows.append(("Exudyn QuarterCar in-process (force)", "qc", best(ExudynQuarterCar, _time_force)))
+        rows.append(
+            (
+                "FMU: exported Exudyn quarter car (motion)",
+                "qc",
+                best(lambda: exported_fmu_vehicle(qc_fmu), _time_motion),
+            )
+        )
+        rows.append(
+            (
+                "FMU: pure-Python quarter car, RK4 (motion)",
+                "qc",
+                best(
+                    lambda: FmuVehicle(
+                        py_fmu,
+                        causality="motion",
+                        contacts=[ContactMap("tyre", input_z="tyre.z", input_vz="tyre.vz", output_force="tyre.fz")],
+                    ),
+                    _time_motion,
+                ),
+            )
+        )
+        rows.append(
+            (
+                "raw fmpy calls: exported quarter car",
+                "qc",
+                min(_time_raw_fmpy(qc_fmu, n, dt) for _ in range(args.repeat)),
+            )
+        )
+        rows.append(("Exudyn truck in-process (force, 6 contacts)", "truck", best(ExudynTruck, _time_force)))
+        rows.append(
+            (
+                "FMU: exported Exudyn truck (motion, 6 contacts)",
+                "truck",
+                best(lambda: exported_fmu_vehicle(truck_fmu), _time_motion),
+            )
+        )
+
+    numpy_us = rows[0][2]
+    exu = {"qc": rows[1][2], "truck": rows[5][2]}
+    print(
+        f"coupled vehicle step, dt = {dt:g} s, {n} steps, best of {args.repeat}"
+        f"{', outputs() every step' if args.outputs else ''}"
+    )
+    print(f"{'vehicle':50s} {'us/step':>9s} {'x NumPy QC':>11s} {'x in-process Exudyn':>20s}")
+    for name, kind, us in rows:
+        print(f"{name:50s} {us:9.2f} {us / numpy_us:11.2f} {us / exu[kind]:20.2f}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,1256 @@
+"""FMI co-simulation vehicles (FMI 2.0 and 3.0) through FMPy.
+
+This is the only module on the import side that speaks FMI: value
+references, ``doStep``, ``getFMUstate`` and the model-description names stay
+here. Everything else in vpcosim sees a :class:`~cosim.interfaces.VehicleModel`.
+
+Workflow
+--------
+>>> from vehicle_models.fmu_vehicle import FmuVehicle, ContactMap, inspect_fmu
+>>> print(inspect_fmu("truck.fmu"))                     # doctest: +SKIP
+>>> car = FmuVehicle("car.fmu", causality="motion",     # doctest: +SKIP
+...                  contacts=[ContactMap("tyre", input_z="tyre.z", input_vz="tyre.vz",
+...                                       output_force="tyre.fz")],
+...                  outputs={"cg_z": "cg_z"}, speed=20.0)
+>>> car.initialize(0.0)                                  # doctest: +SKIP
+>>> fz = car.static_equilibrium(np.zeros(1))             # doctest: +SKIP
+
+Causalities (see :mod:`cosim.interfaces`)
+-----------------------------------------
+``"motion"`` (FMU causality a: the FMU contains its tyres)
+    Per contact: input ``input_z`` (surface height under the contact [m]),
+    optional input ``input_vz`` (its vertical velocity [m/s]) and output
+    ``output_force`` (contact force [N], positive up). :meth:`FmuVehicle.contact_forces`
+    reads the force *after* the surface inputs were set, so an FMU with direct
+    feedthrough (force computed from its state at the start of the step and the
+    current inputs, as the FMUs of :mod:`cosim.fmu_export`) returns the force
+    at ``t_n``; an FMU that only updates outputs in ``doStep`` returns the
+    force of the end of the previous step (one step of lag).
+``"force"`` (FMU causality b: the tyres live in the coupling)
+    Per contact: input ``input_force`` (contact force on the tyre [N], positive
+    up), output ``output_z`` and optional output ``output_vz``. The coupling
+    needs the *undeformed tyre's lowest point*: if the FMU reports a wheel
+    centre, give ``z_offset = -radius`` (the contact height is
+    ``output_z + z_offset``). Without ``output_vz`` the velocity is the
+    backward difference of the last two communication points (first order,
+    lagging half a step). The tyre law, stiffness and damping come from the
+    :class:`ContactMap` entries (:meth:`FmuVehicle.tyres`).
+
+Communication step
+------------------
+The master calls ``step(t, dt)`` with ``dt`` the pavement's explicit step, or
+an integer multiple of it (the :attr:`FmuVehicle.step_multiple` hint says
+which multiple the FMU is happy with). Inputs are held constant over a
+communication step (zero-order hold): the FMU sees the surface motion, or the
+contact force, of ``t_n`` until ``t_n + dt``. This delays the input by about
+``dt/2``: the response error is first order in ``dt``. Measured
+(``tests/test_fmu.py::test_zoh_communication_step_error``, quarter car on a
+5 mm / 3 Hz road, max body-displacement error relative to its amplitude):
+"motion" FMU 3.0e-2, 1.5e-2, 7.5e-3, 3.8e-3 at dt = 4, 2, 1, 0.5 ms (observed
+order 1.00), i.e. about 1.5e-4 at the pavement step 2e-5 s; "force" FMU with
+the tyre force held 2.0e-2 ... 2.4e-3 (order 1.00); free response through the
+held tyre force 9.1e-3 ... 1.1e-3 (order 1.01). A "motion" FMU on a surface
+that does not move sees constant inputs: no hold error at all.
+
+Model-exchange-only FMUs
+------------------------
+Refused, with a message naming the FMU. FmuVehicle drives co-simulation
+interfaces only: an ME FMU needs an integrator with event handling that would
+make this adapter a solver; export the model with a co-simulation interface
+(every FMI tool offers it), or wrap it with a tool that adds a CS interface.
+
+Static equilibrium
+------------------
+``equilibrium="settle"`` (default): the FMU is run on the fixed surface with
+its own damping (causality "motion") or through the tyre springs of the
+coupling, tyre damping included (causality "force"), in steps of
+``settle_dt`` until the contact forces vary by less than ``settle_tol``
+(relative) over a window of ``settle_window`` seconds, at most
+``settle_time`` seconds. The FMU's clock runs on meanwhile: the FMU time is
+the master time plus the time spent settling (irrelevant for autonomous
+vehicle models; a time-dependent FMU sees the shift).
+``equilibrium="initial"``: the FMU starts at rest by itself (the FMUs written
+by :func:`cosim.fmu_export.export_vehicle_fmu` solve their static equilibrium
+in ``exitInitializationMode`` from the surface inputs set during
+initialization). Every :meth:`FmuVehicle.static_equilibrium` call then
+re-instantiates the FMU with the new surface inputs at the start time, and
+settles further only if ``settle_time > 0`` was given explicitly.
+
+Checkpoints
+-----------
+:meth:`FmuVehicle.get_state` uses ``getFMUstate`` (+ ``serializeFMUstate``
+where ``canSerializeFMUstate``: the state is then a byte array that can be
+stored and restored into another instance of the same FMU). Without
+``canGetAndSetFMUstate`` it raises ``FmuError("... this FMU cannot be
+checkpointed (canGetAndSetFMUstate=false)")``.
+
+Instances
+---------
+Each :class:`FmuVehicle` extracts its own copy of the FMU, so two instances of
+one FMU in one process keep separate states even when the FMU says
+``canBeInstantiatedOnlyOncePerProcess``.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import shutil
+import tempfile
+import weakref
+import zipfile
+from collections.abc import Mapping, Sequence
+from ctypes import c_double, c_uint32
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from cosim.interfaces import Causality, TyreSet
+
+__all__ = ["FmuError", "ContactMap", "FmuVehicle", "inspect_fmu", "fmu_vehicle_from_config"]
+
+logger = logging.getLogger(__name__)
+
+
+class FmuError(ValueError):
+    """A problem with an FMU or its mapping onto the vehicle protocol."""
+
+
+# --------------------------------------------------------------------------- mapping
+@dataclass(frozen=True)
+class ContactMap:
+    """How one contact point of the vehicle maps onto FMU variables.
+
+    Attributes
+    ----------
+    name : str
+        Our contact name (unique within the vehicle).
+    x_offset, y_offset : float
+        Contact position relative to the vehicle reference point ``(x0 +
+        speed t, y0)`` [m].
+    input_z, input_vz, output_force : str or None
+        Causality "motion": FMU input for the surface height [m], optional
+        input for its velocity [m/s], FMU output of the contact force [N].
+    input_force, output_z, output_vz : str or None
+        Causality "force": FMU input for the contact force [N], FMU output of
+        the tyre's lowest-point height [m] (see ``z_offset``), optional output
+        of its velocity [m/s].
+    z_offset : float
+        Added to ``output_z`` to get the undeformed tyre's lowest point [m]
+        (``-radius`` when the FMU reports the wheel centre).
+    stiffness, damping : float
+        Tyre law parameters [N/m], [N s/m] used by the coupling (causality
+        "force"; required > 0 stiffness there).
+    pressure : float
+        Inflation pressure [Pa] (contact patch area ``fz / pressure``).
+    width : float
+        Tread width [m].
+    """
+
+    name: str
+    x_offset: float = 0.0
+    y_offset: float = 0.0
+    input_z: str | None = None
+    input_vz: str | None = None
+    output_force: str | None = None
+    input_force: str | None = None
+    output_z: str | None = None
+    output_vz: str | None = None
+    z_offset: float = 0.0
+    stiffness: float = 0.0
+    damping: float = 0.0
+    pressure: float = 0.7e6
+    width: float = 0.22
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name:
+            raise ValueError(f"ContactMap.name = {self.name!r} must be a non-empty string")
+        for f in ("x_offset", "y_offset", "z_offset"):
+            v = getattr(self, f)
+            if not math.isfinite(float(v)) or abs(float(v)) > 1e3:
+                raise ValueError(f"ContactMap({self.name!r}).{f} = {v!r} is outside the allowed range [-1000, 1000] m")
+        for f, hi in (("stiffness", 1e10), ("damping", 1e8)):
+            v = float(getattr(self, f))
+            if not (math.isfinite(v) and 0.0 <= v <= hi):
+                raise ValueError(f"ContactMap({self.name!r}).{f} = {v!r} is outside the allowed range [0, {hi:g}]")
+        for f, hi in (("pressure", 1e8), ("width", 5.0)):
+            v = float(getattr(self, f))
+            if not (math.isfinite(v) and 0.0 < v <= hi):
+                raise ValueError(f"ContactMap({self.name!r}).{f} = {v!r} is outside the allowed range (0, {hi:g}]")
+
+
+_MOTION_FIELDS = ("input_z", "input_vz", "output_force")
+_FORCE_FIELDS = ("input_force", "output_z", "output_vz")
+
+
+# --------------------------------------------------------------------------- opening checks
+def _fmu_label(path: Path) -> str:
+    return f"FMU '{path}'"
+
+
+def _open_model_description(path: str | os.PathLike) -> tuple[Path, Any]:
+    """Check that ``path`` is an FMU and read its model description (no schema validation)."""
+    p = Path(path)
+    if not p.exists():
+        raise FmuError(f"{_fmu_label(p)} does not exist")
+    if p.is_dir():
+        raise FmuError(f"{_fmu_label(p)} is a directory; give the .fmu file (a zip archive)")
+    if not zipfile.is_zipfile(p):
+        raise FmuError(f"{_fmu_label(p)} is not an FMU: it is not a zip archive")
+    with zipfile.ZipFile(p) as zf:
+        names = set(zf.namelist())
+    if "modelDescription.xml" not in names:
+        raise FmuError(f"{_fmu_label(p)} is not an FMU: the archive contains no modelDescription.xml")
+    from fmpy import read_model_description
+
+    try:
+        md = read_model_description(str(p), validate=False)
+    except Exception as exc:  # fmpy raises plain Exceptions for malformed XML
+        raise FmuError(f"{_fmu_label(p)}: modelDescription.xml cannot be read: {exc}") from exc
+    return p, md
+
+
+def _binary_names(path: Path, md: Any) -> tuple[list[str], bool]:
+    """Binary platform folders in the archive and whether C sources are present."""
+    with zipfile.ZipFile(path) as zf:
+        names = zf.namelist()
+    folders = sorted(
+        {n.split("/")[1] for n in names if n.startswith("binaries/") and n.count("/") >= 2 and not n.endswith("/")}
+    )
+    sources = any(n.startswith("sources/") and n.endswith(".c") for n in names)
+    return folders, sources
+
+
+def _check_cosimulation(path: Path, md: Any) -> None:
+    if md.coSimulation is None:
+        kinds = "model exchange only" if md.modelExchange is not None else "neither co-simulation nor model exchange"
+        try:  # older FMPy releases shipped an ME -> CS wrapper
+            import fmpy.cswrapper  # noqa: F401
+
+            hint = "add one with fmpy.cswrapper.add_cswrapper(), or re-export the model with a co-simulation interface"
+        except ImportError:
+            hint = (
+                "re-export the model with a co-simulation interface (the installed FMPy has no ME->CS "
+                "wrapper; older FMPy releases offered fmpy.cswrapper.add_cswrapper)"
+            )
+        raise FmuError(
+            f"{_fmu_label(path)} (model '{md.modelName}', FMI {md.fmiVersion}) has no co-simulation interface "
+            f"({kinds}); FmuVehicle drives co-simulation FMUs only: {hint}"
+        )
+
+
+def _check_platform(path: Path, md: Any) -> None:
+    import fmpy
+
+    ident = md.coSimulation.modelIdentifier
+    folder = fmpy.platform_tuple if md.fmiVersion.startswith("3") else fmpy.platform
+    binary = f"binaries/{folder}/{ident}{fmpy.sharedLibraryExtension}"
+    with zipfile.ZipFile(path) as zf:
+        names = set(zf.namelist())
+    if binary in names:
+        return
+    folders, sources = _binary_names(path, md)
+    src = " It ships C sources: compile a binary with fmpy.util.compile_platform_binary()." if sources else ""
+    raise FmuError(
+        f"{_fmu_label(path)} has no co-simulation binary for this platform: expected {binary}; "
+        f"binaries present for: {folders or 'none'}.{src}"
+    )
+
+
+def _validate(path: Path) -> None:
+    from fmpy.validation import validate_fmu
+
+    problems = validate_fmu(str(path))
+    if problems:
+        listing = "\n  - ".join(problems)
+        raise FmuError(
+            f"{_fmu_label(path)} fails FMPy's validation ({len(problems)} problem(s)):\n  - {listing}\n"
+            "(pass validate=False to use it anyway)"
+        )
+
+
+_REAL_TYPES = {"Real", "Float64"}
+
+
+def _variable_listing(md: Any) -> str:
+    by = {"input": [], "output": [], "parameter": []}
+    for v in md.modelVariables:
+        if v.causality in by:
+            by[v.causality].append(f"{v.name} ({v.type})")
+    return "; ".join(f"{k}s: {', '.join(val) if val else '(none)'}" for k, val in by.items())
+
+
+# --------------------------------------------------------------------------- fast real I/O
+class _RealIO:
+    """Pre-built value-reference and value buffers for repeated get/set of doubles."""
+
+    def __init__(self, fmu: Any, fmi3: bool, vrs: Sequence[int]) -> None:
+        self.n = len(vrs)
+        self._vr = (c_uint32 * max(self.n, 1))(*vrs)
+        self._buf = (c_double * max(self.n, 1))()
+        self.values = np.ctypeslib.as_array(self._buf)[: self.n]
+        c = fmu.component
+        if fmi3:
+            getf, setf = fmu.fmi3GetFloat64, fmu.fmi3SetFloat64
+            n = self.n
+            self._get = lambda: getf(c, self._vr, n, self._buf, n)
+            self._set = lambda: setf(c, self._vr, n, self._buf, n)
+        else:
+            getf, setf = fmu.fmi2GetReal, fmu.fmi2SetReal
+            n = self.n
+            self._get = lambda: getf(c, self._vr, n, self._buf)
+            self._set = lambda: setf(c, self._vr, n, self._buf)
+
+    def get(self) -> NDArray[np.float64]:
+        if self.n:
+            self._get()
+        return self.values.copy()
+
+    def set(self, values: NDArray[np.float64]) -> None:
+        if self.n:
+            self.values[:] = values
+            self._set()
+
+
+# --------------------------------------------------------------------------- the vehicle
+class FmuVehicle:
+    """A co-simulation FMU as a :class:`~cosim.interfaces.VehicleModel`.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        The ``.fmu`` file (FMI 2.0 or 3.0, co-simulation, binary for this platform).
+    causality : {"motion", "force"}
+        See the module docstring.
+    contacts : sequence of ContactMap
+        One entry per contact point, in the order of ``contact_names``.
+    outputs : mapping, optional
+        ``{our name: FMU variable}`` for :meth:`outputs` (e.g. ``cg_z``,
+        ``cg_az``, ``pitch``, ``roll``); Real/Float64 variables of causality
+        output, local, parameter or calculatedParameter.
+    start_values : mapping, optional
+        ``{FMU variable: value}`` set before initialization (parameters,
+        inputs, or variables with ``initial`` exact/approx).
+    speed : float
+        Travel speed [m/s] (contact x positions are kinematic: ``x0 + speed t
+        + x_offset``).
+    x0, y0 : float
+        Reference-point position at ``t = 0`` [m].
+    step_multiple : int
+        Hint for the master: step this FMU every ``step_multiple`` pavement
+        steps (``step`` accepts whatever ``dt`` it is given).
+    equilibrium : {"settle", "initial"}
+        How :meth:`static_equilibrium` finds the rest state (module docstring).
+    settle_time : float or None
+        Longest settling run [s]; default 30 s for ``"settle"``, 0 for ``"initial"``.
+    settle_dt : float
+        Communication step while settling [s] (must be accepted by the FMU).
+    settle_tol : float
+        Relative spread of the contact forces over one window that counts as settled.
+    settle_window : float
+        Window length [s]; longer than the slowest vehicle period.
+    validate : bool
+        Run FMPy's ``validate_fmu`` and refuse the FMU if it reports problems.
+    instance_name : str, optional
+        FMI instance name (default: the model name).
+
+    Raises
+    ------
+    FmuError
+        Before any run, for: a missing file, a file that is not a zip or has
+        no ``modelDescription.xml``, an FMU without co-simulation interface or
+        without a binary for this platform, validation problems, a mapped
+        variable that does not exist (the message lists the FMU's inputs,
+        outputs and parameters), of the wrong causality, type or
+        variability, a contact mapping incomplete for the causality.
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike,
+        *,
+        causality: Causality,
+        contacts: Sequence[ContactMap],
+        outputs: Mapping[str, str] | None = None,
+        start_values: Mapping[str, Any] | None = None,
+        speed: float = 0.0,
+        x0: float = 0.0,
+        y0: float = 0.0,
+        step_multiple: int = 1,
+        equilibrium: str = "settle",
+        settle_time: float | None = None,
+        settle_dt: float = 1e-3,
+        settle_tol: float = 1e-9,
+        settle_window: float = 0.5,
+        validate: bool = True,
+        instance_name: str | None = None,
+    ) -> None:
+        if causality not in ("motion", "force"):
+            raise ValueError(f"FmuVehicle causality = {causality!r} is not one of ['force', 'motion']")
+        if equilibrium not in ("settle", "initial"):
+            raise ValueError(f"FmuVehicle equilibrium = {equilibrium!r} is not one of ['initial', 'settle']")
+        if not isinstance(step_multiple, (int, np.integer)) or step_multiple < 1:
+            raise ValueError(f"FmuVehicle step_multiple = {step_multiple!r} must be an integer >= 1")
+        for name, v, lo, hi in (("speed", speed, -100.0, 100.0), ("x0", x0, -1e6, 1e6), ("y0", y0, -1e6, 1e6)):
+            if not (math.isfinite(float(v)) and lo <= float(v) <= hi):
+                raise ValueError(f"FmuVehicle {name} = {v!r} is outside the allowed range [{lo:g}, {hi:g}]")
+        if settle_time is None:
+            settle_time = 30.0 if equilibrium == "settle" else 0.0
+        for name, v, lo, hi in (
+            ("settle_time", settle_time, 0.0, 1e4),
+            ("settle_dt", settle_dt, 1e-9, 1.0),
+            ("settle_tol", settle_tol, 0.0, 1.0),
+            ("settle_window", settle_window, 1e-6, 1e3),
+        ):
+            if not (math.isfinite(float(v)) and lo <= float(v) <= hi):
+                raise ValueError(f"FmuVehicle {name} = {v!r} is outside the allowed range [{lo:g}, {hi:g}]")
+        contacts = list(contacts)
+        if not contacts:
+            raise ValueError("FmuVehicle contacts is empty: give at least one ContactMap")
+        names = [c.name for c in contacts]
+        if len(set(names)) != len(names):
+            raise ValueError(f"FmuVehicle contacts have duplicate names: {names}")
+
+        self.path, self._md = _open_model_description(path)
+        self.causality: Causality = causality
+        self.contact_names: tuple[str, ...] = tuple(names)
+        self.contacts: tuple[ContactMap, ...] = tuple(contacts)
+        self.speed, self.x0, self.y0 = float(speed), float(x0), float(y0)
+        self.step_multiple = int(step_multiple)
+        self.equilibrium = equilibrium
+        self.settle_time, self.settle_dt = float(settle_time), float(settle_dt)
+        self.settle_tol, self.settle_window = float(settle_tol), float(settle_window)
+        self.instance_name = instance_name or self._md.modelName
+
+        md = self._md
+        _check_cosimulation(self.path, md)
+        _check_platform(self.path, md)
+        if validate:
+            _validate(self.path)
+        self.fmi3 = md.fmiVersion.startswith("3")
+        cs = md.coSimulation
+        self.model_name: str = md.modelName
+        self.can_checkpoint = bool(cs.canGetAndSetFMUstate)
+        self.can_serialize = bool(cs.canSerializeFMUstate)
+        self.variable_step = bool(cs.canHandleVariableCommunicationStepSize)
+        self._vars = {v.name: v for v in md.modelVariables}
+
+        # ----- contact mapping
+        n = len(contacts)
+        if causality == "motion":
+            wrong = [(c.name, f) for c in contacts for f in _FORCE_FIELDS if getattr(c, f)]
+            if wrong:
+                raise FmuError(
+                    f"{self._label()}: causality 'motion' contacts map {wrong} (fields of causality 'force')"
+                )
+            self._in_z = [
+                self._real(c.input_z, f"contacts[{i}].input_z", "input", required=True) for i, c in enumerate(contacts)
+            ]
+            vz = [self._real(c.input_vz, f"contacts[{i}].input_vz", "input") for i, c in enumerate(contacts)]
+            self._in_vz_idx = [i for i, v in enumerate(vz) if v is not None]
+            self._in_vz = [v for v in vz if v is not None]
+            self._out_f = [
+                self._real(c.output_force, f"contacts[{i}].output_force", "output", required=True)
+                for i, c in enumerate(contacts)
+            ]
+        else:
+            wrong = [(c.name, f) for c in contacts for f in _MOTION_FIELDS if getattr(c, f)]
+            if wrong:
+                raise FmuError(
+                    f"{self._label()}: causality 'force' contacts map {wrong} (fields of causality 'motion')"
+                )
+            self._in_f = [
+                self._real(c.input_force, f"contacts[{i}].input_force", "input", required=True)
+                for i, c in enumerate(contacts)
+            ]
+            self._out_z = [
+                self._real(c.output_z, f"contacts[{i}].output_z", "output", required=True)
+                for i, c in enumerate(contacts)
+            ]
+            vz = [self._real(c.output_vz, f"contacts[{i}].output_vz", "output") for i, c in enumerate(contacts)]
+            if any(v is not None for v in vz) and not all(v is not None for v in vz):
+                raise FmuError(f"{self._label()}: map output_vz for all contacts or for none")
+            self._out_vz = [v for v in vz if v is not None]
+            for c in contacts:
+                if c.stiffness <= 0.0:
+                    raise ValueError(
+                        f"ContactMap({c.name!r}).stiffness = {c.stiffness!r} must be > 0 for causality 'force' (the tyre law lives in the coupling)"
+                    )
+        self._z_offset = np.array([c.z_offset for c in contacts])
+        self._tyres = TyreSet(
+            stiffness=np.array([c.stiffness for c in contacts], dtype=float),
+            damping=np.array([c.damping for c in contacts], dtype=float),
+            pressure=np.array([c.pressure for c in contacts], dtype=float),
+            width=np.array([c.width for c in contacts], dtype=float),
+        )
+        self._offsets = np.array([[c.x_offset, c.y_offset] for c in contacts], dtype=float)
+
+        # ----- named outputs and start values
+        self._output_names = tuple((outputs or {}).keys())
+        self._out_named = [
+            self._real(var, f"outputs[{key!r}]", ("output", "local", "parameter", "calculatedParameter"), required=True)
+            for key, var in (outputs or {}).items()
+        ]
+        self._start_values = [self._start(name, value) for name, value in (start_values or {}).items()]
+
+        # ----- run-time state
+        self._fmu: Any = None
+        self._unzip_dir: str | None = None
+        self._offset = 0.0  # FMU time - master time [s]
+        self._t_fmu = 0.0  # the FMU's current communication point [s]
+        self._start_time = 0.0
+        self._dt_fixed: float | None = None
+        self._surface = np.zeros(n)  # last surface inputs (motion)
+        self._surface_vz = np.zeros(n)
+        self._forces = np.zeros(n)  # last force inputs (force)
+        self._z = np.zeros(n)  # contact heights after the last step (force)
+        self._vz = np.zeros(n)
+        self._handles: list[Any] = []
+        self._in_step_mode = False
+
+    # ------------------------------------------------------------------ mapping helpers
+    def _label(self) -> str:
+        return _fmu_label(self.path)
+
+    def _real(
+        self, name: str | None, what: str, causality: str | tuple[str, ...], *, required: bool = False
+    ) -> int | None:
+        """Value reference of a scalar Real/Float64 variable of the expected causality."""
+        if not name:
+            if required:
+                raise FmuError(f"{self._label()}: {what} is required for causality '{self.causality}'")
+            return None
+        v = self._vars.get(name)
+        if v is None:
+            raise FmuError(
+                f"{self._label()}: variable {name!r} ({what}) does not exist in the FMU. {_variable_listing(self._md)}"
+            )
+        allowed = (causality,) if isinstance(causality, str) else causality
+        if v.causality not in allowed:
+            raise FmuError(
+                f"{self._label()}: variable {name!r} ({what}) has causality {v.causality!r}; it must be "
+                f"{' or '.join(repr(a) for a in allowed)}. {_variable_listing(self._md)}"
+            )
+        if v.type not in _REAL_TYPES:
+            raise FmuError(
+                f"{self._label()}: variable {name!r} ({what}) is of type {v.type}; it must be "
+                f"{'Float64' if self.fmi3 else 'Real'}"
+            )
+        if getattr(v, "dimensions", None):
+            raise FmuError(f"{self._label()}: variable {name!r} ({what}) is an array; map scalar variables")
+        if "input" in allowed and v.variability in ("constant", "fixed", "tunable"):
+            raise FmuError(
+                f"{self._label()}: input {name!r} ({what}) has variability {v.variability!r}; "
+                "it must be continuous or discrete"
+            )
+        return int(v.valueReference)
+
+    def _start(self, name: str, value: Any) -> tuple[str, int, Any]:
+        v = self._vars.get(name)
+        if v is None:
+            raise FmuError(
+                f"{self._label()}: start_values names {name!r}, which does not exist in the FMU. {_variable_listing(self._md)}"
+            )
+        settable = v.causality in ("parameter", "input", "structuralParameter") or v.initial in ("exact", "approx")
+        if not settable or v.variability == "constant":
+            raise FmuError(
+                f"{self._label()}: start value for {name!r} (causality {v.causality!r}, variability "
+                f"{v.variability!r}) cannot be set; only parameters, inputs and variables with "
+                "initial='exact'/'approx' that are not constant can"
+            )
+        t = v.type
+        try:
+            if t in ("Real", "Float64", "Float32"):
+                value = float(value)
+            elif t in ("Integer", "Enumeration") or t.startswith(("Int", "UInt")):
+                if isinstance(value, bool) or int(value) != value:
+                    raise TypeError
+                value = int(value)
+            elif t == "Boolean":
+                if not isinstance(value, (bool, np.bool_)):
+                    raise TypeError
+                value = bool(value)
+            elif t == "String":
+                if not isinstance(value, str):
+                    raise TypeError
+            else:
+                raise FmuError(f"{self._label()}: start value for {name!r}: variables of type {t} are not supported")
+        except (TypeError, ValueError) as exc:
+            raise FmuError(f"{self._label()}: start value {value!r} for {name!r} does not fit its type {t}") from exc
+        return t, int(v.valueReference), value
+
+    # ------------------------------------------------------------------ FMI lifecycle
+    def _instantiate(self, start_time: float, surface_z: NDArray[np.float64] | None = None) -> None:
+        """Instantiate, set start values (and surface inputs), initialize at ``start_time``."""
+        from fmpy import extract
+
+        self._free_instance()
+        if self._unzip_dir is None:
+            self._unzip_dir = str(extract(str(self.path), unzipdir=tempfile.mkdtemp(prefix="vpcosim_fmu_")))
+            # the extracted copy goes with this object even if terminate() is never called
+            self._cleanup = weakref.finalize(self, shutil.rmtree, self._unzip_dir, True)
+        md = self._md
+        common = dict(
+            guid=md.guid,
+            unzipDirectory=self._unzip_dir,
+            modelIdentifier=md.coSimulation.modelIdentifier,
+            instanceName=self.instance_name,
+        )
+        try:
+            if self.fmi3:
+                from fmpy.fmi3 import FMU3Slave
+
+                fmu = FMU3Slave(**common)
+                fmu.instantiate()
+            else:
+                from fmpy.fmi2 import FMU2Slave
+
+                fmu = FMU2Slave(**common)
+                fmu.instantiate()
+                fmu.setupExperiment(startTime=start_time)
+        except Exception as exc:
+            raise FmuError(f"{self._label()}: instantiation failed: {exc}") from exc
+        self._fmu = fmu
+        try:
+            self._set_start_values()
+            if self.fmi3:
+                fmu.enterInitializationMode(startTime=start_time)
+            else:
+                fmu.enterInitializationMode()
+            self._build_io()
+            if self.causality == "motion" and surface_z is not None:
+                self._surface[:] = surface_z
+                self._surface_vz[:] = 0.0
+                self._set_surface()
+            elif self.causality == "force":
+                self._io_in.set(self._forces)
+            fmu.exitInitializationMode()
+        except Exception as exc:
+            self._free_instance()
+            if isinstance(exc, FmuError):
+                raise
+            raise FmuError(f"{self._label()}: initialization failed: {exc}") from exc
+        self._in_step_mode = True
+        self._start_time = float(start_time)
+        self._offset = 0.0
+        self._t_fmu = float(start_time)
+        if self.causality == "force":
+            self._z = self._read_z()
+            self._vz = self._io_vz.get() if self._io_vz.n else np.zeros(len(self.contacts))
+
+    def _set_start_values(self) -> None:
+        fmu = self._fmu
+        for t, vr, value in self._start_values:
+            if t in ("Real", "Float64"):
+                (fmu.setFloat64 if self.fmi3 else fmu.setReal)([vr], [value])
+            elif t == "Float32":
+                fmu.setFloat32([vr], [value])
+            elif t == "Boolean":
+                fmu.setBoolean([vr], [value])
+            elif t == "String":
+                fmu.setString([vr], [value])
+            elif self.fmi3:
+                getattr(fmu, "set" + ("Int64" if t == "Enumeration" else t))([vr], [value])
+            else:
+                fmu.setInteger([vr], [value])
+
+    def _build_io(self) -> None:
+        f, v3 = self._fmu, self.fmi3
+        if self.causality == "motion":
+            self._io_in = _RealIO(f, v3, self._in_z)
+            self._io_in_vz = _RealIO(f, v3, self._in_vz)
+            self._io_out = _RealIO(f, v3, self._out_f)
+        else:
+            self._io_in = _RealIO(f, v3, self._in_f)
+            self._io_out = _RealIO(f, v3, self._out_z)
+            self._io_vz = _RealIO(f, v3, self._out_vz)
+        self._io_named = _RealIO(f, v3, self._out_named)
+
+    def _free_instance(self) -> None:
+        if self._fmu is None:
+            return
+        fmu, self._fmu = self._fmu, None
+        for h in self._handles:
+            try:
+                fmu.freeFMUState(h)
+            except Exception:  # the instance goes anyway
+                logger.debug("freeFMUstate failed", exc_info=True)
+        self._handles.clear()
+        try:
+            if self._in_step_mode:
+                fmu.terminate()
+        except Exception:
+            logger.warning("%s: terminate() failed", self._label(), exc_info=True)
+        finally:
+            self._in_step_mode = False
+            try:
+                fmu.freeInstance()
+            except Exception:
+                logger.warning("%s: freeInstance() failed", self._label(), exc_info=True)
+
+    def _ensure(self) -> None:
+        if self._fmu is None:
+            self._instantiate(self._start_time)
+
+    # ------------------------------------------------------------------ exchange helpers
+    def _set_surface(self) -> None:
+        self._io_in.set(self._surface)
+        if self._io_in_vz.n:
+            self._io_in_vz.set(self._surface_vz[self._in_vz_idx])
+
+    def _read_z(self) -> NDArray[np.float64]:
+        return self._io_out.get() + self._z_offset
+
+    # ------------------------------------------------------------------ VehicleModel protocol
+    def initialize(self, start_time: float) -> None:
+        """Extract, instantiate and initialize the FMU at ``start_time`` [s].
+
+        On an instance that is already running (e.g. after
+        :meth:`static_equilibrium`) only the clock is re-based: master time
+        ``start_time`` maps onto the FMU's current time and the state is kept.
+        Call :meth:`terminate` first for a fresh start.
+        """
+        if self._fmu is not None:
+            self._offset = self._t_fmu - float(start_time)
+            self._start_time = float(start_time)
+            logger.debug("%s: clock re-based to master t=%g (FMU t=%g)", self._label(), start_time, self._t_fmu)
+            return
+        logger.info(
+            "%s: FMI %s co-simulation, model %r, causality %r",
+            self._label(),
+            self._md.fmiVersion,
+            self.model_name,
+            self.causality,
+        )
+        self._instantiate(float(start_time))
+
+    def contact_xy(self, t: float) -> NDArray[np.float64]:
+        xy = self._offsets.copy()
+        xy[:, 0] += self.x0 + self.speed * t
+        xy[:, 1] += self.y0
+        return xy
+
+    def tyres(self) -> TyreSet:
+        return self._tyres
+
+    def contact_motion(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(z, vz) of each undeformed tyre's lowest point [m], [m/s] (causality ``"force"``)."""
+        if self.causality != "force":
+            raise FmuError(
+                f"{self._label()}: contact_motion() is for causality 'force'; this vehicle has causality 'motion'"
+            )
+        self._ensure()
+        return self._z.copy(), self._vz.copy()
+
+    def set_contact_forces(self, fz: NDArray[np.float64]) -> None:
+        """Contact forces [N], positive up, held over the next step (causality ``"force"``)."""
+        if self.causality != "force":
+            raise FmuError(
+                f"{self._label()}: set_contact_forces() is for causality 'force'; this vehicle has causality 'motion'"
+            )
+        self._ensure()
+        self._forces[:] = np.asarray(fz, dtype=float).reshape(-1)
+        self._io_in.set(self._forces)
+
+    def set_surface_motion(self, z: NDArray[np.float64], vz: NDArray[np.float64]) -> None:
+        """Surface height [m] and velocity [m/s] under each contact, held over the next step (causality ``"motion"``)."""
+        if self.causality != "motion":
+            raise FmuError(
+                f"{self._label()}: set_surface_motion() is for causality 'motion'; this vehicle has causality 'force'"
+            )
+        self._ensure()
+        self._surface[:] = np.asarray(z, dtype=float).reshape(-1)
+        self._surface_vz[:] = np.asarray(vz, dtype=float).reshape(-1)
+        self._set_surface()
+
+    def contact_forces(self) -> NDArray[np.float64]:
+        """Contact forces [N]: the FMU's outputs (motion) or the forces last set (force)."""
+        if self.causality == "force":
+            return self._forces.copy()
+        self._ensure()
+        return self._io_out.get()
+
+    def step(self, t: float, dt: float) -> None:
+        """Advance from ``t`` to ``t + dt`` [s] with the inputs last set (zero-order hold)."""
+        self._ensure()
+        dt = float(dt)
+        if not (dt > 0.0 and math.isfinite(dt)):
+            raise ValueError(f"FmuVehicle.step dt = {dt!r} must be a positive finite step [s]")
+        self._check_dt(dt)
+        self._do_step(t + self._offset, dt)
+
+    def _check_dt(self, dt: float) -> None:
+        if not self.variable_step:
+            if self._dt_fixed is None:
+                self._dt_fixed = dt
+            elif abs(dt - self._dt_fixed) > 1e-12 * self._dt_fixed:
+                raise FmuError(
+                    f"{self._label()}: communication step {dt!r} s differs from the first one "
+                    f"({self._dt_fixed!r} s) and the FMU cannot handle variable communication step sizes "
+                    "(canHandleVariableCommunicationStepSize=false); use one step size throughout "
+                    "(settle_dt included)"
+                )
+
+    def _do_step(self, tc: float, dt: float) -> None:
+        """``doStep`` from the FMU time ``tc`` [s]; refresh the contact motion (causality "force")."""
+        fmu = self._fmu
+        try:
+            if self.fmi3:
+                _event, terminate, early, last = fmu.doStep(tc, dt)
+                if terminate:
+                    raise FmuError(f"{self._label()}: doStep(t={tc!r}, dt={dt!r}) asked to terminate the simulation")
+                if early and last < tc + dt * (1.0 - 1e-12):
+                    raise FmuError(f"{self._label()}: doStep(t={tc!r}, dt={dt!r}) returned early at t={last!r}")
+            else:
+                fmu.doStep(tc, dt)
+        except FmuError:
+            raise
+        except Exception as exc:
+            status = getattr(exc, "status", None)
+            fixed = self._md.coSimulation.fixedInternalStepSize
+            de = self._md.defaultExperiment
+            hint = []
+            if status == 2:
+                hint.append("the FMU discarded the step (fmiDiscard): it refuses this communication step size")
+            hint.append(f"canHandleVariableCommunicationStepSize={str(self.variable_step).lower()}")
+            if fixed:
+                hint.append(f"fixedInternalStepSize={fixed}")
+            if de is not None and de.stepSize:
+                hint.append(f"default experiment stepSize={de.stepSize}")
+            raise FmuError(
+                f"{self._label()}: doStep(currentCommunicationPoint={tc!r}, communicationStepSize={dt!r}) "
+                f"failed: {exc}; {'; '.join(hint)}"
+            ) from exc
+        self._t_fmu = tc + dt
+        if self.causality == "force":
+            z = self._read_z()
+            self._vz = self._io_vz.get() if self._io_vz.n else (z - self._z) / dt
+            self._z = z
+
+    def static_equilibrium(self, surface_z: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Bring the vehicle to rest on the fixed surface and return the contact forces [N].
+
+        See the module docstring for the two methods (``equilibrium``).
+        """
+        s = np.asarray(surface_z, dtype=float).reshape(-1)
+        if s.shape != (len(self.contacts),):
+            raise ValueError(f"surface_z has shape {s.shape}, expected ({len(self.contacts)},)")
+        if self.equilibrium == "initial":
+            self._instantiate(self._start_time, s if self.causality == "motion" else None)
+        else:
+            self._ensure()
+        if self.causality == "motion":
+            self.set_surface_motion(s, np.zeros_like(s))
+        if self.settle_time > 0.0:
+            self._settle(s)
+        f = self._forces_on(s)
+        if self.causality == "force":
+            self.set_contact_forces(f)
+        return f
+
+    def _forces_on(self, s: NDArray[np.float64]) -> NDArray[np.float64]:
+        if self.causality == "motion":
+            return self._io_out.get()
+        from cosim.tyre import tyre_force
+
+        t = self._tyres
+        return np.asarray(tyre_force(s - self._z, -self._vz, t.stiffness, t.damping), dtype=float)
+
+    def _settle(self, s: NDArray[np.float64]) -> None:
+        dt = self.settle_dt
+        n_total = int(math.ceil(self.settle_time / dt - 1e-9))
+        n_window = max(2, int(math.ceil(self.settle_window / dt - 1e-9)))
+        f_lo = np.full(len(self.contacts), np.inf)
+        f_hi = -f_lo
+        spread = math.inf
+        for k in range(1, n_total + 1):
+            f = self._forces_on(s)
+            if self.causality == "force":
+                self.set_contact_forces(f)
+            self._check_dt(dt)
+            self._do_step(self._t_fmu, dt)
+            self._offset += dt  # the master clock stands still while the FMU clock runs on
+            f = self._forces_on(s)
+            np.minimum(f_lo, f, out=f_lo)
+            np.maximum(f_hi, f, out=f_hi)
+            if k % n_window == 0:
+                scale = max(float(np.max(np.abs(f))), 1e-300)
+                spread = float(np.max(f_hi - f_lo)) / scale
+                if spread <= self.settle_tol:
+                    logger.info(
+                        "%s: settled in %.3f s (force spread %.2e over %.3f s)",
+                        self._label(),
+                        k * dt,
+                        spread,
+                        n_window * dt,
+                    )
+                    return
+                f_lo[:] = np.inf
+                f_hi[:] = -np.inf
+        raise FmuError(
+            f"{self._label()}: did not settle on the fixed surface within settle_time={self.settle_time} s "
+            f"(relative force spread {spread:.3e} over the last {n_window * dt:.3f} s > settle_tol={self.settle_tol:g}); "
+            "increase settle_time, add damping, or use an FMU that starts at rest (equilibrium='initial')"
+        )
+
+    def outputs(self) -> dict[str, float]:
+        """Mapped scalar outputs ``{our name: value}`` [SI]."""
+        self._ensure()
+        return dict(zip(self._output_names, self._io_named.get().tolist(), strict=True))
+
+    def get_state(self) -> dict[str, NDArray[np.float64]]:
+        """FMU state (serialized bytes as ``uint8`` where possible) plus the adapter's own state."""
+        if not self.can_checkpoint:
+            raise FmuError(f"{self._label()}: this FMU cannot be checkpointed (canGetAndSetFMUstate=false)")
+        self._ensure()
+        fmu = self._fmu
+        handle = fmu.getFMUState()  # FMPy gives FMI 2 slaves the FMI 3 method names as aliases
+        if self.can_serialize:
+            data = fmu.serializeFMUState(handle)
+            fmu.freeFMUState(handle)
+            fmu_state = np.frombuffer(data, dtype=np.uint8).copy()
+            kind = 1.0
+        else:
+            self._handles.append(handle)
+            fmu_state = np.empty(1, dtype=object)  # an opaque in-process handle (no serialization)
+            fmu_state[0] = handle
+            kind = 0.0
+        return {
+            "fmu_state": fmu_state,
+            "serialized": np.array([kind]),
+            "guid": np.frombuffer(self._md.guid.encode(), dtype=np.uint8).copy(),
+            "offset": np.array([self._offset]),
+            "t_fmu": np.array([self._t_fmu]),
+            "start_time": np.array([self._start_time]),
+            "surface": np.stack([self._surface, self._surface_vz]),
+            "forces": self._forces.copy(),
+            "z": np.stack([self._z, self._vz]),
+        }
+
+    def set_state(self, state: dict[str, NDArray[np.float64]]) -> None:
+        """Restore a state from :meth:`get_state` (of this or another instance of the same FMU)."""
+        if not self.can_checkpoint:
+            raise FmuError(f"{self._label()}: this FMU cannot be checkpointed (canGetAndSetFMUstate=false)")
+        guid = bytes(np.asarray(state["guid"], dtype=np.uint8)).decode()
+        if guid != self._md.guid:
+            raise FmuError(
+                f"{self._label()}: the checkpoint belongs to another FMU (guid {guid!r}, this FMU {self._md.guid!r})"
+            )
+        self._ensure()
+        fmu = self._fmu
+        if float(state["serialized"][0]) == 1.0:
+            data = bytes(np.asarray(state["fmu_state"], dtype=np.uint8))
+            h = fmu.deserializeFMUState(data)
+            fmu.setFMUState(h)
+            fmu.freeFMUState(h)
+        else:
+            h = state["fmu_state"][0]
+            if not any(h is x for x in self._handles):
+                raise FmuError(
+                    f"{self._label()}: the checkpoint holds an FMU state handle of another instance; "
+                    "this FMU cannot serialize its state (canSerializeFMUstate=false)"
+                )
+            fmu.setFMUState(h)
+        self._offset = float(state["offset"][0])
+        self._t_fmu = float(state["t_fmu"][0])
+        self._start_time = float(state["start_time"][0])
+        self._surface[:], self._surface_vz[:] = np.asarray(state["surface"], dtype=float)
+        self._forces[:] = np.asarray(state["forces"], dtype=float)
+        self._z[:], self._vz[:] = np.asarray(state["z"], dtype=float)
+        if self.causality == "motion":
+            self._set_surface()
+        else:
+            self._io_in.set(self._forces)
+
+    def terminate(self) -> None:
+        """Terminate and free the FMU instance, delete the extracted files."""
+        self._free_instance()
+        if self._unzip_dir is not None:
+            self._cleanup()
+            self._unzip_dir = None
+
+    def __enter__(self) -> FmuVehicle:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.terminate()
+
+    def __repr__(self) -> str:
+        return (
+            f"FmuVehicle({str(self.path)!r}, causality={self.causality!r}, FMI {self._md.fmiVersion}, "
+            f"contacts={list(self.contact_names)})"
+        )
+
+
+# --------------------------------------------------------------------------- config
+_CONFIG_KEYS = {
+    "path",
+    "causality",
+    "contacts",
+    "outputs",
+    "start_values",
+    "speed",
+    "x0",
+    "y0",
+    "step_multiple",
+    "equilibrium",
+    "settle_time",
+    "settle_dt",
+    "settle_tol",
+    "settle_window",
+    "validate",
+    "instance_name",
+}
+
+
+def fmu_vehicle_from_config(section: Mapping[str, Any], base_dir: str | os.PathLike | None = None) -> FmuVehicle:
+    """Build an :class:`FmuVehicle` from a scenario's ``[vehicle.fmu]`` table.
+
+    Parameters
+    ----------
+    section : mapping
+        The parsed TOML table (keys: the :class:`FmuVehicle` keywords plus
+        ``path``; ``contacts`` an array of tables with :class:`ContactMap`
+        fields). Unknown keys are errors.
+    base_dir : path, optional
+        Directory a relative ``path`` is resolved against (the scenario file's).
+    """
+    unknown = sorted(set(section) - _CONFIG_KEYS)
+    if unknown:
+        raise ValueError(f"[vehicle.fmu] has unknown key(s) {unknown}; allowed: {sorted(_CONFIG_KEYS)}")
+    if "path" not in section or "causality" not in section or "contacts" not in section:
+        raise ValueError("[vehicle.fmu] needs 'path', 'causality' and [[vehicle.fmu.contacts]]")
+    allowed = {f.name for f in fields(ContactMap)}
+    contacts = []
+    for i, c in enumerate(section["contacts"]):
+        bad = sorted(set(c) - allowed)
+        if bad:
+            raise ValueError(f"[[vehicle.fmu.contacts]] #{i} has unknown key(s) {bad}; allowed: {sorted(allowed)}")
+        contacts.append(ContactMap(**c))
+    kw = {k: v for k, v in section.items() if k not in ("path", "contacts")}
+    path = Path(section["path"])
+    if base_dir is not None and not path.is_absolute():
+        path = Path(base_dir) / path
+    return FmuVehicle(path, contacts=contacts, **kw)
+
+
+# --------------------------------------------------------------------------- inspection
+def _fmt(value: Any) -> str:
+    if value is None:
+        return "-"
+    return str(value)
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, float)):
+        return repr(value)
+    try:
+        return repr(float(value))
+    except (TypeError, ValueError):
+        return '"' + str(value).replace('"', '\\"') + '"'
+
+
+def _toml_key(name: str) -> str:
+    """A TOML key: bare if it is a plain identifier, else quoted (a bare dotted key would nest tables)."""
+    return name if name.replace("-", "_").isidentifier() else '"' + name.replace('"', '\\"') + '"'
+
+
+def _toml_start(v: Any) -> str:
+    if v.start is None:
+        return "..."
+    if v.type == "Boolean":
+        return "true" if str(v.start).lower() in ("true", "1") else "false"
+    if v.type in ("Integer", "Enumeration") or v.type.startswith(("Int", "UInt")):
+        return str(int(v.start))
+    if v.type == "String":
+        return '"' + str(v.start).replace('"', '\\"') + '"'
+    return _toml_value(v.start)
+
+
+def inspect_fmu(path: str | os.PathLike) -> str:
+    """Describe an FMU and propose a ``[vehicle.fmu]`` mapping to start from.
+
+    Lists the FMI version, model name, interfaces (co-simulation / model
+    exchange), platforms, default experiment, inputs, outputs and parameters
+    (with start values and units), FMPy's validation problems and a TOML
+    template. Contacts are guessed from the naming convention of
+    :mod:`cosim.fmu_export` (``<contact>.z``, ``<contact>.vz`` inputs and
+    ``<contact>.fz`` outputs for causality "motion"; ``<contact>.fz`` inputs
+    and ``<contact>.z`` / ``<contact>.vz`` outputs for "force";
+    ``<contact>.x_offset`` / ``.y_offset`` constants give the positions).
+
+    Raises
+    ------
+    FmuError
+        If the file is missing or not an FMU.
+    """
+    import fmpy
+    from fmpy.validation import validate_fmu
+
+    p, md = _open_model_description(path)
+    lines = [f"FMU: {p}", f"FMI version: {md.fmiVersion}", f"model name: {md.modelName}"]
+    if md.description:
+        lines.append(f"description: {md.description}")
+    if md.generationTool:
+        lines.append(f"generation tool: {md.generationTool}")
+    interfaces = []
+    if md.coSimulation is not None:
+        cs = md.coSimulation
+        interfaces.append(
+            f"co-simulation (modelIdentifier {cs.modelIdentifier}; variable step "
+            f"{str(bool(cs.canHandleVariableCommunicationStepSize)).lower()}; get/set state "
+            f"{str(bool(cs.canGetAndSetFMUstate)).lower()}; serialize state {str(bool(cs.canSerializeFMUstate)).lower()})"
+        )
+    if md.modelExchange is not None:
+        interfaces.append(f"model exchange (modelIdentifier {md.modelExchange.modelIdentifier})")
+    lines.append("interfaces: " + ("; ".join(interfaces) if interfaces else "none"))
+    try:
+        plats = fmpy.supported_platforms(str(p))
+    except Exception:  # a broken archive listing is reported, not fatal here
+        plats = []
+    folders, _ = _binary_names(p, md)
+    lines.append(
+        f"platforms: {', '.join(plats) or 'none'} (binaries/: {', '.join(folders) or 'none'}; "
+        f"this platform: {fmpy.platform_tuple if md.fmiVersion.startswith('3') else fmpy.platform})"
+    )
+    de = md.defaultExperiment
+    if de is not None:
+        lines.append(
+            f"default experiment: start {_fmt(de.startTime)}, stop {_fmt(de.stopTime)}, "
+            f"step {_fmt(de.stepSize)}, tolerance {_fmt(de.tolerance)}"
+        )
+    else:
+        lines.append("default experiment: none")
+    problems = validate_fmu(str(p))
+    lines.append("validation: " + ("ok" if not problems else f"{len(problems)} problem(s)"))
+    lines += [f"  - {pr}" for pr in problems]
+
+    def unit(v: Any) -> str:
+        u = v.unit or (
+            v.declaredType.unit
+            if getattr(v, "declaredType", None) is not None and hasattr(v.declaredType, "unit")
+            else None
+        )
+        return f" [{u}]" if u else ""
+
+    groups = {
+        "inputs": ("input",),
+        "outputs": ("output",),
+        "parameters": ("parameter", "calculatedParameter", "structuralParameter"),
+    }
+    for title, cz in groups.items():
+        vs = [v for v in md.modelVariables if v.causality in cz]
+        lines.append(f"{title} ({len(vs)}):")
+        for v in vs:
+            start = f" start={v.start}" if v.start is not None else ""
+            desc = f"  -- {v.description}" if v.description else ""
+            lines.append(f"  {v.name}: {v.type}{unit(v)}{start} ({v.variability or 'continuous'}){desc}")
+    lines.append("")
+    lines.append(_toml_template(p, md))
+    return "\n".join(lines)
+
+
+def _toml_template(p: Path, md: Any) -> str:
+    ins = {v.name: v for v in md.modelVariables if v.causality == "input"}
+    outs = {v.name: v for v in md.modelVariables if v.causality == "output"}
+    params = [v for v in md.modelVariables if v.causality == "parameter"]
+
+    def split(name: str) -> tuple[str, str] | None:
+        return tuple(name.rsplit(".", 1)) if "." in name else None  # type: ignore[return-value]
+
+    # contacts in the FMU's own order (the order of its input variables)
+    motion = list(
+        dict.fromkeys(split(n)[0] for n in ins if split(n) and split(n)[1] == "z" and f"{split(n)[0]}.fz" in outs)
+    )
+    force = list(
+        dict.fromkeys(split(n)[0] for n in ins if split(n) and split(n)[1] == "fz" and f"{split(n)[0]}.z" in outs)
+    )
+    causality = "motion" if motion or not force else "force"
+    names = motion if causality == "motion" else force
+    generated = (md.description or "").startswith("vpcosim") or "vpcosim" in (md.generationTool or "")
+    lines = [
+        "# --- mapping template for the scenario file (edit before use) ---",
+        "# travel speed and start position come from [run] (speed, x_start, lateral_offset)",
+        "[vehicle]",
+        'kind = "fmu"',
+        "",
+        "[vehicle.fmu]",
+        f'path = "{p.name}"',
+        f'causality = "{causality}"   # "motion": the FMU contains its tyres; "force": the tyres live in the coupling',
+        "step_multiple = 1  # hint: step the FMU every n pavement steps",
+        "# FmuVehicle options (keyword arguments; in a scenario only where its schema has them):",
+        f'# equilibrium = "{"initial" if generated else "settle"}"   # "settle": run to rest on the fixed surface; '
+        '"initial": the FMU starts at rest',
+        "# settle_time = 30.0",
+        "",
+        "[vehicle.fmu.outputs]",
+    ]
+    known = ("cg_z", "cg_vz", "cg_az", "pitch", "roll")
+    mapped = [k for k in known if k in outs]
+    lines += [f'{k} = "{k}"' for k in mapped]
+    others = [
+        n
+        for n, v in outs.items()
+        if n not in mapped
+        and v.variability != "constant"
+        and v.type in _REAL_TYPES
+        and not (split(n) and split(n)[0] in names)
+    ]
+    lines += [f'{_toml_key(n)} = "{n}"' for n in others]
+    lines += ["", "[vehicle.fmu.start_values]"]
+    lines += [f"# {_toml_key(v.name)} = {_toml_start(v)}" for v in params]
+
+    def const(name: str) -> float:
+        v = outs.get(name) or next((x for x in md.modelVariables if x.name == name), None)
+        try:
+            return float(v.start) if v is not None and v.start is not None else 0.0
+        except (TypeError, ValueError):
+            return 0.0
+
+    if not names:
+        lines += [
+            "",
+            "[[vehicle.fmu.contacts]]   # one table per contact point",
+            'name = "contact0"',
+            "x_offset = 0.0",
+            "y_offset = 0.0",
+            f'input_z = "..."        # inputs: {", ".join(ins) or "(none)"}',
+            'input_vz = "..."       # optional',
+            f'output_force = "..."   # outputs: {", ".join(outs) or "(none)"}',
+            "# causality 'force' instead: input_force, output_z, output_vz (optional), z_offset, stiffness, damping",
+            "pressure = 7.0e5",
+            "width = 0.22",
+        ]
+    for c in names:
+        lines += [
+            "",
+            "[[vehicle.fmu.contacts]]",
+            f'name = "{c}"',
+            f"x_offset = {const(c + '.x_offset')!r}",
+            f"y_offset = {const(c + '.y_offset')!r}",
+        ]
+        if causality == "motion":
+            lines.append(f'input_z = "{c}.z"')
+            lines.append(f'input_vz = "{c}.vz"' if f"{c}.vz" in ins else "# input_vz = ...")
+            lines.append(f'output_force = "{c}.fz"')
+        else:
+            lines.append(f'input_force = "{c}.fz"')
+            lines.append(f'output_z = "{c}.z"')
+            lines.append(
+                f'output_vz = "{c}.vz"' if f"{c}.vz" in outs else "# output_vz = ...  (else finite difference)"
+            )
+            lines += [
+                "# z_offset = 0.0   # FmuVehicle option: -radius if output_z is the wheel centre",
+                f"stiffness = {const(c + '.stiffness') or 1.0e6!r}   # tyre law of the coupling [N/m]",
+                f"damping = {const(c + '.damping') or 2.0e3!r}",
+            ]
+        pressure = const(c + ".pressure") or 7.0e5
+        width = const(c + ".width") or 0.22
+        lines += [f"pressure = {pressure!r}", f"width = {width!r}"]
+    return "\n".join(lines)
