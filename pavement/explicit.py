@@ -1,0 +1,828 @@
+"""Explicit (central-difference) dynamics of the layered pavement box.
+
+Scheme
+------
+Lumped mass (``rho V / 8`` per element corner), state ``u`` at ``t_n`` and
+``v`` at ``t_{n-1/2}``; one step is::
+
+    f_int = K (u_n + beta v_{n-1/2})                    (beta per layer)
+    (m + h) v_{n+1/2} = (m - h) v_{n-1/2} + dt (f_ext + f_b - f_int - k_s (u_n - u_ref))
+    u_{n+1} = u_n + dt v_{n+1/2},          h = dt/2 (alpha m + c_d)
+
+* Stiffness-proportional damping ``beta K`` is evaluated inside the
+  internal-force kernel on ``u_n + beta v_{n-1/2}``, i.e. with the *lagged*
+  half-step velocity. This lowers the stable step to
+  ``dt <= (2/omega)(sqrt(1 + xi^2) - xi)``, ``xi = beta omega / 2``.
+* Mass-proportional damping ``alpha M`` and the boundary dashpots ``c_d`` use
+  the mid-step velocity ``(v_{n-1/2} + v_{n+1/2})/2``; with a diagonal mass
+  this is still an explicit update and it never limits the time step.
+* ``k_s``: optional boundary springs (absorbing boundary), ``f_b``: constant
+  boundary forces (static reactions, see :meth:`ExplicitSolver.set_initial_state`).
+
+Boundaries (``boundary=``)
+--------------------------
+``"fixed"``   the paper's Table 2: lateral sides have their normal displacement
+              fixed (x-faces ``u_x = 0``, y-faces ``u_y = 0``), the bottom is
+              fixed in all components (default, ``bottom="all"``) or only
+              vertically (``bottom="vertical"``, the paper's wording).
+``"absorbing"`` Lysmer-Kuhlemeyer dashpots on the sides and bottom, normal
+              ``rho c_p A`` and tangential ``rho c_s A`` with the nodal
+              tributary area ``A`` (per layer where a node is shared), plus
+              (default) springs ``k_n = G A / R``, ``k_t = G A / (2 R)``
+              (viscoelastic boundary; ``R`` = distance to the centre of the
+              surface unless ``spring_radius`` is given). The springs stop the
+              rigid drift of the box under a net dynamic load and act on
+              ``u - u_ref`` (anchored at the initial state).
+
+Energies
+--------
+ABAQUS-like, see :meth:`ExplicitSolver.energies`. The path integrals are
+accumulated each step with the mid-step velocity, which makes them exactly
+consistent with the scheme; kinetic and strain energy are computed on demand.
+
+Example
+-------
+>>> from pavement.mesh import preset_mesh
+>>> from pavement.materials import table1_layers
+>>> s = ExplicitSolver(preset_mesh("tiny"), table1_layers()[:4], boundary="absorbing")
+>>> s.f_surface[3, 4] = -1e4          # N on one surface node, downward
+>>> s.step(200)                        # 200 steps of s.dt
+>>> bool(s.surface_uz()[3, 4] < 0) and abs(s.energies()["balance_error_rel"]) < 1e-9
+True
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Sequence
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from pavement import kernels as _k
+from pavement.element import brick_stiffness
+from pavement.materials import Layer, material_arrays
+from pavement.mesh import LayeredMesh
+
+__all__ = ["InstabilityError", "ExplicitSolver", "stable_time_step", "element_omega_max", "MIN_PARALLEL_ELEMENTS"]
+
+logger = logging.getLogger(__name__)
+
+_BOUNDARIES = ("fixed", "absorbing")
+_FORMULATIONS = ("incompatible", "full")
+_N_BUF = 8  # force-part planes per thread block
+#: Meshes smaller than this run on one thread: a parallel region costs a few
+#: microseconds on an idle machine and milliseconds on an oversubscribed one.
+MIN_PARALLEL_ELEMENTS = 20_000
+#: Thread blocks (contiguous slab ranges) per thread. More blocks handed out
+#: dynamically did not help on an oversubscribed machine (measured), and each
+#: block adds a shared plane finished serially.
+BLOCKS_PER_THREAD = 1
+#: Elements per row chunk of the fused pass (whole element rows, at least one):
+#: a chunk's node rows are updated while their data are still in cache.
+CHUNK_ELEMENTS = 4096
+
+
+class InstabilityError(RuntimeError):
+    """The explicit solution blew up (NaN/inf or runaway energy).
+
+    Attributes
+    ----------
+    step : int
+        Steps taken when detected.
+    time : float
+        Simulated time [s].
+    node : tuple of int
+        Worst node ``(i, j, k)`` (grid indices along x, y, z).
+    layer : str
+        Layer of the element slab at (or, for the surface, below) that node.
+    stable_dt : float
+        The solver's stable time step [s].
+    """
+
+    def __init__(self, message: str, *, step: int, time: float, node: tuple[int, int, int], layer: str, stable_dt: float):
+        super().__init__(message)
+        self.step = step
+        self.time = time
+        self.node = node
+        self.layer = layer
+        self.stable_dt = stable_dt
+
+
+# ---------------------------------------------------------------------------
+# time step
+# ---------------------------------------------------------------------------
+def element_omega_max(hx: float, hy: float, hz: float, lam: float, mu: float, rho: float, formulation: str = "incompatible") -> float:
+    """Highest natural frequency [rad/s] of one free brick with lumped mass ``rho V/8``.
+
+    Exact (eigenvalue of :func:`pavement.element.brick_stiffness`). By the
+    element eigenvalue theorem the mesh's ``omega_max`` does not exceed the
+    largest element value.
+    """
+    K = brick_stiffness(hx, hy, hz, lam, mu, formulation)
+    lmax = float(np.linalg.eigvalsh(K)[-1])
+    return math.sqrt(lmax / (rho * hx * hy * hz / 8.0))
+
+
+def _slab_critical_dt(mesh: LayeredMesh, layers: Sequence[Layer], formulation: str, kappa: float = 0.0) -> NDArray[np.float64]:
+    """Critical step per element slab [s] (no safety factor)."""
+    if formulation not in _FORMULATIONS:
+        raise ValueError(f"formulation={formulation!r} must be one of {_FORMULATIONS}")
+    mat = material_arrays(layers, "dynamic")
+    hx, hy = float(mesh.dx.min()), float(mesh.dy.min())
+    dz = mesh.dz
+    cache: dict[tuple[float, int], float] = {}
+    out = np.empty(dz.size)
+    for k, (h, li) in enumerate(zip(dz, mesh.slab_layer, strict=True)):
+        key = (float(h), int(li))
+        if key not in cache:
+            # omega_e grows monotonically with 1/hx, 1/hy, 1/hz (docs/element.md), so the
+            # slab's worst element is the one with the smallest dx and dy.
+            w = element_omega_max(hx, hy, float(h), float(mat.lam[li]), float(mat.mu[li]), float(mat.rho[li]), formulation)
+            w = math.sqrt(w * w + kappa)
+            xi = 0.5 * float(mat.beta[li]) * w
+            cache[key] = 2.0 / w * (math.sqrt(1.0 + xi * xi) - xi)
+        out[k] = cache[key]
+    return out
+
+
+def stable_time_step(mesh: LayeredMesh, layers: Sequence[Layer], safety: float = 0.9, formulation: str = "incompatible") -> float:
+    """Stable central-difference time step of a mesh [s].
+
+    ``safety * min_e (2/omega_e)(sqrt(1 + xi_e^2) - xi_e)`` with the exact
+    highest frequency ``omega_e`` of each brick (lumped mass) and
+    ``xi_e = beta_e omega_e / 2`` (stiffness-proportional damping with the
+    lagged velocity). Dashpots and mass damping do not lower it.
+
+    Parameters
+    ----------
+    mesh : LayeredMesh
+    layers : sequence of Layer
+        Indexed by ``mesh.slab_layer``; dynamic moduli are used.
+    safety : float
+        Factor in (0, 1].
+    formulation : {"incompatible", "full"}
+    """
+    if not (0.0 < safety <= 1.0):
+        raise ValueError(f"safety={safety!r} must be in (0, 1]")
+    _check_layers(mesh, layers)
+    return safety * float(_slab_critical_dt(mesh, layers, formulation).min())
+
+
+def _check_layers(mesh: LayeredMesh, layers: Sequence[Layer]) -> None:
+    if len(layers) == 0 or int(mesh.slab_layer.max()) >= len(layers):
+        raise ValueError(f"layers has {len(layers)} entries but mesh.slab_layer refers to layer {int(mesh.slab_layer.max())}")
+
+
+def _tributary(d: NDArray) -> NDArray:
+    """Nodal tributary lengths of a 1-D grid with element sizes ``d`` [m]."""
+    t = np.zeros(d.size + 1)
+    t[:-1] += 0.5 * d
+    t[1:] += 0.5 * d
+    return t
+
+
+def _plane_slab_sum(per_slab: NDArray) -> NDArray:
+    """Node-plane sums of half the per-slab quantity ``per_slab * dz`` (already multiplied)."""
+    t = np.zeros(per_slab.size + 1)
+    t[:-1] += 0.5 * per_slab
+    t[1:] += 0.5 * per_slab
+    return t
+
+
+def _blocks(nz: int, threads: int) -> NDArray[np.int64]:
+    """Slab ranges of the thread blocks (``BLOCKS_PER_THREAD`` per thread)."""
+    nb = 1 if threads <= 1 else max(1, min(BLOCKS_PER_THREAD * threads, nz))
+    return np.round(np.linspace(0, nz, nb + 1)).astype(np.int64)
+
+
+# ---------------------------------------------------------------------------
+# solver
+# ---------------------------------------------------------------------------
+class ExplicitSolver:
+    """Central-difference solver on a :class:`~pavement.mesh.LayeredMesh`.
+
+    Parameters
+    ----------
+    mesh : LayeredMesh
+    layers : sequence of Layer
+        Materials indexed by ``mesh.slab_layer`` (dynamic moduli, Rayleigh
+        ``alpha, beta`` per layer).
+    boundary : {"fixed", "absorbing"}
+        See the module docstring.
+    formulation : {"incompatible", "full"}
+        Element of :mod:`pavement.element`.
+    safety : float
+        Time-step safety factor in (0, 1].
+    dt : float, optional
+        Time step [s]; default ``stable_dt``. A value above ``stable_dt``
+        raises ``ValueError``.
+    track_energy : bool
+        Accumulate the energy path integrals each step (small cost).
+    threads : int, optional
+        numba threads for the steps (default: numba's current setting);
+        meshes below :data:`MIN_PARALLEL_ELEMENTS` elements use one. Results
+        are bit-identical for any thread count.
+    bottom : {"all", "vertical"}
+        Fixed bottom: all components (default) or the vertical only
+        (``boundary="fixed"`` only).
+    springs : bool
+        Viscoelastic springs on the absorbing boundary (default True).
+    spring_radius : float, optional
+        ``R`` of the springs [m]; default: each node's distance to the centre
+        of the surface.
+    dt_estimate : {"element", "global"}
+        ``"element"`` (default): the rigorous element bound of
+        :func:`stable_time_step` (18-30 % below the true limit on large
+        meshes). ``"global"``: the mesh's own ``omega_max`` by 160 Lanczos
+        steps with the solver's kernel (ABAQUS' "global estimator"),
+        increased by 1 % against the iteration's underestimate: a 1.3-1.4x
+        longer stable step for 160 internal-force passes at construction.
+
+    Attributes
+    ----------
+    u, v : ndarray (3, nnz, nny, nnx)
+        Displacement at ``t_n`` [m] and velocity at ``t_{n-1/2}`` [m/s]
+        (after ``step``: ``u`` at ``time``, ``v`` half a step earlier).
+    time : float
+        Current time ``t_n`` [s].
+    n_steps : int
+        Steps taken since construction or :meth:`set_initial_state`.
+    """
+
+    def __init__(
+        self,
+        mesh: LayeredMesh,
+        layers: Sequence[Layer],
+        *,
+        boundary: str = "fixed",
+        formulation: str = "incompatible",
+        safety: float = 0.9,
+        dt: float | None = None,
+        track_energy: bool = True,
+        threads: int | None = None,
+        bottom: str = "all",
+        springs: bool = True,
+        spring_radius: float | None = None,
+        dt_estimate: str = "element",
+    ) -> None:
+        if boundary not in _BOUNDARIES:
+            raise ValueError(f"boundary={boundary!r} must be one of {_BOUNDARIES}")
+        if formulation not in _FORMULATIONS:
+            raise ValueError(f"formulation={formulation!r} must be one of {_FORMULATIONS}")
+        if not (0.0 < safety <= 1.0):
+            raise ValueError(f"safety={safety!r} must be in (0, 1]")
+        if bottom not in ("all", "vertical"):
+            raise ValueError(f"bottom={bottom!r} must be 'all' or 'vertical'")
+        if dt_estimate not in ("element", "global"):
+            raise ValueError(f"dt_estimate={dt_estimate!r} must be 'element' or 'global'")
+        if spring_radius is not None and not (spring_radius > 0 and math.isfinite(spring_radius)):
+            raise ValueError(f"spring_radius={spring_radius!r} must be > 0 m")
+        _check_layers(mesh, layers)
+        nmax = numba.config.NUMBA_NUM_THREADS
+        if threads is None:
+            threads = numba.get_num_threads()
+        if not (1 <= int(threads) <= nmax):
+            raise ValueError(f"threads={threads!r} must be in [1, {nmax}]")
+        self.mesh = mesh
+        self.layers = tuple(layers)
+        self.boundary = boundary
+        self.formulation = formulation
+        self.safety = float(safety)
+        self.track_energy = bool(track_energy)
+        self.threads = int(threads)
+        self.bottom = bottom
+        self.springs = bool(springs) and boundary == "absorbing"
+        self.spring_radius = spring_radius
+
+        nz, ny, nx = mesh.shape
+        nnz, nny, nnx = mesh.node_shape
+        npl = nny * nnx
+        self._npl = npl
+        mat = material_arrays(self.layers, "dynamic")
+        sl = mesh.slab_layer
+        dx, dy, dz = mesh.dx, mesh.dy, mesh.dz
+        # slab constants
+        self._lam = np.ascontiguousarray(mat.lam[sl])
+        self._mu = np.ascontiguousarray(mat.mu[sl])
+        self._rho = np.ascontiguousarray(mat.rho[sl])
+        self._alpha = np.ascontiguousarray(mat.alpha[sl])
+        self._beta = np.ascontiguousarray(mat.beta[sl])
+        c1, c2, muf = _k.formulation_constants(self._lam, self._mu, formulation)
+        self._c1, self._c2, self._muf = (np.ascontiguousarray(a) for a in (c1, c2, muf))
+        self._rz = 0.25 / dz
+        self._hz = np.ascontiguousarray(dz, dtype=float)
+        self._beta0 = np.zeros(nz)
+        # plane-position size factors, zero in the dummy column i = nx and row j = ny
+        ex_r = np.zeros((nny, nnx))
+        ex_h = np.zeros((nny, nnx))
+        ey_r = np.zeros((nny, nnx))
+        ey_h = np.zeros((nny, nnx))
+        ex_r[:ny, :nx] = 0.25 / dx[None, :]
+        ex_h[:ny, :nx] = dx[None, :]
+        ey_r[:ny, :nx] = 0.25 / dy[:, None]
+        ey_h[:ny, :nx] = dy[:, None]
+        self._ex_r, self._ex_h, self._ey_r, self._ey_h = (a.ravel() for a in (ex_r, ex_h, ey_r, ey_h))
+        # lumped mass and alpha damping, separable: m = Lx[i] Ly[j] Mz[k]
+        Lx, Ly = _tributary(dx), _tributary(dy)
+        self._Lx, self._Ly = Lx, Ly
+        self._mz = _plane_slab_sum(self._rho * dz)
+        self._cz = _plane_slab_sum(self._alpha * self._rho * dz)
+        mxy = np.outer(Ly, Lx)
+        self._mxy = mxy.ravel().copy()
+        self._inv_mxy = (1.0 / mxy).ravel()
+        ii, jj = np.meshgrid(np.arange(nnx), np.arange(nny))
+        side = (((ii == 0) | (ii == nnx - 1)) | ((jj == 0) | (jj == nny - 1))).ravel()
+        self._emask = np.where(side, 0.0, 1.0)
+        self._emxy = self._emask * self._mxy
+        # boundary coefficients [free, c_d, k_s, f_b, u_ref] x component, per boundary group
+        self._bot_coef = np.zeros((5, 3, npl))  # plane 0 (every node)
+        self._yrow_coef = np.zeros((nnz, 2, 5, 3, nnx))  # planes >= 1, rows j = 0, nny - 1
+        self._xend_coef = np.zeros((nnz, nny, 2, 5, 3))  # planes >= 1, rows 1 .. nny-2, i = 0, nnx - 1
+        self._setup_boundary()
+        # state and loads
+        self.u = np.zeros((3, nnz, nny, nnx))
+        self.v = np.zeros((3, nnz, nny, nnx))
+        self._fzs = np.zeros(npl)
+        self._fc = np.zeros((3, 1, 1, 1))
+        self._has_fc = False
+        # thread blocks and buffers
+        self._kblock = _blocks(nz, self.threads if mesh.n_elements >= MIN_PARALLEL_ELEMENTS else 1)
+        self._chunk_rows = max(1, int(round(CHUNK_ELEMENTS / nnx)))
+        nb = self._kblock.size - 1
+        self._bufs = np.zeros((nb, _N_BUF, 3, npl))
+        self._zero_plane = np.zeros((3, npl))
+        self._scratch = np.zeros((nb, nny, 2, 6))
+        self._eacc = np.zeros((nnz, 4))
+        # time step
+        kappa = self._spring_kappa()
+        self._slab_dt = _slab_critical_dt(mesh, self.layers, formulation, kappa)
+        self.critical_dt = float(self._slab_dt.min())
+        self.dt_estimate = dt_estimate
+        if dt_estimate == "global":
+            w = 1.01 * self._global_omega_max()
+            xi = 0.5 * float(self._beta.max()) * w
+            self.critical_dt = max(self.critical_dt, 2.0 / w * (math.sqrt(1.0 + xi * xi) - xi))
+        self.stable_dt = self.safety * self.critical_dt
+        self.time = 0.0
+        self.n_steps = 0
+        self._dt = 0.0
+        self.dt = self.stable_dt if dt is None else dt
+        self._reset_energy()
+        logger.info(
+            "ExplicitSolver: %d elements, boundary=%s, %s, dt=%.3e s (stable %.3e s), %d thread(s), %.1f MiB",
+            mesh.n_elements, boundary, formulation, self._dt, self.stable_dt, self.threads, self.memory_bytes() / 2**20,
+        )
+
+    # ------------------------------------------------------------------ setup
+    def _boundary_nodes(self):
+        """Node indices ``(k, j, i)`` of the three boundary groups (bottom, y-face rows, x-face nodes)."""
+        nnz, nny, nnx = self.mesh.node_shape
+        jb, ib = np.divmod(np.arange(nny * nnx), nnx)
+        bottom = (np.zeros_like(jb), jb, ib)
+        k, s, i = np.meshgrid(np.arange(1, nnz), np.array([0, nny - 1]), np.arange(nnx), indexing="ij")
+        yrows = (k, s, i)
+        k, j, s = np.meshgrid(np.arange(1, nnz), np.arange(1, nny - 1), np.array([0, nnx - 1]), indexing="ij")
+        xends = (k, j, s)
+        return bottom, yrows, xends
+
+    def _group_views(self):
+        """Coefficient arrays of the groups as ``(5, 3, ...)`` views matching :meth:`_boundary_nodes`."""
+        return (
+            self._bot_coef,
+            np.moveaxis(self._yrow_coef[1:], (2, 3), (0, 1)),  # (5, 3, nnz-1, 2, nnx)
+            np.moveaxis(self._xend_coef[1:, 1:-1], (3, 4), (0, 1)),  # (5, 3, nnz-1, nny-2, 2)
+        )
+
+    def _boundary_field(self, idx: int) -> NDArray[np.float64]:
+        """Coefficient ``idx`` (0 free, 1 c_d, 2 k_s, 3 f_b, 4 u_ref) as a nodal field; interior: free = 1, else 0."""
+        out = np.full(self.u.shape, 1.0 if idx == 0 else 0.0)
+        for (k, j, i), view in zip(self._boundary_nodes(), self._group_views(), strict=True):
+            out[:, k, j, i] = view[idx]
+        return out
+
+    def _scatter_boundary(self, idx: int, field: NDArray) -> None:
+        """Set coefficient ``idx`` of every boundary node from a nodal field (3, nnz, nny, nnx)."""
+        for (k, j, i), view in zip(self._boundary_nodes(), self._group_views(), strict=True):
+            view[idx] = field[:, k, j, i]
+
+    def _coef_values(self, k: NDArray, j: NDArray, i: NDArray) -> NDArray:
+        """``(5, 3) + k.shape`` coefficients (free, c_d, k_s, 0, 0) of boundary nodes ``(k, j, i)``."""
+        mesh = self.mesh
+        nnz, nny, nnx = mesh.node_shape
+        out = np.zeros((5, 3) + k.shape)
+        on_x = ((i == 0) | (i == nnx - 1)).astype(float)
+        on_y = ((j == 0) | (j == nny - 1)).astype(float)
+        on_b = (k == 0).astype(float)
+        if self.boundary == "fixed":
+            out[0, 0] = 1.0 - on_x
+            out[0, 1] = 1.0 - on_y
+            out[0, 2] = 1.0
+            if self.bottom == "all":
+                out[0] *= 1.0 - on_b
+            else:
+                out[0, 2] *= 1.0 - on_b
+            return out
+        out[0] = 1.0
+        rho, lam, mu, dz = self._rho, self._lam, self._mu, mesh.dz
+        cp, cs = np.sqrt((lam + 2 * mu) / rho), np.sqrt(mu / rho)
+        Zp = _plane_slab_sum(rho * cp * dz)[k]  # rho c_p integrated over the tributary height
+        Zs = _plane_slab_sum(rho * cs * dz)[k]
+        ax = on_x * self._Ly[j]
+        ay = on_y * self._Lx[i]
+        ab = on_b * self._Lx[i] * self._Ly[j]
+        out[1, 0] = ax * Zp + ay * Zs + ab * rho[0] * cs[0]
+        out[1, 1] = ax * Zs + ay * Zp + ab * rho[0] * cs[0]
+        out[1, 2] = (ax + ay) * Zs + ab * rho[0] * cp[0]
+        if self.springs:
+            R = self._spring_R(k, j, i)
+            Zg = _plane_slab_sum(mu * dz)[k] / R  # shear modulus x tributary height / R
+            gb = ab * mu[0] / R
+            kn, kt = 1.0, 0.5
+            out[2, 0] = kn * ax * Zg + kt * ay * Zg + kt * gb
+            out[2, 1] = kt * ax * Zg + kn * ay * Zg + kt * gb
+            out[2, 2] = kt * (ax + ay) * Zg + kn * gb
+        return out
+
+    def _setup_boundary(self) -> None:
+        for (k, j, i), view in zip(self._boundary_nodes(), self._group_views(), strict=True):
+            view[...] = self._coef_values(k, j, i)
+
+    def _spring_R(self, k: NDArray, j: NDArray, i: NDArray) -> NDArray:
+        if self.spring_radius is not None:
+            return np.full(k.shape, float(self.spring_radius))
+        m = self.mesh
+        xc, yc = 0.5 * (m.x[0] + m.x[-1]), 0.5 * (m.y[0] + m.y[-1])
+        R = np.sqrt((m.x[i] - xc) ** 2 + (m.y[j] - yc) ** 2 + m.z[k] ** 2)
+        return np.maximum(R, 1e-3 * max(m.depth, float(m.x[-1] - m.x[0])))
+
+    def _spring_kappa(self) -> float:
+        """max k_s / m over the spring nodes [1/s^2] (added to omega^2 in the time step)."""
+        if not self.springs:
+            return 0.0
+        kappa = 0.0
+        nnx = self.mesh.node_shape[2]
+        for (k, j, i), view in zip(self._boundary_nodes(), self._group_views(), strict=True):
+            m = self._mz[k] * self._mxy[j * nnx + i]
+            kappa = max(kappa, float((view[2].max(axis=0) / m).max(initial=0.0)))
+        return kappa
+
+    def _global_omega_max(self, iterations: int = 160) -> float:
+        """Largest eigenvalue of ``M^-1 (K + K_s)`` on the free dofs by ``iterations`` Lanczos steps [rad/s].
+
+        The largest Ritz value approaches ``omega_max^2`` from below; for a
+        Krylov dimension ``m`` the gap is of order ``(spread)/m^2`` at a
+        band edge (about 1e-4 relative here), which the 1 % margin of the
+        caller covers. Plain three-term recurrence (no reorthogonalisation:
+        lost orthogonality only duplicates converged Ritz values, it never
+        exceeds the spectrum), so two vectors of memory.
+        """
+        free = self._boundary_field(0)
+        ks = self._boundary_field(2) if self.springs else None
+        nnz, nny, nnx = self.mesh.node_shape
+        rm = 1.0 / np.sqrt(self._mz[:, None, None] * self._mxy.reshape(nny, nnx)[None])
+        scale = free * rm  # M^-1/2 restricted to the free dofs
+        out = np.empty(self.u.shape)
+
+        def matvec(x):
+            w = x * scale
+            f = self.internal_forces(w, out=out)
+            if ks is not None:
+                f = f + ks * w
+            return f * scale
+
+        m = int(min(iterations, max(2, int(free.sum()))))
+        q = np.random.default_rng(12345).standard_normal(self.u.shape) * free
+        q /= np.linalg.norm(q)
+        alpha, beta = np.zeros(m), np.zeros(m)
+        b = 0.0
+        q_prev = np.zeros_like(q)
+        for it in range(m):
+            w = matvec(q) - b * q_prev
+            alpha[it] = np.vdot(q, w)
+            w -= alpha[it] * q
+            b = float(np.linalg.norm(w))
+            beta[it] = b
+            if b < 1e-12 * abs(alpha[it]):
+                m = it + 1
+                break
+            q_prev, q = q, w / b
+        T = np.diag(alpha[:m]) + np.diag(beta[: m - 1], 1) + np.diag(beta[: m - 1], -1)
+        return math.sqrt(float(np.linalg.eigvalsh(T)[-1]))
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def dt(self) -> float:
+        """Time step [s]; setting a value above ``stable_dt`` raises ``ValueError``."""
+        return self._dt
+
+    @dt.setter
+    def dt(self, value: float) -> None:
+        value = float(value)
+        if not (value > 0 and math.isfinite(value)):
+            raise ValueError(f"dt={value!r} must be > 0 s")
+        if value > self.stable_dt * (1.0 + 1e-12):
+            raise ValueError(
+                f"dt={value:.6g} s exceeds the stable time step {self.stable_dt:.6g} s "
+                f"(critical {self.critical_dt:.6g} s times safety {self.safety})"
+            )
+        self._set_dt_unchecked(value)
+
+    def _set_dt_unchecked(self, value: float) -> None:
+        """Set ``dt`` without the stability check (tests of the stability limit only)."""
+        self._dt = float(value)
+        mz, cz = self._mz, self._cz
+        den = mz + 0.5 * self._dt * cz
+        self._qa = (mz - 0.5 * self._dt * cz) / den
+        self._qb = self._dt / den
+
+    @property
+    def f_surface(self) -> NDArray[np.float64]:
+        """External vertical nodal forces on the surface nodes [N], view (nny, nnx).
+
+        Kept until changed; assign in place (``f_surface[...] = F``) or set
+        the property (copied).
+        """
+        nnz, nny, nnx = self.mesh.node_shape
+        return self._fzs.reshape(nny, nnx)
+
+    @f_surface.setter
+    def f_surface(self, value: NDArray) -> None:
+        value = np.asarray(value, dtype=float)
+        nnz, nny, nnx = self.mesh.node_shape
+        if value.shape != (nny, nnx):
+            raise ValueError(f"f_surface must have shape {(nny, nnx)}, got {value.shape}")
+        self._fzs[:] = value.ravel()
+
+    @property
+    def f_ext(self) -> NDArray[np.float64] | None:
+        """Optional constant external nodal forces (3, nnz, nny, nnx) [N] (e.g. gravity), or None.
+
+        A full array only when given (no memory or bandwidth otherwise). The
+        static boundary reactions of :meth:`set_initial_state` are not stored
+        here but per boundary node (``f_b`` of the boundary data).
+        """
+        return self._fc if self._has_fc else None
+
+    @f_ext.setter
+    def f_ext(self, value: NDArray | None) -> None:
+        if value is None:
+            self._fc = np.zeros((3, 1, 1, 1))
+            self._has_fc = False
+            return
+        value = np.asarray(value, dtype=float)
+        if value.shape != self.u.shape:
+            raise ValueError(f"f_ext must have shape {self.u.shape}, got {value.shape}")
+        self._fc = np.ascontiguousarray(value.copy())
+        self._has_fc = True
+
+    # ------------------------------------------------------------------ kernels
+    def internal_forces(self, u: NDArray, v: NDArray | None = None, out: NDArray | None = None) -> NDArray[np.float64]:
+        """Internal forces ``K u`` (or ``K (u + beta v)`` if ``v`` is given) [N], shape of ``u``."""
+        u = np.ascontiguousarray(u, dtype=float)
+        if u.shape != self.u.shape:
+            raise ValueError(f"u must have shape {self.u.shape}, got {u.shape}")
+        if out is None:
+            out = np.empty_like(u)
+        if v is None:
+            beta, vv = self._beta0, u
+        else:
+            beta, vv = self._beta, np.ascontiguousarray(v, dtype=float)
+        _k.internal_forces(u, vv, beta, self._ex_r, self._ex_h, self._ey_r, self._ey_h, self._rz, self._hz,
+                           self._lam, self._mu, self._c1, self._c2, self._muf, out)
+        return out
+
+    def step(self, n: int = 1) -> None:
+        """Advance ``n`` central-difference steps with the current loads."""
+        n = int(n)
+        if n < 0:
+            raise ValueError(f"n={n} must be >= 0")
+        if n == 0:
+            return
+        prev = numba.get_num_threads()
+        numba.set_num_threads(min(self.threads, self._kblock.size - 1))
+        try:
+            _k.explicit_steps(
+                n, self.u, self.v, self._beta, self._ex_r, self._ex_h, self._ey_r, self._ey_h, self._rz, self._hz,
+                self._lam, self._mu, self._c1, self._c2, self._muf, self._qa, self._qb, self._mz, self._cz, self._dt,
+                self._fzs, self._fc, self._has_fc, self._inv_mxy, self._mxy, self._emxy, self._emask,
+                self._bot_coef, self._yrow_coef, self._xend_coef, self._kblock, self._chunk_rows, self._bufs,
+                self._zero_plane, self._scratch, self.track_energy, self._eacc,
+            )
+        finally:
+            numba.set_num_threads(prev)
+        self.n_steps += n
+        self.time += n * self._dt
+
+    # ------------------------------------------------------------------ state
+    def set_initial_state(self, u0: NDArray, f_const: NDArray | None = None) -> None:
+        """Start the dynamic analysis from a static state ``u0`` with ``v = 0``.
+
+        ``time`` and ``n_steps`` restart at 0 and the energy accounting restarts
+        (its reference energy is the strain energy of ``u0``). ``f_const``
+        (3, nnz, nny, nnx) [N] becomes :attr:`f_ext` (e.g. gravity). With
+        ``boundary="absorbing"`` the reactions of the static state at the
+        (formerly fixed) boundary nodes, ``K u0 - f_surface - f_const``, are
+        applied there as constant forces and the springs are anchored at
+        ``u0``, so ``u0`` is an equilibrium of the dynamic model under the
+        current ``f_surface``.
+        """
+        u0 = np.asarray(u0, dtype=float)
+        if u0.shape != self.u.shape:
+            raise ValueError(f"u0 must have shape {self.u.shape}, got {u0.shape}")
+        self.u[...] = u0
+        self.v[...] = 0.0
+        self.f_ext = f_const
+        if self.boundary == "absorbing":
+            r = self.internal_forces(self.u)
+            r[2, -1] -= self.f_surface
+            if self._has_fc:
+                r -= self._fc
+            self._scatter_boundary(3, r)
+            self._scatter_boundary(4, self.u)
+        self.time = 0.0
+        self.n_steps = 0
+        self._reset_energy()
+
+    def surface_uz(self) -> NDArray[np.float64]:
+        """View (nny, nnx) of the surface nodes' vertical displacement at ``t_n`` [m]."""
+        return self.u[2, -1]
+
+    def surface_vz(self) -> NDArray[np.float64]:
+        """View (nny, nnx) of the surface nodes' vertical velocity at ``t_{n-1/2}`` [m/s]."""
+        return self.v[2, -1]
+
+    def get_state(self) -> dict[str, NDArray]:
+        """Copy of everything needed for an exact (bit-for-bit) restart."""
+        return {
+            "u": self.u.copy(),
+            "v": self.v.copy(),
+            "time": np.array(self.time),
+            "n_steps": np.array(self.n_steps),
+            "dt": np.array(self._dt),
+            "f_surface": self._fzs.copy(),
+            "f_ext": self._fc.copy() if self._has_fc else np.zeros(0),
+            "boundary_coef": np.concatenate([g[3:].ravel() for g in self._group_views()]),
+            "eacc": self._eacc.copy(),
+            "energy_ref": np.array([self._e0, self._se_ref, self._emax]),
+        }
+
+    def set_state(self, state: dict[str, NDArray]) -> None:
+        """Restore a state from :meth:`get_state` (same mesh and settings)."""
+        for key in ("u", "v"):
+            if state[key].shape != self.u.shape:
+                raise ValueError(f"state[{key!r}] has shape {state[key].shape}, expected {self.u.shape}")
+        self.u[...] = state["u"]
+        self.v[...] = state["v"]
+        self.time = float(state["time"])
+        self.n_steps = int(state["n_steps"])
+        dt = float(state["dt"])
+        if dt != self._dt:
+            self.dt = dt
+        self._fzs[:] = state["f_surface"]
+        self.f_ext = state["f_ext"] if state["f_ext"].size else None
+        flat = state["boundary_coef"]
+        pos = 0
+        for g in self._group_views():
+            n = g[3:].size
+            g[3:] = flat[pos:pos + n].reshape(g[3:].shape)
+            pos += n
+        self._eacc[...] = state["eacc"]
+        self._e0, self._se_ref, self._emax = (float(x) for x in state["energy_ref"])
+
+    # ------------------------------------------------------------------ energies
+    def _kinetic(self) -> float:
+        nnz = self.u.shape[1]
+        v2 = np.einsum("ckp,ckp->kp", self.v.reshape(3, nnz, -1), self.v.reshape(3, nnz, -1))
+        return 0.5 * float(self._mz @ (v2 @ self._mxy))
+
+    def _strain_shadow(self) -> float:
+        """``1/2 u_{n+1} . K u_n`` (+ springs), the strain energy paired as the scheme conserves it [J].
+
+        ``u_n = u_{n+1} - dt v_{n+1/2}``; ``K u_n`` comes from the kernel with
+        ``beta = -dt`` (no extra displacement array).
+        """
+        f = np.empty_like(self.u)
+        _k.internal_forces(self.u, self.v, np.full(self.mesh.shape[0], -self._dt), self._ex_r, self._ex_h, self._ey_r,
+                           self._ey_h, self._rz, self._hz, self._lam, self._mu, self._c1, self._c2, self._muf, f)
+        se = 0.5 * float(np.vdot(self.u, f))
+        del f
+        if self.springs:
+            for (k, j, i), g in zip(self._boundary_nodes(), self._group_views(), strict=True):
+                u1 = self.u[:, k, j, i]
+                d1 = u1 - g[4]
+                d0 = u1 - self._dt * self.v[:, k, j, i] - g[4]
+                se += 0.5 * float(np.sum(g[2] * d1 * d0))
+        return se
+
+    def _reset_energy(self) -> None:
+        self._eacc[...] = 0.0
+        self._se_ref = self._strain_shadow()
+        self._e0 = self._kinetic() + self._se_ref
+        self._emax = abs(self._e0)
+
+    def energies(self) -> dict[str, float]:
+        """Energies since the reference state (construction or :meth:`set_initial_state`) [J].
+
+        Keys: ``kinetic`` (``1/2 v M v`` at ``t_{n-1/2}``), ``strain``
+        (``1/2 u_n . K u_{n-1}`` plus springs: the pairing the scheme conserves
+        exactly), ``external_work`` (surface loads, ``f_ext``, boundary
+        reactions), ``damping`` = ``damping_alpha`` + ``damping_beta``,
+        ``absorbed`` (dashpots), ``internal_work`` (work of the internal and
+        spring forces), ``initial`` (energy of the reference state), ``total``
+        = kinetic + strain + damping + absorbed, ``balance_error`` = total -
+        external_work - initial and ``balance_error_rel`` (relative to the
+        largest energy seen by this method).
+
+        The work integrals are accumulated each step with the mid-step
+        velocity. ``damping_beta`` (stiffness-proportional) is obtained from
+        the scheme's exact identity ``internal_work = strain - strain_ref +
+        damping_beta``; with ``beta > 0`` the balance therefore checks the
+        kinetic/work bookkeeping only, with ``beta = 0`` it also checks that
+        the internal forces are conservative. Without ``track_energy`` the
+        path integrals are NaN.
+        """
+        ke = self._kinetic()
+        se = self._strain_shadow()
+        if self.track_energy:
+            wint, wext, dal, dab = (float(x) for x in self._eacc.sum(axis=0))
+        else:
+            wint = wext = dal = dab = float("nan")
+        dbeta = (wint - (se - self._se_ref)) if np.any(self._beta > 0) else 0.0
+        total = ke + se + dal + dbeta + dab
+        bal = total - wext - self._e0
+        if math.isfinite(total):
+            self._emax = max(self._emax, abs(total), abs(wext + self._e0), ke + abs(se))
+        rel = abs(bal) / self._emax if self._emax > 0 else 0.0
+        return {
+            "kinetic": ke,
+            "strain": se,
+            "external_work": wext,
+            "damping": dal + dbeta,
+            "damping_alpha": dal,
+            "damping_beta": dbeta,
+            "absorbed": dab,
+            "internal_work": wint,
+            "initial": self._e0,
+            "total": total,
+            "balance_error": bal,
+            "balance_error_rel": rel,
+        }
+
+    def check_health(self) -> None:
+        """Raise :class:`InstabilityError` on NaN/inf or runaway kinetic energy."""
+        bad = ~np.isfinite(self.v) | ~np.isfinite(self.u)
+        if bad.any():
+            c, k, j, i = (int(a) for a in np.argwhere(bad)[0])
+            self._raise_instability("non-finite displacement/velocity", (i, j, k))
+        ke = self._kinetic()
+        if self.track_energy:
+            wext = float(self._eacc[:, 1].sum())
+            bound = abs(self._e0) + abs(wext)
+            if ke > 10.0 * bound and ke > 0.0:
+                vmag = np.sqrt((self.v ** 2).sum(axis=0))
+                k, j, i = (int(a) for a in np.unravel_index(int(np.argmax(vmag)), vmag.shape))
+                self._raise_instability(f"runaway kinetic energy {ke:.3e} J > 10 x (initial + external work) {bound:.3e} J", (i, j, k))
+
+    def _raise_instability(self, what: str, node: tuple[int, int, int]) -> None:
+        i, j, k = node
+        slab = min(k, self.mesh.shape[0] - 1)
+        li = int(self.mesh.slab_layer[slab])
+        names = self.mesh.layer_names
+        layer = names[li] if li < len(names) else self.layers[li].name
+        msg = (f"explicit solution unstable at step {self.n_steps}, t={self.time:.6g} s: {what}; worst node (i, j, k)="
+               f"{node} in layer {layer!r}; dt={self._dt:.6g} s, stable dt={self.stable_dt:.6g} s")
+        logger.error(msg)
+        raise InstabilityError(msg, step=self.n_steps, time=self.time, node=node, layer=layer, stable_dt=self.stable_dt)
+
+    # ------------------------------------------------------------------ memory
+    def memory_bytes(self) -> int:
+        """Bytes held by this solver's arrays."""
+        total = 0
+        for val in self.__dict__.values():
+            if isinstance(val, np.ndarray):
+                total += val.nbytes
+        return int(total)
+
+    @staticmethod
+    def estimate_memory(mesh: LayeredMesh, threads: int | None = None) -> int:
+        """Bytes :class:`ExplicitSolver` will allocate for ``mesh`` (without ``f_ext``)."""
+        nz, ny, nx = mesh.shape
+        nnz, nny, nnx = mesh.node_shape
+        npl = nny * nnx
+        nn = nnz * npl
+        if threads is None:
+            threads = numba.get_num_threads()
+        nb = int(_blocks(nz, int(threads) if mesh.n_elements >= MIN_PARALLEL_ELEMENTS else 1).size - 1)
+        b = 8 * (
+            2 * 3 * nn              # u, v
+            + nb * _N_BUF * 3 * npl  # force-part planes
+            + nb * nny * 12          # x-face scratch
+            + 3 * npl                # zero plane
+            + 10 * npl               # plane-position arrays (incl. f_surface)
+            + 15 * (npl + nnz * 2 * nnx + nnz * nny * 2)  # boundary coefficients
+            + 16 * nz + 6 * nnz + nnx + nny + 4 * nnz + 3  # slab/plane constants, tributary lengths, energies
+        )
+        return int(b)
