@@ -1,0 +1,156 @@
+"""Throughput of the coupled solver (Exudyn truck + explicit pavement) and a projection to Model 3.
+
+Runs the built-in demo scenario (EQ1168G1 at 60 km/h on the 16 m demo
+pavement) for ``--steps`` coupled explicit steps, once with the scenario's
+Rayleigh damping (2 % over 2-100 Hz: the stiffness-proportional beta term
+lowers the stable step) and once without it, and prints
+
+* coupled steps per second and pavement element-steps per second,
+* the time split between pavement, vehicle and coupling (``Coupling.timers``),
+* the vehicle + coupling overhead as a fraction of the pavement step,
+* a projection of the paper's full Model 3 run (mesh preset ``model3``, the
+  truck crossing the 200 m model at 60 km/h: 12 s of simulated time) with and
+  without the beta damping: steps = 12 s / stable dt of ``model3`` (from
+  :func:`pavement.explicit.stable_time_step` with the scenario's layers), wall
+  time = steps x (elements / measured element-steps/s + measured overhead per step).
+
+With ``--model3-steps M`` (default 200, 0 to skip) the coupled Model 3 mesh
+itself is built and stepped ``M`` times for its own element rate.
+
+Timings exclude recording (probes, results file) and the static initial
+state: the runs start from the vehicle's rigid-road wheel loads on an
+undeformed pavement, which does not change the cost of a step. The machines
+are shared and noisy; the load average is printed.
+
+Usage: ``python benchmarks/bench_coupled.py [--steps 3000] [--threads 0] [--model3-steps 200]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from cosim.build import build_simulation  # noqa: E402
+from cosim.config import load_builtin, override  # noqa: E402
+from pavement.explicit import stable_time_step  # noqa: E402
+from pavement.mesh import preset_mesh  # noqa: E402
+
+MODEL3_SECONDS = 200.0 / (60.0 / 3.6)  # the truck crossing the 200 m Model 3 at 60 km/h [s]
+
+
+def scenario(damping_ratio: float | None, threads: int, mesh_preset: str = "demo"):
+    """The demo scenario, optionally without Rayleigh damping / on another mesh preset (no static state)."""
+    changes: dict = {"static.enabled": False, "solver.threads": threads, "pavement.mesh": {"preset": mesh_preset}}
+    if damping_ratio is not None:
+        changes["pavement.damping_ratio"] = damping_ratio
+    return override(load_builtin("demo"), changes)
+
+
+def measure(scn, steps: int, warmup: int = 50) -> dict:
+    """Build the coupled simulation, take ``warmup`` steps, then time ``steps`` coupled steps."""
+    t0 = time.perf_counter()
+    sim = build_simulation(scn)
+    build_s = time.perf_counter() - t0
+    c = sim.coupling
+    f = np.asarray(sim.vehicle.static_equilibrium(np.zeros(len(sim.vehicle.contact_names))), float)
+    c.f_now[:] = f
+    c.f_prev[:] = f
+    for _ in range(warmup):
+        c.step()
+    for k in c.timers:
+        c.timers[k] = 0.0
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        c.step()
+    wall = time.perf_counter() - t0
+    tm = dict(c.timers)
+    n_el = sim.mesh.n_elements
+    overhead = tm["vehicle"] + tm["coupling"]
+    return {
+        "elements": n_el,
+        "dt": sim.dt,
+        "threads": sim.pavement.threads,
+        "build_s": build_s,
+        "steps": steps,
+        "wall_s": wall,
+        "timers_s": tm,
+        "steps_per_s": steps / wall,
+        "element_steps_per_s": n_el * steps / tm["pavement"],
+        "overhead_per_step_s": overhead / steps,
+        "overhead_fraction": overhead / tm["pavement"],
+        "other_per_step_s": (wall - sum(tm.values())) / steps,
+    }
+
+
+def report(name: str, m: dict) -> None:
+    tm = m["timers_s"]
+    tot = sum(tm.values())
+    print(f"\n{name}: {m['elements']} elements, dt = {m['dt']:.4g} s, {m['threads']} thread(s), {m['steps']} steps"
+          f" (build {m['build_s']:.1f} s)")
+    print(f"  coupled steps/s            {m['steps_per_s']:10.1f}   ({1e3 / m['steps_per_s']:.3f} ms/step)")
+    print(f"  pavement element-steps/s   {m['element_steps_per_s'] / 1e6:10.2f} M")
+    print("  time split                 " + ", ".join(f"{k} {v:.3f} s ({100 * v / tot:.1f} %)" for k, v in tm.items()))
+    print(f"  vehicle + coupling         {1e6 * m['overhead_per_step_s']:10.1f} us/step = "
+          f"{100 * m['overhead_fraction']:.1f} % of the pavement step (target < 5 %)")
+    print(f"  outside the timers         {1e6 * m['other_per_step_s']:10.1f} us/step (Python loop)")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--steps", type=int, default=3000, help="coupled steps per measurement (default 3000)")
+    ap.add_argument("--threads", type=int, default=0, help="pavement threads (0: all cores)")
+    ap.add_argument("--model3-steps", type=int, default=200, help="steps on the Model 3 mesh itself (0: skip)")
+    a = ap.parse_args(argv)
+    if a.steps < 1:
+        raise SystemExit(f"--steps={a.steps} must be >= 1")
+    print(f"load average {os.getloadavg()}, {os.cpu_count()} CPUs")
+
+    base = load_builtin("demo")
+    cases = {"with Rayleigh beta (damping_ratio 0.02)": None, "without Rayleigh damping (damping_ratio 0)": 0.0}
+    demo = {}
+    for name, zeta in cases.items():
+        demo[name] = measure(scenario(zeta, a.threads), a.steps)
+        report(f"demo, {name}", demo[name])
+
+    m3 = {}
+    if a.model3_steps > 0:
+        for name, zeta in cases.items():
+            m3[name] = measure(scenario(zeta, a.threads, "model3"), a.model3_steps, warmup=10)
+            report(f"model3, {name}", m3[name])
+
+    mesh3 = preset_mesh("model3")
+    n3 = mesh3.n_elements
+    print(f"\nprojection: Model 3 ({n3} elements), {MODEL3_SECONDS:.1f} s of simulated time (200 m at 60 km/h)")
+    for name, zeta in cases.items():
+        scn = scenario(zeta, a.threads)
+        layers = scn.pavement.build_layers()
+        dt3 = stable_time_step(mesh3, layers, safety=scn.solver.safety, formulation=scn.solver.formulation)
+        steps3 = math.ceil(MODEL3_SECONDS / dt3)
+        d = demo[name]
+        rates = [("demo rate", d["element_steps_per_s"], d["overhead_per_step_s"])]
+        if name in m3:
+            rates.append(("model3 rate", m3[name]["element_steps_per_s"], m3[name]["overhead_per_step_s"]))
+            dt_solver = m3[name]["dt"]
+            extra = f" (the solver's dt with the absorbing springs: {dt_solver:.4g} s -> {math.ceil(MODEL3_SECONDS / dt_solver)} steps)"
+        else:
+            extra = ""
+        print(f"  {name}: stable dt {dt3:.4g} s -> {steps3} steps{extra}")
+        for label, rate, ovh in rates:
+            per_step = n3 / rate + ovh
+            wall = steps3 * per_step
+            print(f"    at the {label} ({rate / 1e6:.1f} M element-steps/s + {1e6 * ovh:.0f} us/step overhead):"
+                  f" {wall:.0f} s = {wall / 3600:.2f} h")
+    print(f"\n(threads: {demo[next(iter(cases))]['threads']}; base scenario damping_ratio {base.pavement.damping_ratio})")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,324 @@
+"""From a validated scenario to running objects, with every check done before long work.
+
+:func:`build_simulation` turns a :class:`~cosim.config.Scenario` into the mesh,
+the explicit pavement solver, the vehicle, the coupling and the probes, after
+checking what a scenario file alone cannot know: that the mesh fits in memory,
+that every tyre stays on the modelled road for the whole run, that a user time
+step is below the stable one. Each problem is a :class:`~cosim.config.ScenarioError`
+naming the scenario key.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from cosim.config import Scenario, ScenarioError
+
+logger = logging.getLogger(__name__)
+
+__all__ = ["Simulation", "build_simulation", "build_vehicle", "apply_param_overrides", "available_memory"]
+
+#: lateral clearance between a tyre's edge and the mesh side [m]
+SIDE_MARGIN = 0.3
+
+
+def available_memory() -> int:
+    """MemAvailable of this machine [bytes] (``/proc/meminfo``; a large number if unknown)."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return 1 << 40
+
+
+def apply_param_overrides(params, overrides: dict[str, float], key: str = "vehicle.params"):
+    """Copy of a (nested) frozen parameter dataclass with dotted-name overrides.
+
+    ``{"front.spring_stiffness": 5e5, "rear.tyre.stiffness": 1.2e6}``; unknown
+    names raise :class:`ScenarioError` listing the valid ones, and the
+    dataclasses' own range checks apply.
+    """
+    def names(obj, prefix=""):
+        out = []
+        for f in dataclasses.fields(obj):
+            v = getattr(obj, f.name)
+            if dataclasses.is_dataclass(v):
+                out += names(v, f"{prefix}{f.name}.")
+            elif isinstance(v, (int, float)) and not isinstance(v, bool):
+                out.append(f"{prefix}{f.name}")
+        return out
+
+    valid = names(params)
+    errors = []
+    for name in overrides:
+        if name not in valid:
+            import difflib
+
+            close = difflib.get_close_matches(name, valid, n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            errors.append(f"{key}.{name}: unknown vehicle parameter{hint}; valid: {', '.join(valid)}")
+    if errors:
+        raise ScenarioError(errors, "scenario")
+
+    def setp(obj, parts, value):
+        if len(parts) == 1:
+            return dataclasses.replace(obj, **{parts[0]: value})
+        child = getattr(obj, parts[0])
+        return dataclasses.replace(obj, **{parts[0]: setp(child, parts[1:], value)})
+
+    out = params
+    for name, value in overrides.items():
+        try:
+            out = setp(out, name.split("."), float(value))
+        except ValueError as exc:
+            raise ScenarioError([f"{key}.{name}: {exc}"], "scenario") from None
+    return out
+
+
+def build_vehicle(scn: Scenario):
+    """The vehicle of a scenario (Exudyn, FMU or NumPy quarter car)."""
+    vc = scn.vehicle
+    speed = scn.speed_ms
+    x0 = scn.run.x_start
+    y0 = scn.run.lateral_offset
+    if vc.kind == "fmu":
+        from vehicle_models.fmu_vehicle import fmu_vehicle_from_config
+
+        fc = vc.fmu
+        cfg = {
+            "path": str(fc.path),
+            "causality": fc.causality,
+            "contacts": [{k: v for k, v in dataclasses.asdict(c).items() if v is not None} for c in fc.contacts],
+            "outputs": dict(fc.outputs),
+            "start_values": dict(fc.start_values),
+            "speed": speed,
+            "x0": x0 + fc.reference_offset_x,
+            "y0": y0 + fc.reference_offset_y,
+            "step_multiple": fc.step_multiple,
+        }
+        return fmu_vehicle_from_config(cfg)
+    from vehicle_models import params as P
+
+    if vc.model == "quarter_car" or vc.kind == "quarter_car":
+        params = apply_param_overrides(P.quarter_car_default(), vc.params_dict())
+        if vc.kind == "quarter_car":
+            from vehicle_models.quarter_car import QuarterCar
+
+            return QuarterCar(params, speed=speed, x0=x0, y0=y0)
+        from vehicle_models.exudyn_vehicle import ExudynQuarterCar
+
+        return ExudynQuarterCar(params, speed=speed, x0=x0, y0=y0)
+    if vc.model == "half_truck":
+        from vehicle_models.exudyn_vehicle import ExudynHalfTruck
+
+        params = apply_param_overrides(P.half_truck(vc.load), vc.params_dict())
+        return ExudynHalfTruck(params, speed=speed, x0=x0, y0=y0)
+    from vehicle_models.exudyn_vehicle import ExudynTruck
+
+    params = apply_param_overrides(P.eq1168g1(vc.load), vc.params_dict())
+    return ExudynTruck(params, speed=speed, x0=x0, y0=y0)
+
+
+def _patch_model(scn: Scenario):
+    from cosim.tyre import PatchModel
+
+    t = scn.vehicle.tyre
+    return PatchModel(shape=t.patch_shape, length_rule=t.length_rule, aspect=t.aspect, profile=t.profile,
+                      bowl_peak_ratio=t.bowl_peak_ratio, bowl_radius=t.bowl_radius)
+
+
+def check_vehicle_path(scn: Scenario, mesh, vehicle, patch_model) -> None:
+    """Every tyre must stay on the modelled road (mesh or rigid approach) for the whole run."""
+    errors = []
+    tyres = vehicle.tyres()
+    t_end = scn.duration_s
+    (x_lo, x_hi), (y_lo, y_hi), _ = mesh.bounds
+    approach = scn.run.approach
+    # a generous patch: the size at twice the heaviest static wheel load
+    fz = np.full(len(vehicle.contact_names), 1.0)
+    try:
+        fz = np.asarray(vehicle.static_equilibrium(np.zeros(len(vehicle.contact_names))), float) * 2.0
+    except Exception:  # noqa: BLE001 - the size check is only advisory when the vehicle cannot tell
+        logger.debug("vehicle gave no static forces for the path check", exc_info=True)
+    length, width = patch_model.dimensions(fz, tyres.pressure, tyres.width)
+    for t, when in ((0.0, "start"), (t_end, "end")):
+        xy = np.asarray(vehicle.contact_xy(t), float)
+        for i, name in enumerate(vehicle.contact_names):
+            x, y = xy[i]
+            hl, hw = 0.5 * float(length[i]), 0.5 * float(width[i])
+            if y - hw < y_lo + SIDE_MARGIN or y + hw > y_hi - SIDE_MARGIN:
+                errors.append(
+                    f"run.lateral_offset: tyre {name!r} runs at y = {y:.3f} m; with its patch half-width {hw:.3f} m it must"
+                    f" stay {SIDE_MARGIN} m inside the mesh sides y in [{y_lo:g}, {y_hi:g}] m")
+                break
+            if x - hl < x_lo - approach - 1e-9:
+                errors.append(
+                    f"run.x_start: at the {when} (t = {t:g} s) tyre {name!r} is at x = {x:.3f} m, before the modelled road"
+                    f" (mesh from x = {x_lo:g} m, rigid approach run.approach = {approach:g} m)")
+                break
+            if x + hl > x_hi + 1e-9:
+                key = "run.duration" if when == "end" else "run.x_start"
+                limit = ""
+                if when == "end" and scn.speed_ms > 0:
+                    front = float(np.max(xy[:, 0] + 0.5 * length))
+                    limit = f"; at most {t_end - (front - x_hi) / scn.speed_ms:.4g} s (or {front - x_hi:.3g} m less travel)"
+                errors.append(
+                    f"{key}: at the {when} (t = {t:g} s) tyre {name!r} is at x = {x:.3f} m, beyond the end of the pavement"
+                    f" mesh x = {x_hi:g} m{limit}")
+                break
+    if errors:
+        raise ScenarioError(sorted(set(errors)), "scenario")
+
+
+@dataclass
+class Simulation:
+    """Everything a run needs, built and checked."""
+
+    scenario: Scenario
+    mesh: object
+    layers: tuple
+    pavement: object
+    contact: object
+    vehicle: object
+    patch_model: object
+    road: object
+    coupling: object
+    probes: object
+    n_steps: int
+
+    @property
+    def dt(self) -> float:
+        return float(self.pavement.dt)
+
+
+def build_simulation(scn: Scenario, *, check_memory: bool = True, static_analysis: str = "dynamic") -> Simulation:
+    """Build the coupled simulation of a scenario (no time stepping yet).
+
+    Raises
+    ------
+    ScenarioError
+        For anything that would fail later: memory, vehicle path, time step.
+    """
+    import numba
+
+    from cosim.master import Coupling, CouplingOptions
+    from pavement.explicit import ExplicitSolver, stable_time_step
+
+    mesh = scn.pavement.build_mesh()
+    layers = scn.pavement.build_layers()
+    need = ExplicitSolver.estimate_memory(mesh)
+    have = available_memory()
+    logger.info("mesh: %s", mesh.summary_dict())
+    if check_memory and need > 0.8 * have:
+        raise ScenarioError([f"pavement.mesh: the mesh of {mesh.n_elements} elements needs about {need / 2**30:.2f} GiB,"
+                             f" more than 80 % of the {have / 2**30:.2f} GiB available; coarsen it (h_fine, h_max, growth)"],
+                            "scenario")
+    threads = scn.solver.threads or numba.config.NUMBA_NUM_THREADS
+    if threads > numba.config.NUMBA_NUM_THREADS:
+        raise ScenarioError([f"solver.threads: {threads} exceeds the {numba.config.NUMBA_NUM_THREADS} available"], "scenario")
+    stable = stable_time_step(mesh, layers, safety=scn.solver.safety, formulation=scn.solver.formulation)
+    dt = scn.solver.dt or None
+    if dt is not None and dt > stable:
+        raise ScenarioError([f"solver.dt: {dt!r} s is above the stable time step {stable:.6g} s of this mesh and these"
+                             f" materials (safety {scn.solver.safety}); use dt <= {stable:.6g} or dt = 0 for automatic"],
+                            "scenario")
+    vehicle = build_vehicle(scn)
+    patch_model = _patch_model(scn)
+    check_vehicle_path(scn, mesh, vehicle, patch_model)
+    pavement = ExplicitSolver(mesh, layers, boundary=scn.pavement.boundary, formulation=scn.solver.formulation,
+                              safety=scn.solver.safety, dt=dt, threads=threads, track_energy=True)
+    from pavement.contact import SurfaceContact
+
+    contact = SurfaceContact(mesh, outside="clip")
+    road = None
+    if scn.road.roughness != "none":
+        from cosim.road import RoadProfile
+
+        (x_lo, x_hi), _, _ = mesh.bounds
+        road = RoadProfile(scn.road.roughness, seed=scn.road.seed).tabulated(x_lo - scn.run.approach - 10.0, x_hi + 10.0)
+    coupling = Coupling(pavement, contact, vehicle, patch_model, road,
+                        CouplingOptions(speed=scn.speed_ms, fe_x_range=(float(mesh.x[0]), float(mesh.x[-1]))))
+    probes = ProbeRecorder(mesh, layers, scn.probes, scn.solver.formulation) if scn.probes else None
+    n_steps = int(math.ceil(scn.duration_s / pavement.dt - 1e-9))
+    logger.info("dt = %.4g s (stable %.4g s), %d steps, %d elements", pavement.dt, stable, n_steps, mesh.n_elements)
+    return Simulation(scn, mesh, tuple(layers), pavement, contact, vehicle, patch_model, road, coupling, probes, n_steps)
+
+
+_COMPONENT = {"xx": 0, "yy": 1, "zz": 2, "yz": 3, "xz": 4, "xy": 5}
+
+
+def quantity_values(ps, u, v, quantities) -> np.ndarray:
+    """Values (n_points, n_quantities) of named quantities (``uz``, ``vz``, ``exx``, ``sxz``, ...) from a ProbeSet."""
+    need = {q[0] for q in quantities}
+    disp = ps.displacement(u) if "u" in need else None
+    vel = ps.displacement(v) if "v" in need else None
+    strain = ps.strain(u) if "e" in need else None
+    stress = ps.stress(u) if "s" in need else None
+    out = np.empty((len(ps), len(quantities)))
+    for j, q in enumerate(quantities):
+        if q[0] == "u":
+            out[:, j] = disp[:, "xyz".index(q[1])]
+        elif q[0] == "v":
+            out[:, j] = vel[:, "xyz".index(q[1])]
+        elif q[0] == "e":
+            out[:, j] = strain[:, _COMPONENT[q[1:]]]
+        else:
+            out[:, j] = stress[:, _COMPONENT[q[1:]]]
+    return out
+
+
+class ProbeRecorder:
+    """Probe values by name from the pavement state (strain/stress via :class:`pavement.response.ProbeSet`)."""
+
+    def __init__(self, mesh, layers, probes, formulation: str = "incompatible") -> None:
+        from pavement.response import ProbeSet
+
+        self.names = [p.name for p in probes]
+        self.quantities = [p.quantity for p in probes]
+        pts = np.array([[p.x, p.y, p.z] for p in probes], float)
+        sel = [p.layer for p in probes]
+        # one ProbeSet per distinct layer choice
+        self._sets = []
+        for choice in sorted(set(sel), key=lambda s: "" if s is None else s):
+            idx = [i for i, s in enumerate(sel) if s == choice]
+            ps = ProbeSet(mesh, layers, pts[idx], layer=choice, analysis="dynamic", formulation=formulation)
+            self._sets.append((idx, ps))
+
+    def values(self, pavement) -> dict[str, float]:
+        out: dict[str, float] = {}
+        for idx, ps in self._sets:
+            qs = sorted({self.quantities[i] for i in idx})
+            vals = quantity_values(ps, pavement.u, pavement.v, qs)
+            for j, i in enumerate(idx):
+                out[self.names[i]] = float(vals[j, qs.index(self.quantities[i])])
+        return out
+
+
+class PlaneSampler:
+    """Fields on a horizontal plane at the mesh's node lines, for snapshots (ProbeSet built once)."""
+
+    def __init__(self, mesh, layers, z: float, layer: str | None, analysis: str = "dynamic",
+                 formulation: str = "incompatible") -> None:
+        from pavement.response import plane_probes
+
+        self.probes, self.x, self.y = plane_probes(mesh, layers, z, layer=layer, at="nodes", analysis=analysis,
+                                                   formulation=formulation)
+        self.z = z
+
+    def fields(self, u, v, quantities) -> dict[str, np.ndarray]:
+        vals = quantity_values(self.probes, u, v, list(quantities))
+        return {q: vals[:, j].reshape(self.y.size, self.x.size) for j, q in enumerate(quantities)}
+
+
+def results_path(out_dir: str | os.PathLike) -> Path:
+    return Path(out_dir) / "results.nc"

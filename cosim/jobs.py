@@ -1,0 +1,293 @@
+"""The jobs behind the command line: run, resume and static analysis of a scenario.
+
+Each is a few lines from Python::
+
+    from cosim.config import load_builtin
+    from cosim.jobs import run_scenario
+    summary = run_scenario(load_builtin("demo"), "demo-results")
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import time as _time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from cosim.build import Simulation, build_simulation
+from cosim.config import Scenario, ScenarioError, load_scenario, save_resolved, scenario_fingerprint
+from cosim.runner import RecordPlan, RunSummary, simulate, steps_for_times
+
+logger = logging.getLogger(__name__)
+
+__all__ = ["run_scenario", "resume_run", "static_analysis", "StaticReport"]
+
+ENERGY_NAMES = ("kinetic", "strain", "external_work", "damping", "absorbed", "balance_error")
+RESULTS = "results.nc"
+SCENARIO = "scenario.toml"
+CHECKPOINTS = "checkpoints"
+SUMMARY = "summary.json"
+
+
+def _static_solver(sim: Simulation, analysis: str):
+    """``f_surface -> (u, reactions)`` for the coupled static iteration (reuses nothing between calls)."""
+    from pavement.static import solve_static
+
+    def solve(f_surface):
+        res = solve_static(sim.mesh, sim.layers, f_surface, boundary="table2", analysis=analysis,
+                           formulation=sim.scenario.solver.formulation)
+        logger.info("static solve: %s", {k: v for k, v in res.info.items() if isinstance(v, (int, float, str))})
+        return res.u, res.reactions
+
+    return solve
+
+
+def _plane_grid(sim: Simulation, plane: str):
+    return (np.asarray(sim.mesh.x, float), np.asarray(sim.mesh.y, float), float(sim.scenario.pavement.plane_z(plane)))
+
+
+def _plane_layer(sim: Simulation, plane: str) -> str | None:
+    """The layer whose side of an interface a plane samples (``base_top`` -> the base)."""
+    if plane == "surface":
+        return sim.mesh.layer_names[0]
+    name, side = plane.rsplit("_", 1)
+    return name if name in sim.mesh.layer_names else None
+
+
+def _plane_samplers(sim: Simulation) -> dict:
+    from cosim.build import PlaneSampler
+
+    return {p: PlaneSampler(sim.mesh, sim.layers, sim.scenario.pavement.plane_z(p), _plane_layer(sim, p),
+                            formulation=sim.scenario.solver.formulation)
+            for p in sim.scenario.output.snapshot_planes}
+
+
+def _open_writer(sim: Simulation, path: Path):
+    from cosim.results import ResultsWriter
+    from cosim.config import dump_toml
+
+    scn = sim.scenario
+    planes = {p: _plane_grid(sim, p) for p in scn.output.snapshot_planes}
+    return ResultsWriter(
+        path,
+        contact_names=list(sim.vehicle.contact_names),
+        vehicle_outputs=list(sim.vehicle.outputs().keys()),
+        probes=list(scn.probes),
+        energies=list(sim.pavement.energies().keys()),
+        contact_series=["surface_z"],
+        series=["pavement_load"],
+        planes=planes,
+        snapshot_fields=list(scn.output.snapshot_fields),
+        attrs={"scenario_fingerprint": scenario_fingerprint(scn), "dt": sim.dt, "n_elements": sim.mesh.n_elements},
+        title=scn.title or "vpcosim run",
+        scenario_toml=dump_toml(scn),
+        flush_seconds=scn.output.flush_seconds,
+    )
+
+
+def _plan(sim: Simulation) -> RecordPlan:
+    scn = sim.scenario
+    return RecordPlan(
+        sample_every=scn.output.sample_every,
+        energy_every=scn.solver.energy_every,
+        health_every=scn.solver.health_every,
+        snapshot_steps=steps_for_times(scn.output.snapshot_times, 0.0, sim.dt),
+        checkpoint_every=scn.checkpoint.every,
+    )
+
+
+def _callbacks(sim: Simulation, writer, out_dir: Path):
+    samplers = _plane_samplers(sim) if sim.scenario.output.snapshot_times else {}
+
+    def snapshot(coupling, n):
+        for plane, ps in samplers.items():
+            for f, arr in ps.fields(coupling.pavement.u, coupling.pavement.v, sim.scenario.output.snapshot_fields).items():
+                writer.write_snapshot(plane, coupling.time, f, arr)
+        if sim.scenario.output.vtk:
+            from cosim.vtk import write_vtk
+
+            write_vtk(out_dir / f"field_{n:09d}.vtu", sim.mesh, coupling.pavement.u, coupling.pavement.v)
+
+    def checkpoint(coupling, n):
+        from cosim.checkpoint import save_checkpoint
+
+        state = {
+            "pavement": coupling.pavement.get_state(),
+            "vehicle": coupling.vehicle.get_state(),
+            "coupling": coupling.get_state(),
+            "meta": {"fingerprint": scenario_fingerprint(sim.scenario), "time": coupling.time, "step": n},
+        }
+        save_checkpoint(out_dir / CHECKPOINTS, n, state, keep=sim.scenario.checkpoint.keep)
+
+    return snapshot, checkpoint
+
+
+def _finish(sim: Simulation, summary: RunSummary, out_dir: Path, static_info: dict | None) -> RunSummary:
+    steps = summary.steps
+    pav = summary.timers.get("pavement", 0.0)
+    info = {
+        "status": summary.status,
+        "steps": steps,
+        "time": summary.time,
+        "wall_s": summary.wall,
+        "dt": sim.dt,
+        "elements": sim.mesh.n_elements,
+        "timers_s": summary.timers,
+        "element_steps_per_s": (sim.mesh.n_elements * steps / pav) if pav > 0 else None,
+        "static": static_info,
+    }
+    (out_dir / SUMMARY).write_text(json.dumps(info, indent=2, default=float))
+    logger.info("run %s: %d steps to t = %.5f s in %.1f s wall", summary.status, steps, summary.time, summary.wall)
+    return summary
+
+
+def run_scenario(scn: Scenario | str | os.PathLike, out_dir: str | os.PathLike, *, progress: bool = True,
+                 stop_after_steps: int | None = None) -> RunSummary:
+    """Run a coupled simulation and write ``results.nc``, ``scenario.toml`` and ``summary.json`` in ``out_dir``.
+
+    Parameters
+    ----------
+    scn : Scenario or path
+        The scenario (validated) or its TOML file.
+    out_dir : path
+        Output folder (created).
+    progress : bool
+        Progress bar on stderr.
+    stop_after_steps : int, optional
+        Stop early after this many steps (tests of interruption/resume).
+    """
+    if not isinstance(scn, Scenario):
+        scn = load_scenario(scn)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    sim = build_simulation(scn)
+    save_resolved(scn, out / SCENARIO)
+    static_info = None
+    if scn.static.enabled:
+        t0 = _time.perf_counter()
+        res = sim.coupling.static_equilibrium(_static_solver(sim, "dynamic"), tol=scn.static.tolerance,
+                                              max_iterations=scn.static.max_iterations)
+        static_info = {"iterations": res.iterations, "change": res.change, "forces": res.forces.tolist(),
+                       "wall_s": _time.perf_counter() - t0}
+        logger.info("coupled static state: %d iterations, contact forces %s N", res.iterations, np.round(res.forces, 1))
+    else:
+        forces = np.asarray(sim.vehicle.static_equilibrium(np.zeros(len(sim.vehicle.contact_names))), float)
+        sim.coupling.f_now[:] = forces
+        sim.coupling.f_prev[:] = forces
+    writer = _open_writer(sim, out / RESULTS)
+    snapshot, checkpoint = _callbacks(sim, writer, out)
+    n_end = sim.n_steps if stop_after_steps is None else min(sim.n_steps, int(stop_after_steps))
+    try:
+        summary = simulate(sim.coupling, n_end, writer=writer, probes=sim.probes, plan=_plan(sim), snapshot=snapshot,
+                           checkpoint=checkpoint if scn.checkpoint.every else None, progress=progress)
+    finally:
+        writer.close()
+    return _finish(sim, summary, out, static_info)
+
+
+def resume_run(out_dir: str | os.PathLike, *, progress: bool = True) -> RunSummary:
+    """Continue a killed or interrupted run from its newest valid checkpoint.
+
+    The results file is cut back to the checkpoint's time and continued, so
+    the finished file equals that of an uninterrupted run.
+    """
+    from cosim.checkpoint import load_latest_checkpoint
+    from cosim.results import ResultsWriter
+
+    out = Path(out_dir)
+    scn_path = out / SCENARIO
+    if not scn_path.exists():
+        raise FileNotFoundError(f"{out}: no {SCENARIO} here; is this the output folder of a 'cosim run'?")
+    scn = load_scenario(scn_path)
+    step, state = load_latest_checkpoint(out / CHECKPOINTS)
+    if state["meta"]["fingerprint"] != scenario_fingerprint(scn):
+        raise ScenarioError([f"{scn_path}: the scenario changed since the checkpoint was written; cannot resume"], str(scn_path))
+    sim = build_simulation(scn)
+    sim.pavement.set_state(state["pavement"])
+    sim.vehicle.set_state(state["vehicle"])
+    sim.coupling.set_state(state["coupling"])
+    t_ckpt = float(state["meta"]["time"])
+    logger.info("resuming %s from step %d (t = %.6f s)", out, step, t_ckpt)
+    # keep what was recorded strictly before the checkpoint; the resumed run records step `step` again
+    writer = ResultsWriter.reopen(out / RESULTS, truncate_after=t_ckpt - 0.5 * sim.dt, flush_seconds=scn.output.flush_seconds)
+    snapshot, checkpoint = _callbacks(sim, writer, out)
+    try:
+        summary = simulate(sim.coupling, sim.n_steps, writer=writer, probes=sim.probes, plan=_plan(sim),
+                           snapshot=snapshot, checkpoint=checkpoint if scn.checkpoint.every else None, progress=progress)
+    finally:
+        writer.close()
+    return _finish(sim, summary, out, None)
+
+
+@dataclass
+class StaticReport:
+    """The truck at rest: FE deflections at each tyre centre against layered elastic theory."""
+
+    contact_names: tuple[str, ...]
+    forces: np.ndarray
+    fe_deflection: np.ndarray
+    let_deflection: np.ndarray
+    max_deflection: float
+    iterations: int
+
+    def table(self) -> str:
+        lines = [f"{'tyre':<18}{'force [kN]':>12}{'FE defl. [mm]':>15}{'LET defl. [mm]':>16}{'diff [%]':>10}"]
+        for i, n in enumerate(self.contact_names):
+            fe, le = self.fe_deflection[i] * 1e3, self.let_deflection[i] * 1e3
+            d = 100 * (fe - le) / le if le else math.nan
+            lines.append(f"{n:<18}{self.forces[i] / 1e3:>12.2f}{fe:>15.4f}{le:>16.4f}{d:>10.2f}")
+        lines.append(f"maximum surface deflection (FE): {self.max_deflection * 1e3:.4f} mm")
+        return "\n".join(lines)
+
+
+def static_analysis(scn: Scenario | str | os.PathLike, out_dir: str | os.PathLike) -> StaticReport:
+    """The vehicle at rest on the pavement (implicit static, Table 1 compressive moduli).
+
+    Writes ``static.nc`` (surface deflection basin and plane fields) and
+    ``static_table.txt`` (FE vs layered elastic theory at each tyre centre,
+    the same six loads as equal-area circles on the same layers over a
+    half-space of the bottom layer's material) in ``out_dir``.
+    """
+    import xarray as xr
+
+    from pavement.layered_elastic import CircularLoad, ElasticLayer, layered_response
+    from pavement.response import ProbeSet
+
+    if not isinstance(scn, Scenario):
+        scn = load_scenario(scn)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    save_resolved(scn, out / SCENARIO)
+    sim = build_simulation(scn)
+    res = sim.coupling.static_equilibrium(_static_solver(sim, "static"), tol=scn.static.tolerance,
+                                          max_iterations=scn.static.max_iterations)
+    u = sim.pavement.u
+    xy = np.asarray(sim.vehicle.contact_xy(0.0), float)
+    pts = np.column_stack([xy, np.zeros(len(xy))])
+    fe = -ProbeSet(sim.mesh, sim.layers, pts, analysis="static").displacement(u)[:, 2]
+    tyres = sim.vehicle.tyres()
+    layers = [ElasticLayer(ly.E_static, ly.nu, ly.thickness) for ly in sim.layers[:-1]]
+    bottom = sim.layers[-1]
+    layers.append(ElasticLayer(bottom.E_static, bottom.nu, None))
+    loads = [CircularLoad.from_force(x, y, f, p) for (x, y), f, p in zip(xy, res.forces, tyres.pressure) if f > 0]
+    let = -layered_response(layers, loads, np.column_stack([xy, np.zeros(len(xy))])).displacement[:, 2]
+    report = StaticReport(tuple(sim.vehicle.contact_names), res.forces, fe, let, float(-u[2, -1].min()), res.iterations)
+    ds = xr.Dataset(
+        {
+            "deflection": (("y", "x"), -u[2, -1], {"units": "m", "long_name": "surface deflection (positive down)"}),
+            "contact_force": (("contact",), res.forces, {"units": "N", "long_name": "static contact force"}),
+            "fe_deflection": (("contact",), fe, {"units": "m", "long_name": "FE deflection at the tyre centre"}),
+            "let_deflection": (("contact",), let, {"units": "m", "long_name": "layered elastic deflection at the tyre centre"}),
+        },
+        coords={"x": ("x", sim.mesh.x, {"units": "m"}), "y": ("y", sim.mesh.y, {"units": "m"}),
+                "contact": ("contact", list(sim.vehicle.contact_names))},
+        attrs={"title": scn.title, "analysis": "static (Table 1 compressive moduli)", "iterations": res.iterations},
+    )
+    ds.to_netcdf(out / "static.nc")
+    (out / "static_table.txt").write_text(report.table() + "\n")
+    return report

@@ -1,0 +1,684 @@
+"""Tyre-patch load spreading and surface sampling on the top face of the brick mesh.
+
+One weight matrix ``P`` (n_patches x surface nodes) does both jobs, so loading
+and sampling are exactly transposed (the coupling's energy exchange is
+consistent)::
+
+    P[p, node] = integral_patch q_p(x, y) N_node(x, y) dA  /  integral_patch q_p dA
+    spread:  f_node += F_p * P[p, node]        (F_p: force ON the pavement, negative = down)
+    sample:  s_p     = sum_node P[p, node] * field[node]   (pressure-weighted mean under patch p)
+
+``N_node`` are the bilinear shape functions of the top faces of the bricks
+(the trace of the trilinear brick), ``q_p`` the pressure profile.
+
+Workflow::
+
+    >>> import numpy as np
+    >>> from pavement.mesh import preset_mesh
+    >>> mesh = preset_mesh("tiny")
+    >>> sc = SurfaceContact(mesh)
+    >>> patches = Patches([1.0, 2.1], [0.3, -0.2], 0.2, 0.15, shape="ellipse", profile="bowl")
+    >>> w = sc.weights(patches)                      # once per step
+    >>> f = np.zeros(mesh.node_shape[1:])
+    >>> sc.spread(w, np.array([-20e3, -25e3]), f)    # nodal vertical forces [N]
+    >>> bool(abs(f.sum() + 45e3) < 1e-8)
+    True
+    >>> uz = np.zeros(mesh.node_shape[1:])
+    >>> sc.sample(w, uz).shape                       # mean deflection under each patch [m]
+    (2,)
+
+Patches
+-------
+A patch has a centre ``(x, y)`` [m], a ``length`` along x and a ``width``
+along y [m], a ``shape`` (``"rectangle"`` or ``"ellipse"`` with those axes)
+and a pressure ``profile``:
+
+``"uniform"``
+    ``q = 1``.
+``"bowl"``
+    The upside-down bowl of the paper's Fig. 9 (about 0.7 MPa over most of the
+    patch, about 2 MPa near the centre, at 0.7 MPa inflation). With ``u, v`` the
+    coordinates normalised by the half axes (``|u|, |v| <= 1``) and
+    ``r^2 = u^2 + v^2``::
+
+        q(u, v) = 1 + A (exp(-r^2 / s^2) - m),     s = BOWL_WIDTH = 0.3
+
+    ``m`` is the mean of ``exp(-r^2/s^2)`` over the unit patch
+    (ellipse: ``s^2 (1 - exp(-1/s^2))``; rectangle: ``(s sqrt(pi) erf(1/s) / 2)^2``),
+    so the mean of ``q`` over the patch is exactly 1 and the patch force is the
+    mean pressure times the area. ``A`` sets the centre-to-edge ratio
+    ``q(0) / q(r = 1) = BOWL_PEAK_TO_EDGE = 2 / 0.7``. For a mean pressure of
+    0.7 MPa this gives 0.60 MPa at the edge and 1.71 MPa at the centre of an
+    ellipse (0.62 and 1.77 MPa on a rectangle, whose corners drop to 0.62 MPa);
+    the paper's absolute values (0.7 and 2 MPa) correspond to a mean pressure of
+    0.82 MPa with the same shape. :func:`pressure_profile` evaluates it.
+
+Patches may sit anywhere and move every step; they may cover elements
+partly. A patch reaching beyond the mesh surface raises ``ValueError`` unless
+``outside="clip"``: then the part outside is dropped (its share of the force
+is carried by whatever lies outside, e.g. the rigid approach road) and the
+weights of the patch sum to its ``coverage`` < 1, not renormalised.
+
+Quadrature (all shapes and profiles)
+------------------------------------
+Gauss-Legendre on cells between *breakpoints*: the mesh lines crossing the
+patch, their mirror images about the patch centre, and the patch ends. Every
+cell lies inside one element face, so the integrand ``q N`` is smooth in each
+cell, and the rule is symmetric about the patch centre. Ellipses use
+``y = y_c + (W/2) sin(phi)`` as the outer variable (the chord ``x`` range is
+``+-(L/2) cos(phi)``), which removes the square-root end behaviour. Hence:
+
+* force and first moments are exact to rounding for every patch: ``sum P = 1``
+  (partition of unity) and ``sum P x_node = x_c`` (bilinear shape functions
+  reproduce linear fields, and the rule and profile are symmetric);
+* uniform rectangles are integrated exactly (one point per cell suffices for
+  a linear integrand);
+* ellipses and the bowl converge spectrally with the points per cell
+  ``n_gauss`` (default 4): the weights differ from a 16-point reference by
+  less than about 1e-6 relative to the largest weight (``tests/test_contact.py``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+from pavement.mesh import LayeredMesh
+
+__all__ = [
+    "SHAPES",
+    "PROFILES",
+    "BOWL_PEAK_TO_EDGE",
+    "BOWL_WIDTH",
+    "Patches",
+    "PatchWeights",
+    "bowl_parameters",
+    "pressure_profile",
+    "patch_weights",
+    "spread",
+    "sample",
+    "SurfaceContact",
+]
+
+SHAPES = ("rectangle", "ellipse")
+PROFILES = ("uniform", "bowl")
+#: centre-to-edge pressure ratio of the bowl profile (paper Fig. 9: 2 MPa / 0.7 MPa)
+BOWL_PEAK_TO_EDGE = 2.0 / 0.7
+#: Gaussian radius of the bowl's central peak, in units of the patch half axes
+BOWL_WIDTH = 0.3
+#: ellipses: the outer (phi) quadrature is split into at least this many equal cells (uniform / bowl)
+ELLIPSE_CELLS = 4
+BOWL_CELLS = 8
+
+
+# --------------------------------------------------------------------------------------------------
+# patches and profile
+# --------------------------------------------------------------------------------------------------
+def _codes(value, names: Sequence[str], field: str, n: int) -> NDArray[np.int64]:
+    if isinstance(value, str):
+        value = [value] * n
+    value = list(value)
+    if len(value) != n:
+        raise ValueError(f"{field} has {len(value)} entries, expected {n} (one per patch) or a single name")
+    out = np.empty(n, dtype=np.int64)
+    for i, v in enumerate(value):
+        if v not in names:
+            raise ValueError(f"{field}[{i}]={v!r} unknown; choose one of {names}")
+        out[i] = names.index(v)
+    return out
+
+
+@dataclass(frozen=True, init=False)
+class Patches:
+    """Contact patches, arrays of shape ``(n,)``.
+
+    Parameters
+    ----------
+    x, y : array_like
+        Patch centres [m].
+    length, width : array_like or float
+        Extent along x and along y [m], > 0 (axes of the ellipse).
+    shape : str or sequence of str
+        ``"rectangle"`` or ``"ellipse"`` (per patch or for all).
+    profile : str or sequence of str
+        ``"uniform"`` or ``"bowl"`` (see the module docstring).
+    """
+
+    x: NDArray[np.float64]
+    y: NDArray[np.float64]
+    length: NDArray[np.float64]
+    width: NDArray[np.float64]
+    shape: NDArray[np.int64]
+    profile: NDArray[np.int64]
+
+    def __init__(self, x, y, length, width, shape="rectangle", profile="uniform") -> None:
+        x = np.atleast_1d(np.asarray(x, dtype=float)).ravel()
+        n = x.size
+        vals = {"x": x}
+        for name, v in (("y", y), ("length", length), ("width", width)):
+            a = np.atleast_1d(np.asarray(v, dtype=float)).ravel()
+            if a.size == 1 and n != 1:
+                a = np.full(n, a[0])
+            if a.size != n:
+                raise ValueError(f"patch {name} has {a.size} entries, expected {n}")
+            vals[name] = a
+        for name in ("x", "y"):
+            if not np.all(np.isfinite(vals[name])):
+                raise ValueError(f"patch {name}={vals[name]!r} must be finite")
+        for name in ("length", "width"):
+            bad = ~(np.isfinite(vals[name]) & (vals[name] > 0))
+            if bad.any():
+                raise ValueError(f"patch {name}[{int(np.argmax(bad))}]={vals[name][bad][0]!r} must be > 0 m")
+        for name, a in vals.items():
+            object.__setattr__(self, name, np.ascontiguousarray(a))
+        object.__setattr__(self, "shape", _codes(shape, SHAPES, "shape", n))
+        object.__setattr__(self, "profile", _codes(profile, PROFILES, "profile", n))
+
+    def __len__(self) -> int:
+        return self.x.size
+
+    @property
+    def area(self) -> NDArray[np.float64]:
+        """Patch areas [m^2]."""
+        a = self.length * self.width
+        return np.where(self.shape == 1, 0.25 * math.pi * a, a)
+
+
+def bowl_parameters(shape: str, peak_to_edge: float = BOWL_PEAK_TO_EDGE, width: float = BOWL_WIDTH) -> tuple[float, float, float]:
+    """``(A, s, m)`` of the bowl profile ``q = 1 + A (exp(-r^2/s^2) - m)`` for ``shape``.
+
+    ``m`` makes the mean over the unit patch 1; ``A`` gives ``q(0)/q(r=1) = peak_to_edge``.
+    """
+    if shape not in SHAPES:
+        raise ValueError(f"shape={shape!r} must be one of {SHAPES}")
+    if not (peak_to_edge >= 1.0):
+        raise ValueError(f"peak_to_edge={peak_to_edge!r} must be >= 1")
+    if not (width > 0):
+        raise ValueError(f"width={width!r} must be > 0")
+    s = float(width)
+    if shape == "ellipse":
+        m = s * s * (1.0 - math.exp(-1.0 / (s * s)))
+    else:
+        m = (0.5 * s * math.sqrt(math.pi) * math.erf(1.0 / s)) ** 2
+    e1 = math.exp(-1.0 / (s * s))
+    R = float(peak_to_edge)
+    A = (R - 1.0) / ((1.0 - m) - R * (e1 - m))
+    return A, s, m
+
+
+def pressure_profile(u: NDArray, v: NDArray, shape: str = "ellipse", profile: str = "bowl") -> NDArray[np.float64]:
+    """Normalised pressure ``q(u, v)`` (mean 1 over the unit patch), zero outside the shape.
+
+    Parameters
+    ----------
+    u, v : array_like
+        Coordinates normalised by the half length / half width (patch = ``|u|, |v| <= 1``,
+        ellipse ``u^2 + v^2 <= 1``).
+    shape, profile : str
+        As in :class:`Patches`.
+
+    Returns
+    -------
+    ndarray
+        ``q``; multiply by the mean pressure ``F / area`` [Pa] for the contact pressure.
+    """
+    if profile not in PROFILES:
+        raise ValueError(f"profile={profile!r} must be one of {PROFILES}")
+    u = np.asarray(u, dtype=float)
+    v = np.asarray(v, dtype=float)
+    r2 = u * u + v * v
+    if profile == "uniform":
+        q = np.ones_like(r2)
+        if shape not in SHAPES:
+            raise ValueError(f"shape={shape!r} must be one of {SHAPES}")
+    else:
+        A, s, m = bowl_parameters(shape)
+        q = 1.0 + A * (np.exp(-r2 / (s * s)) - m)
+    inside = (r2 <= 1.0) if shape == "ellipse" else (np.abs(u) <= 1.0) & (np.abs(v) <= 1.0)
+    return np.where(inside, q, 0.0)
+
+
+# --------------------------------------------------------------------------------------------------
+# numba kernels (per step)
+# --------------------------------------------------------------------------------------------------
+def _gauss_table(nmax: int = 16) -> tuple[NDArray, NDArray]:
+    """Gauss-Legendre nodes/weights on [-1, 1]: row ``n`` holds the ``n``-point rule."""
+    X = np.zeros((nmax + 1, nmax))
+    W = np.zeros((nmax + 1, nmax))
+    for n in range(1, nmax + 1):
+        x, w = np.polynomial.legendre.leggauss(n)
+        X[n, :n] = x
+        W[n, :n] = w
+    return X, W
+
+
+_GL_X, _GL_W = _gauss_table()
+
+
+@njit(cache=True)
+def _locate(grid, v):
+    """Index ``e`` of the interval ``[grid[e], grid[e+1]]`` containing ``v`` (clipped)."""
+    e = np.searchsorted(grid, v) - 1
+    if e < 0:
+        e = 0
+    if e > grid.size - 2:
+        e = grid.size - 2
+    return e
+
+
+@njit(cache=True)
+def _moments(x0, x1, c, sig, gauss):
+    """``I0 = int f dx``, ``I1 = int f (x - c) dx`` over [x0, x1]; ``f = 1`` or ``exp(-(x-c)^2/sig^2)``."""
+    if gauss == 0:
+        return x1 - x0, 0.5 * ((x1 - c) ** 2 - (x0 - c) ** 2)
+    t0 = (x0 - c) / sig
+    t1 = (x1 - c) / sig
+    I0 = 0.5 * sig * math.sqrt(math.pi) * (math.erf(t1) - math.erf(t0))
+    I1 = -0.5 * sig * sig * (math.exp(-t1 * t1) - math.exp(-t0 * t0))
+    return I0, I1
+
+
+@njit(cache=True)
+def _line_weights(grid, lo, hi, c, sig, gauss, i0, out):
+    """Exact ``out[i - i0] = int_{[lo, hi] on the mesh} f N_i dx`` for the 1-D hat functions ``N_i``
+    of ``grid`` (``f`` as in :func:`_moments`); ``out`` is zeroed first. Returns ``int_lo^hi f dx``
+    (the whole interval, also the part beyond the mesh)."""
+    for q in range(out.size):
+        out[q] = 0.0
+    full, _ = _moments(lo, hi, c, sig, gauss)
+    l2 = max(lo, grid[0])
+    h2 = min(hi, grid[-1])
+    if h2 <= l2:
+        return full
+    e0 = _locate(grid, l2)
+    e1 = _locate(grid, h2)
+    for e in range(e0, e1 + 1):
+        x0 = max(l2, grid[e])
+        x1 = min(h2, grid[e + 1])
+        if x1 <= x0:
+            continue
+        I0, I1 = _moments(x0, x1, c, sig, gauss)
+        right = (I1 + (c - grid[e]) * I0) / (grid[e + 1] - grid[e])
+        out[e - i0] += I0 - right
+        out[e + 1 - i0] += right
+    return full
+
+
+@njit(cache=True)
+def _weights_kernel(xn, yn, px, py, pl, pw, shape, prof, bowlA, bowls, bowlm, ngauss, nsub_ell, nsub_bowl, clip, glx, glw):
+    """Weights of all patches; see :func:`patch_weights`. Returns
+    ``(status, ix0, iy0, nx, ny, offset, w, coverage)``; ``status[p] = 1`` if patch p leaves the mesh.
+
+    Pressure ``q = c0 + A exp(-u^2/s^2) exp(-v^2/s^2)`` with ``c0 = 1 - A m`` (``A = 0``: uniform).
+    Rectangles: separable, exact 1-D integrals (erf/exp closed forms). Ellipses: Gauss-Legendre
+    in ``phi`` (``y = yc + b sin(phi)``) on cells split at mesh lines, their mirrors, the
+    crossings of the boundary with x mesh lines and ``nsub`` equal parts; exact chord integrals.
+    """
+    n = px.size
+    ix0 = np.empty(n, dtype=np.int64)
+    iy0 = np.empty(n, dtype=np.int64)
+    nxs = np.empty(n, dtype=np.int64)
+    nys = np.empty(n, dtype=np.int64)
+    status = np.zeros(n, dtype=np.int64)
+    offset = np.zeros(n + 1, dtype=np.int64)
+    X0 = xn[0]
+    X1 = xn[-1]
+    Y0 = yn[0]
+    Y1 = yn[-1]
+    for p in range(n):
+        a = 0.5 * pl[p]
+        b = 0.5 * pw[p]
+        lo_x = max(px[p] - a, X0)
+        hi_x = min(px[p] + a, X1)
+        lo_y = max(py[p] - b, Y0)
+        hi_y = min(py[p] + b, Y1)
+        tolx = 1e-12 * max(1.0, abs(X0), abs(X1))
+        toly = 1e-12 * max(1.0, abs(Y0), abs(Y1))
+        if px[p] - a < X0 - tolx or px[p] + a > X1 + tolx or py[p] - b < Y0 - toly or py[p] + b > Y1 + toly:
+            status[p] = 1
+        if hi_x <= lo_x or hi_y <= lo_y:
+            ix0[p] = 0
+            iy0[p] = 0
+            nxs[p] = 0
+            nys[p] = 0
+        else:
+            ex0 = _locate(xn, lo_x)
+            ex1 = _locate(xn, hi_x)
+            ey0 = _locate(yn, lo_y)
+            ey1 = _locate(yn, hi_y)
+            ix0[p] = ex0
+            iy0[p] = ey0
+            nxs[p] = ex1 - ex0 + 2
+            nys[p] = ey1 - ey0 + 2
+        offset[p + 1] = offset[p] + nxs[p] * nys[p]
+    w = np.zeros(offset[n])
+    coverage = np.zeros(n)
+    if clip == 0:
+        for p in range(n):
+            if status[p] != 0:
+                return status, ix0, iy0, nxs, nys, offset, w, coverage
+    for p in range(n):
+        nxp = nxs[p]
+        nyp = nys[p]
+        if nxp == 0 or nyp == 0:
+            # entirely off the mesh: no weights (the line-weight scratch arrays below would be too
+            # short for the axis that does overlap the mesh)
+            coverage[p] = 0.0
+            continue
+        a = 0.5 * pl[p]
+        b = 0.5 * pw[p]
+        cx = px[p]
+        cy = py[p]
+        A = bowlA[p] if prof[p] == 1 else 0.0
+        c0 = 1.0 - A * bowlm[p]
+        sx = a * bowls[p]
+        sy = b * bowls[p]
+        block = np.zeros((max(nyp, 1), max(nxp, 1)))
+        lu = np.empty(max(nxp, 1))
+        lg = np.empty(max(nxp, 1))
+        if shape[p] == 0:
+            ru = np.empty(max(nyp, 1))
+            rg = np.empty(max(nyp, 1))
+            Tux = _line_weights(xn, cx - a, cx + a, cx, sx, 0, ix0[p], lu)
+            Tuy = _line_weights(yn, cy - b, cy + b, cy, sy, 0, iy0[p], ru)
+            total = c0 * Tux * Tuy
+            if A != 0.0:
+                Tgx = _line_weights(xn, cx - a, cx + a, cx, sx, 1, ix0[p], lg)
+                Tgy = _line_weights(yn, cy - b, cy + b, cy, sy, 1, iy0[p], rg)
+                total += A * Tgx * Tgy
+            if nxp > 0:
+                for jj in range(nyp):
+                    for ii in range(nxp):
+                        val = c0 * ru[jj] * lu[ii]
+                        if A != 0.0:
+                            val += A * rg[jj] * lg[ii]
+                        block[jj, ii] = val
+        else:
+            ng = ngauss[p]
+            gx = glx[ng]
+            gw = glw[ng]
+            nsub = nsub_bowl if prof[p] == 1 else nsub_ell
+            tol = 1e-13
+            tmp = np.empty(2 * yn.size + 2 * xn.size + nsub + 2)
+            nb = 0
+            tmp[nb] = -0.5 * math.pi
+            tmp[nb + 1] = 0.5 * math.pi
+            nb += 2
+            for yk in yn:
+                t = (yk - cy) / b
+                if -1.0 < t < 1.0:
+                    f = math.asin(t)
+                    tmp[nb] = f
+                    tmp[nb + 1] = -f
+                    nb += 2
+            for xk in xn:
+                t = abs(xk - cx) / a
+                if t < 1.0:
+                    f = math.acos(t)
+                    tmp[nb] = f
+                    tmp[nb + 1] = -f
+                    nb += 2
+            for k in range(1, nsub):
+                tmp[nb] = math.pi * (k / nsub - 0.5)
+                nb += 1
+            srt = np.sort(tmp[:nb])
+            ph = np.empty(nb)
+            m_ = 0
+            for k in range(nb):
+                if m_ == 0 or srt[k] - ph[m_ - 1] > tol:
+                    ph[m_] = srt[k]
+                    m_ += 1
+            ph[m_ - 1] = 0.5 * math.pi
+            total = 0.0
+            for jc in range(m_ - 1):
+                f0 = ph[jc]
+                f1 = ph[jc + 1]
+                for jg in range(ng):
+                    fq = 0.5 * (f0 + f1) + 0.5 * (f1 - f0) * gx[jg]
+                    v = math.sin(fq)
+                    yq = cy + b * v
+                    wy = 0.5 * (f1 - f0) * gw[jg] * b * math.cos(fq)
+                    half = a * math.cos(fq)
+                    if half <= 0.0:
+                        continue
+                    Tu = _line_weights(xn, cx - half, cx + half, cx, sx, 0, ix0[p], lu)
+                    ev = 0.0
+                    Tg = 0.0
+                    if A != 0.0:
+                        ev = A * math.exp(-(v * b / sy) ** 2)
+                        Tg = _line_weights(xn, cx - half, cx + half, cx, sx, 1, ix0[p], lg)
+                    total += wy * (c0 * Tu + ev * Tg)
+                    if Y0 <= yq <= Y1 and nxp > 0:
+                        ey = _locate(yn, yq)
+                        ty = (yq - yn[ey]) / (yn[ey + 1] - yn[ey])
+                        r0 = ey - iy0[p]
+                        for ii in range(nxp):
+                            val = c0 * lu[ii]
+                            if A != 0.0:
+                                val += ev * lg[ii]
+                            val *= wy
+                            block[r0, ii] += (1.0 - ty) * val
+                            block[r0 + 1, ii] += ty * val
+        cov = 0.0
+        o = offset[p]
+        for jj in range(nyp):
+            for ii in range(nxp):
+                val = block[jj, ii] / total
+                w[o + jj * nxp + ii] = val
+                cov += val
+        coverage[p] = cov
+    return status, ix0, iy0, nxs, nys, offset, w, coverage
+
+
+@njit(cache=True)
+def _spread_kernel(ix0, iy0, nxs, nys, offset, w, forces, out):
+    """``out[iy0+j, ix0+i] += forces[p] * w[offset[p] + j*nx + i]`` for every patch."""
+    for p in range(ix0.size):
+        F = forces[p]
+        o = offset[p]
+        nx = nxs[p]
+        for j in range(nys[p]):
+            for i in range(nx):
+                out[iy0[p] + j, ix0[p] + i] += F * w[o + j * nx + i]
+
+
+@njit(cache=True)
+def _sample_kernel(ix0, iy0, nxs, nys, offset, w, field, out):
+    """``out[p] = sum w * field`` under every patch (transpose of :func:`_spread_kernel`)."""
+    for p in range(ix0.size):
+        o = offset[p]
+        nx = nxs[p]
+        s = 0.0
+        for j in range(nys[p]):
+            for i in range(nx):
+                s += w[o + j * nx + i] * field[iy0[p] + j, ix0[p] + i]
+        out[p] = s
+
+
+# --------------------------------------------------------------------------------------------------
+# drivers
+# --------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class PatchWeights:
+    """Compact weights of :func:`patch_weights`: per patch a dense block over a node range.
+
+    Patch ``p`` touches surface nodes ``j in [iy0, iy0 + ny)``, ``i in [ix0, ix0 + nx)``; its
+    weights are ``w[offset[p]:offset[p+1]].reshape(ny, nx)``. ``coverage[p]`` is the sum of its
+    weights (1 inside the mesh, less when clipped).
+    """
+
+    ix0: NDArray[np.int64]
+    iy0: NDArray[np.int64]
+    nx: NDArray[np.int64]
+    ny: NDArray[np.int64]
+    offset: NDArray[np.int64]
+    w: NDArray[np.float64]
+    coverage: NDArray[np.float64]
+    surface_shape: tuple[int, int]
+
+    def __len__(self) -> int:
+        return self.ix0.size
+
+    def block(self, p: int) -> NDArray[np.float64]:
+        """Weights of patch ``p`` as ``(ny, nx)``."""
+        return self.w[self.offset[p]: self.offset[p + 1]].reshape(self.ny[p], self.nx[p])
+
+    def dense(self) -> NDArray[np.float64]:
+        """The full matrix as ``(n, nny, nnx)`` (for tests and plots)."""
+        out = np.zeros((len(self),) + tuple(self.surface_shape))
+        for p in range(len(self)):
+            out[p, self.iy0[p]: self.iy0[p] + self.ny[p], self.ix0[p]: self.ix0[p] + self.nx[p]] = self.block(p)
+        return out
+
+    def as_matrix(self):
+        """``P`` as a scipy CSR matrix ``(n, nny * nnx)`` (surface nodes x fastest)."""
+        import scipy.sparse as sp
+
+        nny, nnx = self.surface_shape
+        rows, cols, vals = [], [], []
+        for p in range(len(self)):
+            jj, ii = np.meshgrid(np.arange(self.ny[p]) + self.iy0[p], np.arange(self.nx[p]) + self.ix0[p], indexing="ij")
+            rows.append(np.full(jj.size, p))
+            cols.append((jj * nnx + ii).ravel())
+            vals.append(self.block(p).ravel())
+        if not rows:
+            return sp.csr_matrix((0, nny * nnx))
+        return sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(len(self), nny * nnx))
+
+
+def patch_weights(
+    mesh: LayeredMesh,
+    patches: Patches,
+    *,
+    n_gauss: int | None = None,
+    outside: str = "error",
+    peak_to_edge: float = BOWL_PEAK_TO_EDGE,
+    bowl_width: float = BOWL_WIDTH,
+) -> PatchWeights:
+    """Consistent surface weights ``P`` of the patches (see the module docstring).
+
+    Parameters
+    ----------
+    mesh : LayeredMesh
+    patches : Patches
+    n_gauss : int, optional
+        Gauss points per cell and direction (1..16). Default: 1 for uniform rectangles (exact),
+        4 otherwise.
+    outside : {"error", "clip"}
+        What to do with patches that reach beyond the mesh surface.
+    peak_to_edge, bowl_width : float
+        Bowl profile parameters (see :func:`bowl_parameters`).
+
+    Returns
+    -------
+    PatchWeights
+    """
+    if outside not in ("error", "clip"):
+        raise ValueError(f"outside={outside!r} must be 'error' or 'clip'")
+    n = len(patches)
+    if n_gauss is not None and not (1 <= int(n_gauss) <= 16):
+        raise ValueError(f"n_gauss={n_gauss!r} must be in 1..16")
+    ng = np.empty(n, dtype=np.int64)
+    for p in range(n):
+        if n_gauss is not None:
+            ng[p] = int(n_gauss)
+        else:
+            ng[p] = 4
+    bA = np.zeros(n)
+    bs = np.ones(n)
+    bm = np.zeros(n)
+    for code, name in enumerate(SHAPES):
+        sel = (patches.profile == 1) & (patches.shape == code)
+        if sel.any():
+            A, s, m = bowl_parameters(name, peak_to_edge, bowl_width)
+            bA[sel], bs[sel], bm[sel] = A, s, m
+    status, ix0, iy0, nxs, nys, offset, w, cov = _weights_kernel(
+        mesh.x, mesh.y, patches.x, patches.y, patches.length, patches.width, patches.shape, patches.profile,
+        bA, bs, bm, ng, ELLIPSE_CELLS, BOWL_CELLS, 1 if outside == "clip" else 0, _GL_X, _GL_W,
+    )
+    if outside == "error" and status.any():
+        p = int(np.argmax(status))
+        (x0, x1), (y0, y1), _ = mesh.bounds
+        raise ValueError(
+            f"patch {p} (centre x={patches.x[p]:.4g}, y={patches.y[p]:.4g} m, length {patches.length[p]:.4g}, "
+            f"width {patches.width[p]:.4g} m) reaches beyond the mesh surface x in [{x0:.4g}, {x1:.4g}], "
+            f"y in [{y0:.4g}, {y1:.4g}] m; move it or pass outside='clip'"
+        )
+    return PatchWeights(ix0, iy0, nxs, nys, offset, w, cov, (mesh.y.size, mesh.x.size))
+
+
+def spread(weights: PatchWeights, forces: NDArray, out: NDArray) -> None:
+    """Add the consistent nodal vertical forces of the patches to ``out`` (nny, nnx) [N].
+
+    Parameters
+    ----------
+    weights : PatchWeights
+    forces : ndarray (n,)
+        Total vertical force of each patch ON THE PAVEMENT [N], negative = downward.
+    out : ndarray (nny, nnx)
+        Surface nodal force array, accumulated in place (e.g. ``f_ext[2, -1]``).
+    """
+    F = np.asarray(forces, dtype=float)
+    if F.shape != (len(weights),):
+        raise ValueError(f"forces has shape {F.shape}, expected ({len(weights)},)")
+    if out.shape != tuple(weights.surface_shape):
+        raise ValueError(f"out has shape {out.shape}, expected surface shape {weights.surface_shape}")
+    _spread_kernel(weights.ix0, weights.iy0, weights.nx, weights.ny, weights.offset, weights.w, F, out)
+
+
+def sample(weights: PatchWeights, field: NDArray, out: NDArray | None = None) -> NDArray[np.float64]:
+    """Pressure-weighted mean of a surface nodal field under each patch, ``P @ field``.
+
+    Parameters
+    ----------
+    weights : PatchWeights
+    field : ndarray (nny, nnx)
+        E.g. ``u[2, -1]`` (vertical surface displacement [m]) or the velocity.
+    out : ndarray (n,), optional
+
+    Returns
+    -------
+    ndarray (n,)
+        For clipped patches the sum covers only the part on the mesh (weights sum to ``coverage``).
+    """
+    if field.shape != tuple(weights.surface_shape):
+        raise ValueError(f"field has shape {field.shape}, expected surface shape {weights.surface_shape}")
+    if out is None:
+        out = np.empty(len(weights))
+    _sample_kernel(weights.ix0, weights.iy0, weights.nx, weights.ny, weights.offset, weights.w, field, out)
+    return out
+
+
+class SurfaceContact:
+    """Load/sample operators of a mesh's top surface (thin convenience wrapper).
+
+    Parameters
+    ----------
+    mesh : LayeredMesh
+    outside : {"error", "clip"}
+        Policy for patches beyond the mesh (see :func:`patch_weights`).
+    n_gauss : int, optional
+        Gauss points per cell (see :func:`patch_weights`).
+    """
+
+    def __init__(self, mesh: LayeredMesh, *, outside: str = "error", n_gauss: int | None = None) -> None:
+        self.mesh = mesh
+        self.outside = outside
+        self.n_gauss = n_gauss
+
+    def weights(self, patches: Patches) -> PatchWeights:
+        """Weights of ``patches`` (compute once per step, use for both spread and sample)."""
+        return patch_weights(self.mesh, patches, n_gauss=self.n_gauss, outside=self.outside)
+
+    def spread(self, weights: PatchWeights, forces: NDArray, out: NDArray) -> None:
+        """See :func:`spread`."""
+        spread(weights, forces, out)
+
+    def sample(self, weights: PatchWeights, field: NDArray, out: NDArray | None = None) -> NDArray[np.float64]:
+        """See :func:`sample`."""
+        return sample(weights, field, out)

@@ -1,0 +1,978 @@
+"""Implicit static solution of the layered brick mesh.
+
+Solves ``K u = f_ext`` on a :class:`~pavement.mesh.LayeredMesh` with the brick
+element of :mod:`pavement.element` (incompatible modes by default) and returns
+the displacement and the support reactions. The static state is the initial
+state (hand-over) of a dynamic explicit run.
+
+Workflow::
+
+    >>> from pavement.mesh import preset_mesh
+    >>> from pavement.materials import table1_layers
+    >>> import numpy as np
+    >>> mesh = preset_mesh("tiny")
+    >>> f = np.zeros((3,) + mesh.node_shape)
+    >>> f[2, -1, 2, 8] = -1e4                       # 10 kN down on one surface node
+    >>> res = solve_static(mesh, table1_layers(), f)
+    >>> bool(res.u[2, -1, 2, 8] < 0)
+    True
+    >>> bool(abs(res.reactions[2].sum() - 1e4) < 1e-6 * 1e4)   # reactions balance the load
+    True
+
+Degrees of freedom
+------------------
+The public ordering (``assemble_stiffness``, ``f_ext``, ``u``) is the ravel of
+``(3, nnz, nny, nnx)``: ``dof = c * n_nodes + node`` with
+``node = (k * nny + j) * nnx + i`` (component-major, x fastest), the layout of
+every nodal field in the package. Internally the solver works node-major
+(``dof = 3 * node + c``, 3x3 blocks, scipy BSR), which is what block AMG wants;
+:func:`assemble_stiffness` converts.
+
+Assembly
+--------
+On a tensor-product mesh the element stiffness of brick ``(i, j, k)`` is::
+
+    K_e = sum_{d <= e}  c_de(h) * A_de[layer(k)],
+    c_xx = hy hz / hx,  c_yy = hx hz / hy,  c_zz = hx hy / hz,  c_xy = hz,  c_xz = hy,  c_yz = hx
+
+where the six 24x24 matrices ``A_de = sum_m w_m G_md^T D_m G_me (+ transpose
+for d != e)`` per layer come from splitting the element's strain operator
+``S_m = sum_d G_md / h_d`` by axis (exact; :func:`pavement.element.brick_stiffness`
+is the reference). A numba kernel builds every node's 3x3 block row of the
+27-point stencil straight into the BSR arrays (no COO triplets): the sparsity
+pattern is known in advance, so memory is the matrix itself
+(~ 27 * 9 * 12 bytes = 2.9 kB per node).
+
+Boundary conditions
+-------------------
+Homogeneous Dirichlet constraints (named sets, see :func:`boundary_mask`) are
+imposed symmetrically: constrained rows and columns are zeroed and the
+diagonal entry kept, with zero right-hand side. Reactions are
+``R = K_full u - f_ext`` at the constrained dofs (the force the supports exert
+on the pavement; zero elsewhere).
+
+Solvers
+-------
+``method="direct"``: SuperLU (scipy ``splu``) with a geometric nested-dissection
+order of the grid (:func:`nested_dissection`) and diagonal pivoting; insensitive
+to element shape, but its time and memory grow like n^2 and n^(4/3)
+(65 000 dofs: 18 s, 1.1 GB of factors). ``method="amg-cg"``: conjugate gradients
+preconditioned by a symmetric V(1,1) cycle on pyamg's smoothed-aggregation
+hierarchy (built on the BSR matrix, block size 3, strength theta = 0, the six
+rigid-body modes as near-null space, zeroed at constrained dofs). The cycle
+itself is ours (numba): block Gauss-Seidel with the 8-colour parity order of
+the grid on the fine level (parallel, race free), lexicographic below, exact
+coarsest solve; CG's vector operations are numba kernels too, because BLAS
+threads spinning between calls slowed numba's threads 3-fold on 2 cores.
+Iterations grow with the element aspect ratio of the tensor-product grading
+(measured to rtol 1e-8: Model 1 preset 59-64, the 1e6-element Model 2 preset
+41, graded deep validation boxes with aspect ratios up to ~60: ~500).
+``method="auto"`` picks ``direct`` up to :data:`DIRECT_MAX_DOFS` dofs.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import resource
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+from numba import njit, prange
+from numpy.typing import NDArray
+
+from pavement.element import MONOMIAL_WEIGHTS, monomial_constitutive, strain_operators
+from pavement.materials import Layer, MaterialArrays, material_arrays
+from pavement.mesh import LayeredMesh
+
+__all__ = [
+    "BOUNDARIES",
+    "DIRECT_MAX_DOFS",
+    "StaticResult",
+    "axis_matrices",
+    "boundary_mask",
+    "assemble_bsr",
+    "assemble_stiffness",
+    "estimate_memory",
+    "nested_dissection",
+    "rigid_body_modes",
+    "solve_static",
+    "to_node_major",
+    "to_component_major",
+]
+
+logger = logging.getLogger(__name__)
+
+#: named boundary condition sets (see :func:`boundary_mask`)
+BOUNDARIES = ("table2", "table2_roller", "bottom_fixed_only", "none")
+#: ``method="auto"`` uses the direct solver up to this many dofs (measured crossover, see module doc)
+DIRECT_MAX_DOFS = 8_000
+
+#: extra keyword arguments for pyamg.smoothed_aggregation_solver (tuning experiments)
+_AMG_OPTIONS: dict = {}
+
+_PAIRS = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))  # order of the six axis matrices
+
+
+# --------------------------------------------------------------------------------------------------
+# element matrices split by axis
+# --------------------------------------------------------------------------------------------------
+def _axis_operators() -> NDArray[np.float64]:
+    """``G`` (3, 7, 6, 24): per-axis parts of the strain operator, ``S_m = sum_d G[d, m] / h_d``."""
+    G = np.zeros((3, 7, 6, 24))
+    with np.errstate(divide="ignore"):
+        for d in range(3):
+            h = [np.inf, np.inf, np.inf]
+            h[d] = 1.0
+            G[d] = strain_operators(*h)
+    return G
+
+
+def axis_matrices(lam: NDArray, mu: NDArray, formulation: str = "incompatible") -> NDArray[np.float64]:
+    """The six per-layer 24x24 matrices ``A[L, p]`` with ``K_e = sum_p c_p(h) A[L, p]``.
+
+    Parameters
+    ----------
+    lam, mu : array_like (n_layers,)
+        Lamé parameters [Pa].
+    formulation : {"incompatible", "full"}
+        Element formulation (see :mod:`pavement.element`).
+
+    Returns
+    -------
+    ndarray (n_layers, 6, 24, 24)
+        Pair order ``xx, yy, zz, xy, xz, yz``; coefficients ``c = (hy hz/hx, hx hz/hy,
+        hx hy/hz, hz, hy, hx)`` [m] give the stiffness [N/m]. Element dofs node-major.
+    """
+    lam = np.atleast_1d(np.asarray(lam, dtype=float))
+    mu = np.atleast_1d(np.asarray(mu, dtype=float))
+    G = _axis_operators()
+    out = np.zeros((lam.size, 6, 24, 24))
+    for L in range(lam.size):
+        Dm = monomial_constitutive(float(lam[L]), float(mu[L]), formulation)
+        for p, (d, e) in enumerate(_PAIRS):
+            A = np.zeros((24, 24))
+            for m in range(7):
+                A += MONOMIAL_WEIGHTS[m] * G[d, m].T @ Dm[m] @ G[e, m]
+            out[L, p] = A if d == e else A + A.T
+    return out
+
+
+# --------------------------------------------------------------------------------------------------
+# numba kernels
+# --------------------------------------------------------------------------------------------------
+@njit(cache=True)
+def _node_row(i, j, k, x, y, z, slab_layer, A6, blocks, cols):
+    """3x3 block row of node ``(i, j, k)`` of the global stiffness (no boundary conditions).
+
+    Writes the blocks of the existing stencil neighbours, in increasing global node order, into
+    ``blocks`` (27, 3, 3) (zeroed here) and their global node indices into ``cols`` (27,);
+    returns their number.
+
+    Local brick node numbering ``n = bx + 2 by + 4 bz`` (x fastest)::
+
+          6 ---- 7
+         /|     /|     z
+        4 ---- 5 |     | y
+        | 2 ---|-3     |/
+        0 ---- 1       +-- x
+    """
+    nnx = x.size
+    nny = y.size
+    nnz = z.size
+    ilo = -1 if i > 0 else 0
+    ihi = 1 if i < nnx - 1 else 0
+    jlo = -1 if j > 0 else 0
+    jhi = 1 if j < nny - 1 else 0
+    klo = -1 if k > 0 else 0
+    khi = 1 if k < nnz - 1 else 0
+    ni = ihi - ilo + 1
+    nj = jhi - jlo + 1
+    nk = khi - klo + 1
+    cnt = ni * nj * nk
+    for p in range(cnt):
+        for r in range(3):
+            for s in range(3):
+                blocks[p, r, s] = 0.0
+    p = 0
+    for dk in range(klo, khi + 1):
+        for dj in range(jlo, jhi + 1):
+            for di in range(ilo, ihi + 1):
+                cols[p] = ((k + dk) * nny + (j + dj)) * nnx + (i + di)
+                p += 1
+    c = np.empty(6)
+    for ez in range(k + klo, k + khi):
+        hz = z[ez + 1] - z[ez]
+        L = slab_layer[ez]
+        az = k - ez
+        for ey in range(j + jlo, j + jhi):
+            hy = y[ey + 1] - y[ey]
+            ay = j - ey
+            for ex in range(i + ilo, i + ihi):
+                hx = x[ex + 1] - x[ex]
+                ax = i - ex
+                c[0] = hy * hz / hx
+                c[1] = hx * hz / hy
+                c[2] = hx * hy / hz
+                c[3] = hz
+                c[4] = hy
+                c[5] = hx
+                a = ax + 2 * ay + 4 * az
+                for bz in range(2):
+                    dk = ez + bz - k
+                    for by in range(2):
+                        dj = ey + by - j
+                        for bx in range(2):
+                            di = ex + bx - i
+                            b = bx + 2 * by + 4 * bz
+                            q = ((dk - klo) * nj + (dj - jlo)) * ni + (di - ilo)
+                            for r in range(3):
+                                for s in range(3):
+                                    acc = 0.0
+                                    for t in range(6):
+                                        acc += c[t] * A6[L, t, 3 * a + r, 3 * b + s]
+                                    blocks[q, r, s] += acc
+    return cnt
+
+
+@njit(cache=True, parallel=True)
+def _assemble_bsr_kernel(x, y, z, slab_layer, A6, fixed, indptr, indices, data):
+    """Fill BSR ``indices`` (nnzb,) and ``data`` (nnzb, 3, 3) row by row; ``indptr`` given.
+
+    ``fixed`` (n_nodes, 3) uint8, node-major: constrained rows and columns are zeroed and their
+    diagonal kept (symmetric elimination of homogeneous Dirichlet conditions).
+    """
+    nnx = x.size
+    nny = y.size
+    nnz = z.size
+    for kj in prange(nnz * nny):
+        k = kj // nny
+        j = kj - k * nny
+        blocks = np.empty((27, 3, 3))
+        cols = np.empty(27, dtype=np.int64)
+        for i in range(nnx):
+            n = (k * nny + j) * nnx + i
+            cnt = _node_row(i, j, k, x, y, z, slab_layer, A6, blocks, cols)
+            base = indptr[n]
+            for p in range(cnt):
+                m = cols[p]
+                indices[base + p] = m
+                for r in range(3):
+                    for s in range(3):
+                        v = blocks[p, r, s]
+                        if fixed[n, r] != 0 or fixed[m, s] != 0:
+                            v = 0.0
+                            if m == n and r == s:
+                                v = blocks[p, r, s]
+                        data[base + p, r, s] = v
+
+
+@njit(cache=True, parallel=True)
+def _row_products_kernel(nodes, x, y, z, slab_layer, A6, u_nm, out):
+    """``out[q] = (K u)`` at node ``nodes[q]`` (3,), full stiffness without boundary conditions.
+
+    ``u_nm`` is the node-major displacement (n_nodes, 3).
+    """
+    nnx = x.size
+    nny = y.size
+    for q in prange(nodes.size):
+        n = nodes[q]
+        i = n % nnx
+        j = (n // nnx) % nny
+        k = n // (nnx * nny)
+        blocks = np.empty((27, 3, 3))
+        cols = np.empty(27, dtype=np.int64)
+        cnt = _node_row(i, j, k, x, y, z, slab_layer, A6, blocks, cols)
+        for r in range(3):
+            acc = 0.0
+            for p in range(cnt):
+                m = cols[p]
+                for s in range(3):
+                    acc += blocks[p, r, s] * u_nm[m, s]
+            out[q, r] = acc
+
+
+@njit(cache=True, parallel=True)
+def _bsr_to_cm_csr_kernel(bindptr, bindices, bdata, n_nodes, indptr, indices, data):
+    """Node-major BSR (3x3 blocks) -> component-major CSR arrays (``indptr`` given)."""
+    nnzb = bindptr[n_nodes]
+    for n in prange(n_nodes):
+        b0 = bindptr[n]
+        deg = bindptr[n + 1] - b0
+        for r in range(3):
+            row = r * n_nodes + n
+            base = indptr[row]
+            q = 0
+            for s in range(3):
+                for p in range(deg):
+                    indices[base + q] = s * n_nodes + bindices[b0 + p]
+                    data[base + q] = bdata[b0 + p, r, s]
+                    q += 1
+    return nnzb
+
+
+@njit(cache=True, parallel=True)
+def _bsr_matvec_kernel(indptr, indices, data, x, out):
+    """``out = A x`` for BSR arrays; ``x`` (n_block_cols, C), ``out`` (n_block_rows, R)."""
+    R = data.shape[1]
+    C = data.shape[2]
+    for i in prange(indptr.size - 1):
+        acc = np.zeros(R)
+        for p in range(indptr[i], indptr[i + 1]):
+            jj = indices[p]
+            for r in range(R):
+                s = 0.0
+                for c in range(C):
+                    s += data[p, r, c] * x[jj, c]
+                acc[r] += s
+        for r in range(R):
+            out[i, r] = acc[r]
+
+
+@njit(cache=True, parallel=True)
+def _bsr_residual_kernel(indptr, indices, data, x, b, out):
+    """``out = b - A x`` for BSR arrays (square blocks, shapes as :func:`_bsr_matvec_kernel`)."""
+    R = data.shape[1]
+    for i in prange(indptr.size - 1):
+        acc = np.zeros(R)
+        for p in range(indptr[i], indptr[i + 1]):
+            jj = indices[p]
+            for r in range(R):
+                s = 0.0
+                for c in range(R):
+                    s += data[p, r, c] * x[jj, c]
+                acc[r] += s
+        for r in range(R):
+            out[i, r] = b[i, r] - acc[r]
+
+
+@njit(cache=True)
+def _gs_row(i, indptr, indices, data, dinv, x, b, tmp):
+    R = data.shape[1]
+    for r in range(R):
+        tmp[r] = b[i, r]
+    for p in range(indptr[i], indptr[i + 1]):
+        jj = indices[p]
+        for r in range(R):
+            s = 0.0
+            for c in range(R):
+                s += data[p, r, c] * x[jj, c]
+            tmp[r] -= s
+    for r in range(R):
+        s = 0.0
+        for c in range(R):
+            s += dinv[i, r, c] * tmp[c]
+        x[i, r] += s
+
+
+@njit(cache=True)
+def _gs_symmetric_kernel(indptr, indices, data, dinv, x, b):
+    """One symmetric (forward then backward) block Gauss-Seidel sweep, in place on ``x``."""
+    n = indptr.size - 1
+    tmp = np.empty(data.shape[1])
+    for i in range(n):
+        _gs_row(i, indptr, indices, data, dinv, x, b, tmp)
+    for i in range(n - 1, -1, -1):
+        _gs_row(i, indptr, indices, data, dinv, x, b, tmp)
+
+
+@njit(cache=True, parallel=True)
+def _gs_colour_pass(nodes, indptr, indices, data, dinv, x, b):
+    """Block Gauss-Seidel update of one colour class (independent rows), in parallel."""
+    R = data.shape[1]
+    for q in prange(nodes.size):
+        tmp = np.empty(R)
+        _gs_row(nodes[q], indptr, indices, data, dinv, x, b, tmp)
+
+
+_RBLOCK = 8192  # fixed reduction blocks: sums independent of thread count and scheduling (bit-reproducible)
+
+
+@njit(cache=True, parallel=True)
+def _dot_kernel(a, b):
+    nb = (a.size + _RBLOCK - 1) // _RBLOCK
+    part = np.zeros(nb)
+    for blk in prange(nb):
+        s = 0.0
+        for i in range(blk * _RBLOCK, min(a.size, (blk + 1) * _RBLOCK)):
+            s += a[i] * b[i]
+        part[blk] = s
+    s = 0.0
+    for blk in range(nb):
+        s += part[blk]
+    return s
+
+
+@njit(cache=True, parallel=True)
+def _cg_update_kernel(alpha, p, q, x, r):
+    """``x += alpha p``, ``r -= alpha q``; returns ``r . r`` (fixed-block reduction, reproducible)."""
+    nb = (x.size + _RBLOCK - 1) // _RBLOCK
+    part = np.zeros(nb)
+    for blk in prange(nb):
+        s = 0.0
+        for i in range(blk * _RBLOCK, min(x.size, (blk + 1) * _RBLOCK)):
+            x[i] += alpha * p[i]
+            ri = r[i] - alpha * q[i]
+            r[i] = ri
+            s += ri * ri
+        part[blk] = s
+    s = 0.0
+    for blk in range(nb):
+        s += part[blk]
+    return s
+
+
+@njit(cache=True, parallel=True)
+def _cg_direction_kernel(beta, z, p):
+    """``p = z + beta p``."""
+    for i in prange(p.size):
+        p[i] = z[i] + beta * p[i]
+
+
+def _colour_classes(node_shape) -> list[NDArray[np.int64]]:
+    """The 8 parity classes ``(i % 2, j % 2, k % 2)`` of a structured grid (27-point stencil colouring)."""
+    nnz_, nny, nnx = node_shape
+    K, J, I = np.meshgrid(np.arange(nnz_), np.arange(nny), np.arange(nnx), indexing="ij")
+    col = ((K % 2) * 4 + (J % 2) * 2 + (I % 2)).ravel()
+    return [np.nonzero(col == c)[0].astype(np.int64) for c in range(8)]
+
+
+# --------------------------------------------------------------------------------------------------
+# helpers
+# --------------------------------------------------------------------------------------------------
+def _materials(mesh: LayeredMesh, layers: Sequence[Layer] | MaterialArrays, analysis: str) -> MaterialArrays:
+    if isinstance(layers, MaterialArrays):
+        mat = layers
+    else:
+        if analysis not in ("static", "dynamic"):
+            raise ValueError(f"analysis={analysis!r} must be 'static' or 'dynamic'")
+        mat = material_arrays(list(layers), analysis)
+    nL = mat.lam.size
+    if mesh.slab_layer.min() < 0 or mesh.slab_layer.max() >= nL:
+        raise ValueError(
+            f"mesh.slab_layer uses layer indices {int(mesh.slab_layer.min())}..{int(mesh.slab_layer.max())} "
+            f"but only {nL} layers were given"
+        )
+    return mat
+
+
+def _row_degrees(n: int) -> NDArray[np.int64]:
+    d = np.full(n, 3, dtype=np.int64)
+    d[0] -= 1
+    d[-1] -= 1
+    return d
+
+
+def _bsr_indptr(mesh: LayeredMesh) -> NDArray:
+    nnz_, nny, nnx = mesh.node_shape
+    deg = (_row_degrees(nnz_)[:, None, None] * _row_degrees(nny)[None, :, None] * _row_degrees(nnx)[None, None, :]).ravel()
+    indptr = np.zeros(deg.size + 1, dtype=np.int64)
+    np.cumsum(deg, out=indptr[1:])
+    return indptr
+
+
+def _index_dtype(n: int):
+    return np.int32 if n < 2**31 - 1 else np.int64
+
+
+def to_node_major(f: NDArray) -> NDArray[np.float64]:
+    """Component-major ``(3, nnz, nny, nnx)`` (or its ravel) -> node-major flat ``(3 n_nodes,)``."""
+    f = np.asarray(f, dtype=float).reshape(3, -1)
+    return np.ascontiguousarray(f.T).ravel()
+
+
+def to_component_major(v: NDArray, node_shape: tuple[int, int, int]) -> NDArray[np.float64]:
+    """Node-major flat ``(3 n_nodes,)`` -> component-major ``(3, nnz, nny, nnx)``."""
+    return np.ascontiguousarray(np.asarray(v).reshape(-1, 3).T).reshape((3,) + tuple(node_shape))
+
+
+def boundary_mask(mesh: LayeredMesh, boundary: str | NDArray = "table2") -> NDArray[np.bool_]:
+    """Constrained dofs ``(3, nnz, nny, nnx)`` (True = displacement fixed to zero).
+
+    Parameters
+    ----------
+    mesh : LayeredMesh
+    boundary : str or ndarray
+        ``"table2"`` (default): bottom face fully fixed (``u_x = u_y = u_z = 0``); x-faces
+        ``u_x = 0``, y-faces ``u_y = 0`` (rollers). Table 2 of the paper says "vertical
+        displacements are fixed" at the bottom; with the rollers on the sides the two differ only
+        near the bottom corners, and a fully fixed bottom is the usual reading of a truncated
+        stiff foundation, hence the default (as the lead's brief asks).
+        ``"table2_roller"``: the literal Table 2: bottom ``u_z = 0`` only, rollers on the sides.
+        ``"bottom_fixed_only"``: bottom fully fixed, sides free.
+        ``"none"``: no constraint (singular; only for assembling).
+        A boolean array of shape ``(3, nnz, nny, nnx)`` is used as given.
+
+    Returns
+    -------
+    ndarray of bool (3, nnz, nny, nnx)
+    """
+    shape = (3,) + mesh.node_shape
+    if not isinstance(boundary, str):
+        m = np.asarray(boundary, dtype=bool)
+        if m.shape != shape:
+            raise ValueError(f"boundary mask has shape {m.shape}, expected {shape}")
+        return m
+    if boundary not in BOUNDARIES:
+        raise ValueError(f"boundary={boundary!r} unknown; choose one of {BOUNDARIES} or pass a mask {shape}")
+    m = np.zeros(shape, dtype=bool)
+    if boundary in ("table2", "bottom_fixed_only"):
+        m[:, 0] = True
+    if boundary == "table2_roller":
+        m[2, 0] = True
+    if boundary in ("table2", "table2_roller"):
+        m[0, :, :, 0] = m[0, :, :, -1] = True
+        m[1, :, 0, :] = m[1, :, -1, :] = True
+    return m
+
+
+def rigid_body_modes(mesh: LayeredMesh) -> NDArray[np.float64]:
+    """The six rigid-body modes, node-major ``(3 n_nodes, 6)`` (3 translations, 3 rotations)."""
+    Z, Y, X = np.meshgrid(mesh.z, mesh.y, mesh.x, indexing="ij")
+    X = (X - X.mean()).ravel()
+    Y = (Y - Y.mean()).ravel()
+    Z = (Z - Z.mean()).ravel()
+    n = X.size
+    B = np.zeros((n, 3, 6))
+    B[:, 0, 0] = B[:, 1, 1] = B[:, 2, 2] = 1.0
+    B[:, 1, 3], B[:, 2, 3] = -Z, Y  # rotation about x
+    B[:, 0, 4], B[:, 2, 4] = Z, -X  # about y
+    B[:, 0, 5], B[:, 1, 5] = -Y, X  # about z
+    return B.reshape(3 * n, 6)
+
+
+def nested_dissection(node_shape: tuple[int, int, int], leaf: int = 64) -> NDArray[np.int64]:
+    """Geometric nested-dissection order of the nodes of a structured grid.
+
+    Recursively splits the index box across its longest side by a one-node-thick plane; the
+    two halves come first, the separator last. With symmetric diagonal pivoting this keeps the
+    LU fill of the 27-point stencil near the 3-D optimum O(n^(4/3)) (measured: 2.5x less fill
+    and time than SuperLU's MMD on our meshes).
+
+    Returns
+    -------
+    ndarray of int (n_nodes,)
+        ``order[q]`` = node index eliminated q-th.
+    """
+    idx = np.arange(int(np.prod(node_shape)), dtype=np.int64).reshape(node_shape)
+    out: list[NDArray] = []
+    stack = [(idx, 0)]
+    # iterative post-order: (box, state) with state 0 = split, 1 = emit separator
+    while stack:
+        box, sep = stack.pop()
+        if sep is not None and not isinstance(sep, int):
+            out.append(sep)
+            continue
+        if box.size <= leaf:
+            out.append(box.ravel())
+            continue
+        ax = int(np.argmax(box.shape))
+        mid = box.shape[ax] // 2
+        sl = [slice(None)] * 3
+        sl[ax] = slice(0, mid)
+        left = box[tuple(sl)]
+        sl[ax] = slice(mid + 1, None)
+        right = box[tuple(sl)]
+        sl[ax] = slice(mid, mid + 1)
+        s = box[tuple(sl)].ravel()
+        stack.append((None, s))
+        if right.size:
+            stack.append((right, 0))
+        if left.size:
+            stack.append((left, 0))
+    return np.concatenate(out)
+
+
+def _mem_available() -> int:
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:  # pragma: no cover - non-Linux
+        pass
+    return 2**62
+
+
+def estimate_memory(mesh: LayeredMesh, method: str) -> int:
+    """Estimated peak memory [bytes] of :func:`solve_static` with ``method`` (``direct``/``amg-cg``).
+
+    BSR matrix: 76 bytes per 3x3 block. ``direct`` adds two CSR/CSC copies (12 bytes per entry)
+    and the SuperLU factors, about ``40 n_dofs^(4/3)`` entries of 12 bytes with the nested
+    dissection order (measured 37 n^(4/3) on a graded 20 280-element mesh). ``amg-cg`` adds the
+    smoothed-aggregation hierarchy and its setup temporaries, measured at about 2.6x the fine
+    matrix, plus CG vectors (1e6 elements: estimate 7.7 GiB, measured peak RSS 7.0 GiB).
+    """
+    indptr = _bsr_indptr(mesh)
+    nnzb = int(indptr[-1])
+    n = 3 * mesh.n_nodes
+    mat = 76 * nnzb
+    if method == "direct":
+        fill = 12.0 * 40.0 * n ** (4.0 / 3.0)
+        return int(mat + 2 * 12 * 9 * nnzb + fill)
+    return int(mat * 3.6 + 20 * 8 * n)
+
+
+# --------------------------------------------------------------------------------------------------
+# assembly
+# --------------------------------------------------------------------------------------------------
+def assemble_bsr(
+    mesh: LayeredMesh,
+    layers: Sequence[Layer] | MaterialArrays,
+    analysis: str = "static",
+    formulation: str = "incompatible",
+    fixed: NDArray | None = None,
+) -> sp.bsr_matrix:
+    """Global stiffness as a node-major BSR matrix (3x3 blocks) [N/m].
+
+    Parameters
+    ----------
+    mesh : LayeredMesh
+    layers : sequence of Layer or MaterialArrays
+        Materials indexed by ``mesh.slab_layer``.
+    analysis : {"static", "dynamic"}
+        Which modulus (``E_static`` or ``E``); ignored for MaterialArrays.
+    formulation : {"incompatible", "full"}
+    fixed : ndarray of bool (3, nnz, nny, nnx), optional
+        Constrained dofs: their rows and columns are zeroed, diagonal kept.
+
+    Returns
+    -------
+    scipy.sparse.bsr_matrix (3 n_nodes, 3 n_nodes)
+        ``dof = 3 * node + c``.
+    """
+    mat = _materials(mesh, layers, analysis)
+    A6 = axis_matrices(mat.lam, mat.mu, formulation)
+    indptr = _bsr_indptr(mesh)
+    nnzb = int(indptr[-1])
+    N = mesh.n_nodes
+    fx = np.zeros((N, 3), dtype=np.uint8)
+    if fixed is not None:
+        fx[:] = np.asarray(fixed, dtype=bool).reshape(3, N).T
+    indices = np.empty(nnzb, dtype=np.int64)
+    data = np.empty((nnzb, 3, 3))
+    _assemble_bsr_kernel(mesh.x, mesh.y, mesh.z, mesh.slab_layer.astype(np.int64), A6, fx, indptr, indices, data)
+    it = _index_dtype(max(nnzb, N))
+    return sp.bsr_matrix((data, indices.astype(it), indptr.astype(it)), shape=(3 * N, 3 * N))
+
+
+def assemble_stiffness(
+    mesh: LayeredMesh,
+    layers: Sequence[Layer] | MaterialArrays,
+    analysis: str = "static",
+    formulation: str = "incompatible",
+) -> sp.csr_matrix:
+    """Global stiffness [N/m] as CSR in the package's component-major dof order, no constraints.
+
+    ``dof = c * n_nodes + (k * nny + j) * nnx + i``; rows have sorted column indices.
+    See :func:`assemble_bsr` for the parameters.
+    """
+    K = assemble_bsr(mesh, layers, analysis, formulation)
+    N = mesh.n_nodes
+    bindptr = K.indptr.astype(np.int64)
+    deg = np.diff(bindptr)
+    rowlen = np.tile(3 * deg, 3)
+    indptr = np.zeros(3 * N + 1, dtype=np.int64)
+    np.cumsum(rowlen, out=indptr[1:])
+    nnz = int(indptr[-1])
+    indices = np.empty(nnz, dtype=np.int64)
+    data = np.empty(nnz)
+    _bsr_to_cm_csr_kernel(bindptr, K.indices.astype(np.int64), K.data, N, indptr, indices, data)
+    it = _index_dtype(max(nnz, 3 * N))
+    return sp.csr_matrix((data, indices.astype(it), indptr.astype(it)), shape=(3 * N, 3 * N))
+
+
+# --------------------------------------------------------------------------------------------------
+# multigrid preconditioner: pyamg's smoothed-aggregation hierarchy, our numba cycle
+# --------------------------------------------------------------------------------------------------
+class _Level:
+    def __init__(self, A, P=None, R=None, colours=None):
+        A = A.tobsr() if not sp.issparse(A) or A.format != "bsr" else A
+        if A.blocksize[0] != A.blocksize[1]:
+            A = A.tobsr(blocksize=(1, 1))
+        A.sort_indices()
+        self.A = A
+        self.nb = A.shape[0] // A.blocksize[0]
+        self.bs = A.blocksize[0]
+        self.indptr = A.indptr.astype(np.int64)
+        self.indices = A.indices.astype(np.int64)
+        self.data = np.ascontiguousarray(A.data)
+        diag = np.zeros((self.nb, self.bs, self.bs))
+        rows = np.repeat(np.arange(self.nb), np.diff(self.indptr))
+        on = rows == self.indices
+        diag[rows[on]] = self.data[on]
+        try:
+            self.dinv = np.linalg.inv(diag)
+        except np.linalg.LinAlgError:  # rank-deficient coarse blocks
+            self.dinv = np.linalg.pinv(diag, hermitian=True)
+        self.P = None if P is None else P.tocsr()
+        self.R = None if R is None else R.tocsr()
+        self.colours = colours
+
+    def smooth(self, x, b):
+        X = x.reshape(self.nb, self.bs)
+        Bv = b.reshape(self.nb, self.bs)
+        if self.colours is None:
+            _gs_symmetric_kernel(self.indptr, self.indices, self.data, self.dinv, X, Bv)
+        else:
+            for c in self.colours:
+                _gs_colour_pass(c, self.indptr, self.indices, self.data, self.dinv, X, Bv)
+            for c in self.colours[::-1]:
+                _gs_colour_pass(c, self.indptr, self.indices, self.data, self.dinv, X, Bv)
+
+    def residual(self, x, b):
+        out = np.empty_like(b)
+        _bsr_residual_kernel(self.indptr, self.indices, self.data, x.reshape(self.nb, self.bs), b.reshape(self.nb, self.bs), out.reshape(self.nb, self.bs))
+        return out
+
+    def matvec(self, x):
+        out = np.empty(self.A.shape[0])
+        _bsr_matvec_kernel(self.indptr, self.indices, self.data, x.reshape(self.nb, self.bs), out.reshape(self.nb, self.bs))
+        return out
+
+
+class _VCycle:
+    """Symmetric V(1,1) cycle (symmetric block Gauss-Seidel pre/post, exact coarsest solve).
+
+    The fine level uses the 8-colour parity ordering of the structured grid (parallel, race
+    free); coarser levels (unstructured aggregates) use lexicographic sweeps.
+    """
+
+    def __init__(self, ml, node_shape):
+        lv = ml.levels
+        self.levels = [
+            _Level(lv[i].A, lv[i].P, lv[i].R, _colour_classes(node_shape) if i == 0 else None) for i in range(len(lv) - 1)
+        ]
+        Ac = lv[-1].A.tocsc()
+        try:
+            lu = spla.splu(Ac)
+            self._coarse = lu.solve
+        except RuntimeError:  # singular coarsest operator (rank-deficient aggregates): pseudo-inverse
+            import scipy.linalg
+
+            Pinv = scipy.linalg.pinvh(Ac.toarray())
+            self._coarse = lambda r: Pinv @ r
+        self.n = lv[0].A.shape[0]
+
+    def _cycle(self, lvl, b):
+        L = self.levels[lvl]
+        x = np.zeros_like(b)
+        L.smooth(x, b)
+        r = L.residual(x, b)
+        rc = L.R @ r
+        if lvl + 1 == len(self.levels):
+            ec = self._coarse(rc)
+        else:
+            ec = self._cycle(lvl + 1, rc)
+        x += L.P @ ec
+        L.smooth(x, b)
+        return x
+
+    def apply(self, b):
+        if not self.levels:
+            return self._coarse(b)
+        return self._cycle(0, np.ascontiguousarray(b, dtype=float))
+
+    def operator(self):
+        return spla.LinearOperator((self.n, self.n), matvec=self.apply, dtype=float)
+
+
+def _pcg(matvec, precond, b, rtol, maxiter):
+    """Preconditioned conjugate gradients with numba vector kernels (no BLAS threads in the loop,
+    which on 2 cores fight numba's threads). Stops at ``|r| <= rtol |b|``; returns (x, iterations, converged)."""
+    x = np.zeros_like(b)
+    r = b.copy()
+    bnorm = math.sqrt(_dot_kernel(b, b))
+    z = precond(r)
+    p = z.copy()
+    rz = _dot_kernel(r, z)
+    for it in range(1, maxiter + 1):
+        q = matvec(p)
+        alpha = rz / _dot_kernel(p, q)
+        rr = _cg_update_kernel(alpha, p, q, x, r)
+        if math.sqrt(rr) <= rtol * bnorm:
+            return x, it, True
+        z = precond(r)
+        rz_new = _dot_kernel(r, z)
+        _cg_direction_kernel(rz_new / rz, z, p)
+        rz = rz_new
+    return x, maxiter, False
+
+
+# --------------------------------------------------------------------------------------------------
+# solve
+# --------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class StaticResult:
+    """Result of :func:`solve_static`.
+
+    Attributes
+    ----------
+    u : ndarray (3, nnz, nny, nnx)
+        Nodal displacement [m].
+    reactions : ndarray (3, nnz, nny, nnx)
+        Support reactions [N]: force the constraints exert on the pavement (non-zero only at
+        constrained dofs); ``reactions + f_ext`` sums to zero over the mesh.
+    info : dict
+        ``method``, ``n_dofs``, ``n_free``, ``iterations``, ``residual`` (relative true residual
+        ``|f - K u| / |f|`` on free dofs), ``t_assemble``, ``t_setup``, ``t_solve``, ``t_total``
+        [s], ``mem_estimate`` and ``peak_rss`` [bytes], ``boundary``, ``analysis``, ``formulation``.
+    """
+
+    u: NDArray[np.float64]
+    reactions: NDArray[np.float64]
+    info: dict = field(default_factory=dict)
+
+
+def _as_force(mesh: LayeredMesh, f_ext: NDArray) -> NDArray[np.float64]:
+    f = np.asarray(f_ext, dtype=float)
+    shape = (3,) + mesh.node_shape
+    if f.shape == shape:
+        return f
+    if f.shape == mesh.node_shape[1:]:
+        full = np.zeros(shape)
+        full[2, -1] = f
+        return full
+    raise ValueError(f"f_ext has shape {f.shape}; expected {shape} or surface vertical forces {mesh.node_shape[1:]}")
+
+
+def solve_static(
+    mesh: LayeredMesh,
+    layers: Sequence[Layer] | MaterialArrays,
+    f_ext: NDArray,
+    *,
+    boundary: str | NDArray = "table2",
+    analysis: str = "static",
+    formulation: str = "incompatible",
+    method: str = "auto",
+    rtol: float = 1e-8,
+    maxiter: int = 2000,
+    check_memory: bool = True,
+) -> StaticResult:
+    """Static displacement and reactions of the layered box under nodal loads.
+
+    Parameters
+    ----------
+    mesh : LayeredMesh
+    layers : sequence of Layer or MaterialArrays
+        Materials indexed by ``mesh.slab_layer`` (e.g. :func:`pavement.materials.table1_layers`).
+    f_ext : ndarray (3, nnz, nny, nnx) or (nny, nnx)
+        External nodal forces [N]; a ``(nny, nnx)`` array is the vertical force on the surface
+        nodes (as written by :func:`pavement.contact.spread`), negative = downward.
+    boundary : str or ndarray
+        Constraint set, see :func:`boundary_mask` (default ``"table2"``).
+    analysis : {"static", "dynamic"}
+        Modulus used: ``E_static`` (Table 1 compressive modulus, default) or ``E``.
+    formulation : {"incompatible", "full"}
+    method : {"auto", "direct", "amg-cg"}
+        ``auto``: direct up to :data:`DIRECT_MAX_DOFS` dofs, AMG-preconditioned CG above.
+    rtol : float
+        Relative residual ``|f - K u| / |f|`` for ``amg-cg`` (default 1e-8).
+    maxiter : int
+        CG iteration limit; exceeding it raises ``RuntimeError``.
+    check_memory : bool
+        Refuse (``MemoryError``) when the estimate exceeds 90 % of MemAvailable.
+
+    Returns
+    -------
+    StaticResult
+    """
+    t0 = time.perf_counter()
+    if method not in ("auto", "direct", "amg-cg"):
+        raise ValueError(f"method={method!r} must be 'auto', 'direct' or 'amg-cg'")
+    if not (0 < rtol < 1):
+        raise ValueError(f"rtol={rtol!r} must be in (0, 1)")
+    f = _as_force(mesh, f_ext)
+    mask = boundary_mask(mesh, boundary)
+    if isinstance(boundary, str) and boundary == "none":
+        raise ValueError("boundary='none' leaves the stiffness singular; choose a constraint set")
+    N = mesh.n_nodes
+    n = 3 * N
+    if method == "auto":
+        method = "direct" if n <= DIRECT_MAX_DOFS else "amg-cg"
+    est = estimate_memory(mesh, method)
+    avail = _mem_available()
+    if check_memory and est > 0.9 * avail:
+        raise MemoryError(
+            f"static solve of {mesh.n_elements} elements ({n} dofs) with method={method!r} needs about "
+            f"{est / 2**30:.1f} GiB but only {avail / 2**30:.1f} GiB are available (MemAvailable); "
+            "use a coarser mesh or method='amg-cg'"
+        )
+    logger.info("static solve: %d elements, %d dofs, method %s, memory estimate %.2f GiB", mesh.n_elements, n, method, est / 2**30)
+
+    A = assemble_bsr(mesh, layers, analysis, formulation, fixed=mask)
+    t1 = time.perf_counter()
+    fixed_nm = to_node_major(mask) > 0.5
+    b = to_node_major(f)
+    b[fixed_nm] = 0.0
+    bnorm = float(np.linalg.norm(b))
+    iterations = 0
+    if bnorm == 0.0:
+        x = np.zeros(n)
+        t2 = t3 = time.perf_counter()
+    elif method == "direct":
+        perm = (3 * nested_dissection(mesh.node_shape)[:, None] + np.arange(3)).ravel()
+        Kc = A.tocsr()[perm][:, perm].tocsc()
+        lu = spla.splu(Kc, permc_spec="NATURAL", diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
+        t2 = time.perf_counter()
+        x = np.empty(n)
+        x[perm] = lu.solve(b[perm])
+        t3 = time.perf_counter()
+        logger.info("SuperLU (nested dissection order): %d factor entries", lu.L.nnz + lu.U.nnz)
+        del lu, Kc
+    else:
+        import pyamg
+
+        B = rigid_body_modes(mesh)
+        B[fixed_nm] = 0.0
+        opts = dict(symmetry="hermitian", strength=("symmetric", {"theta": 0.0}), max_coarse=1000, improve_candidates=None)
+        opts.update(_AMG_OPTIONS)
+        # pyamg draws random start vectors (spectral-radius estimates of the smoothers) from NumPy's
+        # global generator: seed it for the setup so the solve is reproducible, then restore it
+        rng_state = np.random.get_state()
+        np.random.seed(20240601)
+        try:
+            ml = pyamg.smoothed_aggregation_solver(A, B=B, coarse_solver="splu", **opts)
+        finally:
+            np.random.set_state(rng_state)
+        vcyc = _VCycle(ml, mesh.node_shape)
+        fine = vcyc.levels[0] if vcyc.levels else _Level(A)
+        t2 = time.perf_counter()
+        logger.info("AMG hierarchy: %d levels, operator complexity %.2f, setup %.1f s", len(ml.levels), ml.operator_complexity(), t2 - t1)
+        del ml
+        x, iterations, ok = _pcg(fine.matvec, vcyc.apply, b, rtol, maxiter)
+        t3 = time.perf_counter()
+        if not ok:
+            raise RuntimeError(f"AMG-CG did not reach rtol={rtol:g} in {maxiter} iterations")
+        del vcyc, fine
+    res = float(np.linalg.norm(b - A @ x) / bnorm) if bnorm > 0 else 0.0
+    x[fixed_nm] = 0.0
+    u = to_component_major(x, mesh.node_shape)
+
+    # reactions R = K_full u - f at the constrained nodes
+    del A
+    cnodes = np.nonzero(mask.reshape(3, N).any(axis=0))[0].astype(np.int64)
+    mat = _materials(mesh, layers, analysis)
+    A6 = axis_matrices(mat.lam, mat.mu, formulation)
+    Ku = np.empty((cnodes.size, 3))
+    _row_products_kernel(cnodes, mesh.x, mesh.y, mesh.z, mesh.slab_layer.astype(np.int64), A6, x.reshape(N, 3), Ku)
+    R = np.zeros((N, 3))
+    R[cnodes] = Ku - f.reshape(3, N).T[cnodes]
+    R *= mask.reshape(3, N).T
+    reactions = np.ascontiguousarray(R.T).reshape((3,) + mesh.node_shape)
+    t4 = time.perf_counter()
+    info = dict(
+        method=method, n_dofs=n, n_free=int(n - fixed_nm.sum()), iterations=iterations, residual=res,
+        t_assemble=t1 - t0, t_setup=t2 - t1, t_solve=t3 - t2, t_total=t4 - t0,
+        mem_estimate=est, peak_rss=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
+        boundary=boundary if isinstance(boundary, str) else "mask", analysis=analysis, formulation=formulation,
+    )
+    logger.info(
+        "static solve done: %s, %d iterations, residual %.2e, assemble %.2f s, setup %.2f s, solve %.2f s",
+        method, iterations, res, info["t_assemble"], info["t_setup"], info["t_solve"],
+    )
+    return StaticResult(u=u, reactions=reactions, info=info)

@@ -1,0 +1,307 @@
+"""The coupling master: action = reaction, observed order of the exchange, static initial state,
+a truck at rest, and the end-to-end chain (CLI run -> results file -> figures)."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from cosim.master import Coupling, CouplingOptions
+from cosim.road import RoadProfile
+from cosim.tyre import PatchModel
+from pavement.contact import SurfaceContact
+from pavement.explicit import ExplicitSolver, stable_time_step
+from pavement.materials import table1_layers
+from pavement.mesh import layered_mesh
+from vehicle_models.params import quarter_car_default
+from vehicle_models.quarter_car import QuarterCar
+
+TABLE1 = (0.15, 0.34, 0.20, 2.00)
+NAMES = ("asphalt", "base", "subbase", "subgrade")
+
+
+def small_mesh(length=4.0, width=2.0, h=0.2):
+    return layered_mesh(length, width, TABLE1, NAMES, h_fine=h, h_max=0.5, growth=1.5)
+
+
+def quarter_car_coupling(mesh, dt=None, extrapolate=True, boundary="absorbing", road=None, speed=10.0, x0=1.0):
+    layers = table1_layers()[:4]
+    pav = ExplicitSolver(mesh, layers, boundary=boundary, dt=dt)
+    car = QuarterCar(quarter_car_default(), speed=speed, x0=x0, y0=0.0)
+    c = Coupling(pav, SurfaceContact(mesh, outside="clip"), car, PatchModel(), road,
+                 CouplingOptions(speed=speed, extrapolate=extrapolate))
+    f = car.static_equilibrium(np.zeros(1))
+    c.f_now[:] = f
+    c.f_prev[:] = f
+    return c, car, pav
+
+
+def test_action_equals_reaction_every_step():
+    """Newton's third law at every step: the pavement's total nodal load equals minus the contact force
+    at the same time level (to round-off, 1e-10 relative), and over the run the vehicle's impulse equals
+    the pavement's up to the telescoping extrapolation term 0.5 dt (F_N - F_0)."""
+    mesh = small_mesh()
+    road = RoadProfile("D", seed=1).tabulated(-1.0, 6.0)
+    c, car, pav = quarter_car_coupling(mesh, road=road)
+    imp_pav = imp_veh = 0.0
+    f0 = None
+    for _ in range(300):
+        c.exchange()
+        if f0 is None:
+            f0 = c.f_now.sum()
+        assert abs(c.pavement_load_total() + c.f_now.sum()) <= 1e-10 * c.f_now.sum()
+        imp_pav += c.f_now.sum() * c.dt
+        imp_veh += float(np.sum(c.f_vehicle)) * c.dt
+        c.advance()
+    c.exchange()
+    f_end = c.f_now.sum()
+    # vehicle impulse sum (1.5 F_n - 0.5 F_{n-1}) dt = pavement impulse + 0.5 dt (F_{N-1} - F_0)
+    assert abs(imp_veh - imp_pav) < 0.5 * c.dt * abs(c.f_prev.sum() - f0) + 1e-9 * abs(imp_pav)
+    assert np.isfinite(f_end) and f_end > 0
+
+
+def _converge(extrapolate, T=0.03, levels=4):
+    mesh = small_mesh()
+    layers = table1_layers()[:4]
+    road = RoadProfile("E", seed=3).tabulated(-1.0, 6.0)
+    dt0 = stable_time_step(mesh, layers)
+    base = T / math.ceil(T / (0.8 * dt0))
+    out = []
+    for k in range(levels):
+        dt = base / 2**k
+        c, car, _ = quarter_car_coupling(mesh, dt=dt, extrapolate=extrapolate, road=road)
+        for _ in range(int(round(T / dt))):
+            c.step()
+        c.exchange()
+        out.append(car.outputs()["cg_z"])
+    return np.abs(np.diff(out))
+
+
+def test_exchange_order_on_the_fe_pavement():
+    """Halving dt on the FE pavement (rough road, absorbing boundaries): holding F_n over the vehicle step
+    (zero-order hold) is first order (observed order 1 +- 0.15); the midpoint extrapolation
+    1.5 F_n - 0.5 F_{n-1} makes the vehicle's error at least 100x smaller at every dt.
+    (The extrapolated error, ~1e-6 of the response, is not in a clean asymptotic regime: the pavement's
+    own dashpot terms use the half-step velocity, which is first order.)"""
+    e_hold = _converge(False)
+    e_extr = _converge(True)
+    orders = np.log2(e_hold[:-1] / e_hold[1:])
+    assert np.all(np.abs(orders - 1.0) < 0.15), orders
+    assert np.all(e_extr * 100 < e_hold), (e_extr, e_hold)
+
+
+class _WinklerStub:
+    """A one-DOF pavement (mass m_p on a spring k_p and dashpot c_p) stepped by central differences,
+    exposing just what the coupling master uses; second order on its own."""
+
+    class _Mesh:
+        x = np.array([-100.0, 100.0])
+
+    def __init__(self, dt, m=500.0, k=5e7, c=2e4):
+        self.mesh = self._Mesh()
+        self.dt, self.m, self.k, self.c = dt, m, k, c
+        self.u = np.zeros((1, 1))
+        self.vh = 0.0  # velocity at t - dt/2
+        self.f_surface = np.zeros((1, 1))
+
+    def surface_uz(self):
+        return self.u
+
+    def step(self, n=1):
+        for _ in range(n):
+            # velocity at t_n for the dashpot from the half steps (second order: average with a predictor)
+            a_pred = (self.f_surface[0, 0] - self.k * self.u[0, 0] - self.c * self.vh) / self.m
+            v_n = self.vh + 0.5 * self.dt * a_pred
+            a = (self.f_surface[0, 0] - self.k * self.u[0, 0] - self.c * v_n) / self.m
+            self.vh += self.dt * a
+            self.u[0, 0] += self.dt * self.vh
+
+
+class _OnePoint:
+    def weights(self, patches):
+        return None if len(patches) == 0 else 1
+
+    def sample(self, w, field):
+        return np.array([field[0, 0]])
+
+    def spread(self, w, forces, out):
+        out[0, 0] += forces[0]
+
+
+def _stub_run(dt, extrapolate, T=0.2):
+    car = QuarterCar(quarter_car_default(), speed=0.0, x0=0.0)
+    pav = _WinklerStub(dt)
+    c = Coupling(pav, _OnePoint(), car, PatchModel(), None, CouplingOptions(extrapolate=extrapolate))
+    c._weights = 1
+    # start off equilibrium: the car dropped from 5 mm above its static position
+    f = car.static_equilibrium(np.zeros(1))
+    x = car.get_state()["x"]
+    car.set_initial_state((x[0] + 0.005, x[1]))
+    pav.u[0, 0] = -f[0] / pav.k  # the pavement in its static state
+    c.f_now[:] = f
+    c.f_prev[:] = f
+    for _ in range(int(round(T / dt))):
+        c.step()
+    c.exchange()
+    return car.outputs()["cg_z"]
+
+
+def test_exchange_is_second_order_with_a_second_order_pavement():
+    """With a pavement stand-in that is itself second order (1-DOF, central differences with a
+    predicted dashpot velocity), the coupled response (the quarter car dropped 5 mm) converges at an
+    observed order of 2 (measured 2.15-2.3; accepted 1.8-2.6) with the midpoint extrapolation and 1
+    (1.00-1.002; accepted +-0.1) with a zero-order hold. Reference: Richardson differences."""
+    dts = [4e-3 / 2**k for k in range(4)]
+    for extrap, lo, hi in ((True, 1.8, 2.6), (False, 0.9, 1.1)):
+        y = [_stub_run(dt, extrap) for dt in dts]
+        e = np.abs(np.diff(y))
+        orders = np.log2(e[:-1] / e[1:])
+        assert np.all((orders > lo) & (orders < hi)), (extrap, orders, e)
+
+
+# ---------------------------------------------------------------------------- scenario level
+SMALL_SCENARIO = """
+title = "small test run"
+[pavement]
+layers_preset = "table1"
+boundary = "absorbing"
+[pavement.mesh]
+length = 9.0
+width = 4.0
+h_fine = 0.2
+h_max = 0.6
+growth = 1.4
+fine_y = [[-1.4, 1.4]]
+[vehicle]
+kind = "exudyn"
+model = "truck"
+[run]
+speed_kmh = 60.0
+duration = {duration}
+x_start = 6.5
+[output]
+sample_every = 5
+snapshot_times = [0.004]
+snapshot_planes = ["surface", "base_top"]
+[checkpoint]
+every = {ckpt}
+[[probes]]
+name = "defl"
+x = 6.0
+y = -1.095
+quantity = "uz"
+[[probes]]
+name = "ezz_base"
+x = 6.0
+y = -1.095
+z = -0.15
+layer = "base"
+quantity = "ezz"
+"""
+
+
+def _write_scenario(tmp_path, duration=0.008, ckpt=0):
+    p = tmp_path / "small.toml"
+    p.write_text(SMALL_SCENARIO.format(duration=duration, ckpt=ckpt))
+    return p
+
+
+@pytest.mark.integration
+def test_cli_run_results_and_plot(tmp_path):
+    """`cosim run` writes a self-describing results file (xarray-readable, units on every variable),
+    the resolved scenario and a summary; `cosim plot` draws the figures from it. The truck starts in
+    the coupled static state, so the contact forces at t = 0 sum to m g (0.01 %)."""
+    import xarray as xr
+
+    scn = _write_scenario(tmp_path)
+    out = tmp_path / "run"
+    r = subprocess.run([sys.executable, "-m", "cosim", "run", str(scn), "--out", str(out), "-q"],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    assert (out / "scenario.toml").exists() and (out / "summary.json").exists()
+    ds = xr.open_dataset(out / "results.nc")
+    for name in ("cg_z", "cg_az", "pitch", "roll", "contact_force", "probe_defl", "probe_ezz_base"):
+        assert name in ds and "units" in ds[name].attrs
+    f0 = ds.contact_force.isel(time=0).values
+    assert abs(f0.sum() - 16000 * 9.81) < 1e-4 * 16000 * 9.81
+    assert ds.probe_defl.values.max() < 0  # deflected downwards
+    assert "snap_surface_uz" in ds and np.isfinite(ds.snap_surface_uz.values).all()
+    ds.close()
+    r = subprocess.run([sys.executable, "-m", "cosim", "plot", str(out)], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    figs = list((out / "figures").glob("*.png"))
+    assert len(figs) >= 6 and all(f.stat().st_size > 1000 for f in figs)
+
+
+@pytest.mark.integration
+def test_bad_scenario_gives_clean_error(tmp_path):
+    """A scenario with a typo and an out-of-range value fails before any work with exit code 2 and a
+    message naming both keys (no traceback)."""
+    p = tmp_path / "bad.toml"
+    p.write_text(SMALL_SCENARIO.format(duration=0.01, ckpt=0).replace("growth = 1.4", "growht = 1.4")
+                 .replace("speed_kmh = 60.0", "speed_kmh = -5.0"))
+    r = subprocess.run([sys.executable, "-m", "cosim", "run", str(p), "--out", str(tmp_path / "o")],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2
+    assert "growht" in r.stderr and "growth" in r.stderr and "run.speed_kmh" in r.stderr
+    assert "Traceback" not in r.stderr
+
+
+@pytest.mark.integration
+def test_vehicle_leaving_the_mesh_is_refused(tmp_path):
+    """The whole path is checked before the run: a duration that takes the front tyres past the mesh end
+    is an error naming run.duration and the longest allowed duration."""
+    from cosim.build import build_simulation
+    from cosim.config import ScenarioError, load_scenario
+
+    scn = load_scenario(_write_scenario(tmp_path, duration=0.5))
+    with pytest.raises(ScenarioError, match=r"run\.duration.*at most"):
+        build_simulation(scn)
+
+
+@pytest.mark.integration
+def test_sigkill_then_resume_is_bit_identical(tmp_path):
+    """Kill a run with SIGKILL after its first checkpoints, `cosim resume` it, and compare with an
+    uninterrupted run of the same scenario: every recorded variable is bit-for-bit identical (same
+    thread count on both)."""
+    import os
+    import signal
+    import time
+
+    import xarray as xr
+
+    scn = _write_scenario(tmp_path, duration=0.05, ckpt=150)
+    full, killed = tmp_path / "full", tmp_path / "killed"
+    env = dict(os.environ, NUMBA_NUM_THREADS="2")
+    r = subprocess.run([sys.executable, "-m", "cosim", "run", str(scn), "--out", str(full), "-q"],
+                       capture_output=True, text=True, timeout=600, env=env)
+    assert r.returncode == 0, r.stderr
+    p = subprocess.Popen([sys.executable, "-m", "cosim", "run", str(scn), "--out", str(killed), "-q"],
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
+    deadline = time.time() + 300
+    while time.time() < deadline:
+        ck = list((killed / "checkpoints").glob("ckpt_*.npz")) if (killed / "checkpoints").exists() else []
+        if len(ck) >= 2 or p.poll() is not None:
+            break
+        time.sleep(0.05)
+    assert p.poll() is None, "the run finished before it could be killed; lengthen it"
+    p.send_signal(signal.SIGKILL)
+    p.wait()
+    partial = xr.open_dataset(killed / "results.nc")  # still opens after the kill
+    n_partial = partial.sizes["time"]
+    partial.close()
+    r = subprocess.run([sys.executable, "-m", "cosim", "resume", str(killed), "-q"],
+                       capture_output=True, text=True, timeout=600, env=env)
+    assert r.returncode == 0, r.stderr
+    a, b = xr.open_dataset(full / "results.nc"), xr.open_dataset(killed / "results.nc")
+    assert a.sizes["time"] == b.sizes["time"] > n_partial
+    for name in a.data_vars:
+        if name in ("wall_time",):
+            continue
+        np.testing.assert_array_equal(a[name].values, b[name].values, err_msg=name)
+    a.close()
+    b.close()
