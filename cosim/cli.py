@@ -156,6 +156,9 @@ def main(argv: list[str] | None = None) -> int:
     except (FileNotFoundError, ValueError) as exc:
         print(f"cosim: error: {exc}", file=sys.stderr)
         return 2
+    except RuntimeError as exc:  # InstabilityError, checkpoint errors: a diagnosis, not a traceback
+        print(f"cosim: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 3
     except KeyboardInterrupt:
         print("cosim: interrupted", file=sys.stderr)
         return 130

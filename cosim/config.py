@@ -853,7 +853,7 @@ class VehicleConfig:
     model: str | None = _f(_Choice(("truck", "half_truck", "quarter_car")))
     preset: str = _f(_Choice(VEHICLE_PRESETS), "eq1168g1")
     load: str = _f(_Choice(("standard", "overload")), "standard")
-    params: tuple[tuple[str, float], ...] = _f(_Map(_Num()), ())
+    params: tuple[tuple[str, float], ...] = _f(_Map(_Num(), identifier_keys=False), ())  # dotted names: "rear.tyre.stiffness"
     fmu: FmuConfig | None = _f(_Table(FmuConfig))
     tyre: TyreConfig = _f(_Table(TyreConfig), TyreConfig())
 

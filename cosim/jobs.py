@@ -183,11 +183,34 @@ def run_scenario(scn: Scenario | str | os.PathLike, out_dir: str | os.PathLike, 
     snapshot, checkpoint = _callbacks(sim, writer, out)
     n_end = sim.n_steps if stop_after_steps is None else min(sim.n_steps, int(stop_after_steps))
     try:
-        summary = simulate(sim.coupling, n_end, writer=writer, probes=sim.probes, plan=_plan(sim), snapshot=snapshot,
-                           checkpoint=checkpoint if scn.checkpoint.every else None, progress=progress)
+        summary = _guarded(sim, out, lambda: simulate(sim.coupling, n_end, writer=writer, probes=sim.probes,
+                                                      plan=_plan(sim), snapshot=snapshot,
+                                                      checkpoint=checkpoint if scn.checkpoint.every else None,
+                                                      progress=progress))
     finally:
         writer.close()
     return _finish(sim, summary, out, static_info)
+
+
+def _guarded(sim: Simulation, out: Path, fn):
+    """Run ``fn``; on an instability save the state for inspection (``unstable_state.npz``) and re-raise."""
+    from pavement.explicit import InstabilityError
+
+    try:
+        return fn()
+    except InstabilityError:
+        from cosim.checkpoint import save_checkpoint
+
+        c = sim.coupling
+        state = {"pavement": c.pavement.get_state(), "coupling": c.get_state(),
+                 "meta": {"time": c.time, "step": c.n, "fingerprint": scenario_fingerprint(sim.scenario)}}
+        try:
+            state["vehicle"] = c.vehicle.get_state()
+        except Exception:  # noqa: BLE001 - an FMU that cannot be checkpointed must not hide the instability
+            logger.warning("vehicle state not saved (its get_state failed)")
+        path = save_checkpoint(out / "unstable", c.n, state, keep=1)
+        logger.error("unstable run: state saved for inspection in %s", path)
+        raise
 
 
 def resume_run(out_dir: str | os.PathLike, *, progress: bool = True) -> RunSummary:
@@ -217,8 +240,10 @@ def resume_run(out_dir: str | os.PathLike, *, progress: bool = True) -> RunSumma
     writer = ResultsWriter.reopen(out / RESULTS, truncate_after=t_ckpt - 0.5 * sim.dt, flush_seconds=scn.output.flush_seconds)
     snapshot, checkpoint = _callbacks(sim, writer, out)
     try:
-        summary = simulate(sim.coupling, sim.n_steps, writer=writer, probes=sim.probes, plan=_plan(sim),
-                           snapshot=snapshot, checkpoint=checkpoint if scn.checkpoint.every else None, progress=progress)
+        summary = _guarded(sim, out, lambda: simulate(sim.coupling, sim.n_steps, writer=writer, probes=sim.probes,
+                                                      plan=_plan(sim), snapshot=snapshot,
+                                                      checkpoint=checkpoint if scn.checkpoint.every else None,
+                                                      progress=progress))
     finally:
         writer.close()
     return _finish(sim, summary, out, None)

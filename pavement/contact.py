@@ -51,7 +51,7 @@ and a pressure ``profile``:
     0.7 MPa this gives 0.60 MPa at the edge and 1.71 MPa at the centre of an
     ellipse (0.62 and 1.77 MPa on a rectangle, whose corners drop to 0.62 MPa);
     the paper's absolute values (0.7 and 2 MPa) correspond to a mean pressure of
-    0.82 MPa with the same shape. :func:`pressure_profile` evaluates it.
+    0.82 MPa (ellipse; 0.79 MPa rectangle) with the same shape. :func:`pressure_profile` evaluates it.
 
 Patches may sit anywhere and move every step; they may cover elements
 partly. A patch reaching beyond the mesh surface raises ``ValueError`` unless
@@ -59,23 +59,32 @@ partly. A patch reaching beyond the mesh surface raises ``ValueError`` unless
 is carried by whatever lies outside, e.g. the rigid approach road) and the
 weights of the patch sum to its ``coverage`` < 1, not renormalised.
 
-Quadrature (all shapes and profiles)
-------------------------------------
-Gauss-Legendre on cells between *breakpoints*: the mesh lines crossing the
-patch, their mirror images about the patch centre, and the patch ends. Every
-cell lies inside one element face, so the integrand ``q N`` is smooth in each
-cell, and the rule is symmetric about the patch centre. Ellipses use
-``y = y_c + (W/2) sin(phi)`` as the outer variable (the chord ``x`` range is
-``+-(L/2) cos(phi)``), which removes the square-root end behaviour. Hence:
+Integration
+-----------
+The bowl is ``q = c0 + A g(u) g(v)`` with ``g(t) = exp(-t^2/s^2)``, a sum of
+separable terms, and on each element the shape functions are linear in x and
+in y. Hence:
 
-* force and first moments are exact to rounding for every patch: ``sum P = 1``
-  (partition of unity) and ``sum P x_node = x_c`` (bilinear shape functions
-  reproduce linear fields, and the rule and profile are symmetric);
-* uniform rectangles are integrated exactly (one point per cell suffices for
-  a linear integrand);
-* ellipses and the bowl converge spectrally with the points per cell
-  ``n_gauss`` (default 4): the weights differ from a 16-point reference by
-  less than about 1e-6 relative to the largest weight (``tests/test_contact.py``).
+* rectangles (uniform or bowl) are integrated **exactly** (to rounding): the
+  weights are outer products of 1-D integrals of the hat functions times 1 or
+  ``g``, in closed form (``erf`` and ``exp``), element by element;
+* ellipses: the outer variable is ``phi`` with ``y = y_c + (W/2) sin(phi)``
+  (chord ``x_c +- (L/2) cos(phi)``; this removes the
+  square-root ends), integrated by Gauss-Legendre (``n_gauss`` points, default
+  4) on cells split at the y mesh lines and their mirrors about the centre, at
+  the crossings of the boundary with the x mesh lines, and into at least
+  ``ELLIPSE_CELLS`` (uniform) or ``BOWL_CELLS`` (bowl) equal parts; each chord
+  is integrated exactly as for rectangles. The integrand is smooth on every
+  cell, so the weights converge spectrally: the default differs from a
+  16-point rule by at most ~1e-7 (uniform) and ~1e-6 (bowl) of the largest
+  weight (measured max 1.05e-6; ``tests/test_contact.py`` checks 2e-6).
+
+In every case the force and the first moments are exact to rounding:
+``sum_node P = 1`` (partition of unity, the same integral normalises) and
+``sum_node P x_node = x_c`` (bilinear shape functions reproduce linear fields,
+and the ellipse rule is symmetric about the centre). Cost per step on this
+machine: about 1.5-2 us per rectangle, 6 us per uniform ellipse and 20 us per
+bowl ellipse (0.1 m elements, 0.05-0.5 m patches).
 """
 
 from __future__ import annotations

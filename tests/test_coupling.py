@@ -230,6 +230,8 @@ def test_cli_run_results_and_plot(tmp_path):
     assert abs(f0.sum() - 16000 * 9.81) < 1e-4 * 16000 * 9.81
     assert ds.probe_defl.values.max() < 0  # deflected downwards
     assert "snap_surface_uz" in ds and np.isfinite(ds.snap_surface_uz.values).all()
+    # energy balance of the pavement (kinetic + strain + damping + absorbed - external work): < 1 % of the total
+    assert np.nanmax(np.abs(ds.energy_balance_error_rel.values)) < 0.01
     ds.close()
     r = subprocess.run([sys.executable, "-m", "cosim", "plot", str(out)], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
@@ -305,3 +307,52 @@ def test_sigkill_then_resume_is_bit_identical(tmp_path):
         np.testing.assert_array_equal(a[name].values, b[name].values, err_msg=name)
     a.close()
     b.close()
+
+
+@pytest.mark.slow
+def test_demo_scenario_smooth_road(tmp_path):
+    """The built-in demo (EQ1168G1, 60 km/h, smooth road, Table 1 pavement): the paper reports a
+    mass-centre displacement range below 5 mm and an acceleration below g (Figs. 15-16); the pavement's
+    energy balance error stays below 1 % of its total energy (issue requirement). Measured on the
+    development machine: range 0.089 mm, max |a| 0.006 m/s^2, balance error 9e-15 relative."""
+    import xarray as xr
+
+    from cosim.config import load_builtin
+    from cosim.jobs import run_scenario
+
+    s = run_scenario(load_builtin("demo"), tmp_path / "demo", progress=False)
+    assert s.status == "finished"
+    ds = xr.open_dataset(tmp_path / "demo" / "results.nc")
+    assert float(ds.cg_z.max() - ds.cg_z.min()) < 5e-3
+    assert float(np.abs(ds.cg_az.values).max()) < 9.81
+    assert np.nanmax(np.abs(ds.energy_balance_error_rel.values)) < 0.01
+    ds.close()
+
+
+@pytest.mark.integration
+def test_unstable_run_stops_with_diagnosis_and_saved_state(tmp_path, monkeypatch):
+    """Fault injection: the pavement is stepped at 1.5x its critical time step (bypassing the check that
+    refuses such a dt). The health check stops the run with the step, time, worst node, layer and stable
+    dt in the error, the state is saved for inspection, and the results written so far stay readable."""
+    import xarray as xr
+
+    import cosim.jobs as jobs
+    from cosim.build import build_simulation
+    from cosim.config import load_scenario, override
+    from pavement.explicit import InstabilityError
+
+    def unstable_build(scn, **kw):
+        sim = build_simulation(scn, **kw)
+        sim.pavement._set_dt_unchecked(1.5 * sim.pavement.critical_dt)
+        sim.coupling.dt = sim.pavement.dt
+        return sim
+
+    monkeypatch.setattr(jobs, "build_simulation", unstable_build)
+    scn = override(load_scenario(_write_scenario(tmp_path, duration=0.02)), {"solver.health_every": 20})
+    with pytest.raises(InstabilityError) as info:
+        jobs.run_scenario(scn, tmp_path / "bad", progress=False)
+    e = info.value
+    assert e.step > 0 and e.stable_dt > 0 and e.layer in ("asphalt", "base", "subbase", "subgrade")
+    assert str(e.step) in str(e) and e.layer in str(e)
+    assert list((tmp_path / "bad" / "unstable").glob("ckpt_*.npz"))
+    xr.open_dataset(tmp_path / "bad" / "results.nc").close()
