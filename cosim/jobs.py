@@ -257,16 +257,22 @@ class StaticReport:
     forces: np.ndarray
     fe_deflection: np.ndarray
     let_deflection: np.ndarray
+    let_rigid_deflection: np.ndarray
     max_deflection: float
     iterations: int
+    depth: float
 
     def table(self) -> str:
-        lines = [f"{'tyre':<18}{'force [kN]':>12}{'FE defl. [mm]':>15}{'LET defl. [mm]':>16}{'diff [%]':>10}"]
+        lines = [f"{'tyre':<18}{'force [kN]':>11}{'FE [mm]':>10}{'LET rigid [mm]':>16}{'diff [%]':>9}"
+                 f"{'LET half-space [mm]':>21}{'diff [%]':>9}"]
         for i, n in enumerate(self.contact_names):
-            fe, le = self.fe_deflection[i] * 1e3, self.let_deflection[i] * 1e3
-            d = 100 * (fe - le) / le if le else math.nan
-            lines.append(f"{n:<18}{self.forces[i] / 1e3:>12.2f}{fe:>15.4f}{le:>16.4f}{d:>10.2f}")
+            fe, lr, le = self.fe_deflection[i] * 1e3, self.let_rigid_deflection[i] * 1e3, self.let_deflection[i] * 1e3
+            d1 = 100 * (fe - lr) / lr if lr else math.nan
+            d2 = 100 * (fe - le) / le if le else math.nan
+            lines.append(f"{n:<18}{self.forces[i] / 1e3:>11.2f}{fe:>10.4f}{lr:>16.4f}{d1:>9.2f}{le:>21.4f}{d2:>9.2f}")
         lines.append(f"maximum surface deflection (FE): {self.max_deflection * 1e3:.4f} mm")
+        lines.append(f"LET rigid: the same layers on a (1000x stiffer) base at the mesh depth {self.depth:g} m, like the FE's"
+                     " fixed bottom; LET half-space: the bottom layer continues to infinite depth")
         return "\n".join(lines)
 
 
@@ -300,14 +306,19 @@ def static_analysis(scn: Scenario | str | os.PathLike, out_dir: str | os.PathLik
     bottom = sim.layers[-1]
     layers.append(ElasticLayer(bottom.E_static, bottom.nu, None))
     loads = [CircularLoad.from_force(x, y, f, p) for (x, y), f, p in zip(xy, res.forces, tyres.pressure) if f > 0]
-    let = -layered_response(layers, loads, np.column_stack([xy, np.zeros(len(xy))])).displacement[:, 2]
-    report = StaticReport(tuple(sim.vehicle.contact_names), res.forces, fe, let, float(-u[2, -1].min()), res.iterations)
+    let = -layered_response(layers, loads, pts).displacement[:, 2]
+    rigid = [ElasticLayer(ly.E_static, ly.nu, ly.thickness) for ly in sim.layers]
+    rigid.append(ElasticLayer(1000 * bottom.E_static, bottom.nu, None))
+    let_rigid = -layered_response(rigid, loads, pts).displacement[:, 2]
+    report = StaticReport(tuple(sim.vehicle.contact_names), res.forces, fe, let, let_rigid, float(-u[2, -1].min()),
+                          res.iterations, float(sim.mesh.depth))
     ds = xr.Dataset(
         {
             "deflection": (("y", "x"), -u[2, -1], {"units": "m", "long_name": "surface deflection (positive down)"}),
             "contact_force": (("contact",), res.forces, {"units": "N", "long_name": "static contact force"}),
             "fe_deflection": (("contact",), fe, {"units": "m", "long_name": "FE deflection at the tyre centre"}),
-            "let_deflection": (("contact",), let, {"units": "m", "long_name": "layered elastic deflection at the tyre centre"}),
+            "let_deflection": (("contact",), let, {"units": "m", "long_name": "layered elastic deflection at the tyre centre (half-space)"}),
+            "let_rigid_deflection": (("contact",), let_rigid, {"units": "m", "long_name": "layered elastic deflection, rigid base at the mesh depth"}),
         },
         coords={"x": ("x", sim.mesh.x, {"units": "m"}), "y": ("y", sim.mesh.y, {"units": "m"}),
                 "contact": ("contact", list(sim.vehicle.contact_names))},
