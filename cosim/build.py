@@ -246,8 +246,10 @@ def build_simulation(scn: Scenario, *, check_memory: bool = True, static_analysi
 
         (x_lo, x_hi), _, _ = mesh.bounds
         road = RoadProfile(scn.road.roughness, seed=scn.road.seed).tabulated(x_lo - scn.run.approach - 10.0, x_hi + 10.0)
+    every = scn.vehicle.fmu.step_multiple if scn.vehicle.kind == "fmu" else 1
     coupling = Coupling(pavement, contact, vehicle, patch_model, road,
-                        CouplingOptions(speed=scn.speed_ms, fe_x_range=(float(mesh.x[0]), float(mesh.x[-1]))))
+                        CouplingOptions(speed=scn.speed_ms, fe_x_range=(float(mesh.x[0]), float(mesh.x[-1])),
+                                        vehicle_every=every))
     probes = ProbeRecorder(mesh, layers, scn.probes, scn.solver.formulation) if scn.probes else None
     n_steps = int(math.ceil(scn.duration_s / pavement.dt - 1e-9))
     logger.info("dt = %.4g s (stable %.4g s), %d steps, %d elements", pavement.dt, stable, n_steps, mesh.n_elements)

@@ -63,11 +63,23 @@ class CouplingOptions:
         is outside sit on a rigid road. ``None``: the mesh's x-range.
     speed : float
         Travel speed [m/s] (for the roughness velocity ``speed * r'(x)``).
+    vehicle_every : int
+        Multi-rate exchange: the vehicle is stepped (and its inputs updated)
+        every ``k`` pavement steps with ``k dt`` (0: the vehicle's
+        ``step_multiple`` hint, else 1). Between communication points the
+        vehicle's inputs are held (zero-order hold, first order in ``k dt``);
+        the pavement still gets the contact forces every step. Measured in
+        ``tests/test_coupling.py``.
     """
 
     extrapolate: bool = True
     fe_x_range: tuple[float, float] | None = None
     speed: float = 0.0
+    vehicle_every: int = 0
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.vehicle_every, int) and self.vehicle_every >= 0):
+            raise ValueError(f"vehicle_every={self.vehicle_every!r} must be an integer >= 0 (0: the vehicle's hint)")
 
 
 @dataclass
@@ -111,6 +123,8 @@ class Coupling:
         mesh = pavement.mesh
         self.fe_x_range = self.options.fe_x_range or (float(mesh.x[0]), float(mesh.x[-1]))
         self.n_contacts = len(vehicle.contact_names)
+        k = self.options.vehicle_every or int(getattr(vehicle, "step_multiple", 1) or 1)
+        self.k = max(1, int(k))
         self.tyre = vehicle.tyres()
         self.t0 = 0.0
         self.n = 0
@@ -226,7 +240,8 @@ class Coupling:
 
             z, vz = self.vehicle.contact_motion()
             return tyre_force(zs - np.asarray(z), vzs - np.asarray(vz), self.tyre.stiffness, self.tyre.damping)
-        self.vehicle.set_surface_motion(zs, vzs)
+        if self.n % self.k == 0:
+            self.vehicle.set_surface_motion(zs, vzs)
         return np.asarray(self.vehicle.contact_forces(), dtype=float)
 
     def _apply_pavement_load(self, fz) -> None:
@@ -315,11 +330,12 @@ class Coupling:
         self.surface_z, self.surface_vz = zs, vzs
         self._apply_pavement_load(f)
         if self.vehicle.causality == "force":
-            if self.options.extrapolate and self.n > 0:
-                self.f_vehicle = np.maximum(1.5 * f - 0.5 * self.f_prev, 0.0)
-            else:
-                self.f_vehicle = f
-            self.vehicle.set_contact_forces(self.f_vehicle)
+            if self.n % self.k == 0:
+                if self.options.extrapolate and self.n > 0 and self.k == 1:
+                    self.f_vehicle = np.maximum(1.5 * f - 0.5 * self.f_prev, 0.0)
+                else:
+                    self.f_vehicle = f
+                self.vehicle.set_contact_forces(self.f_vehicle)
         else:
             self.f_vehicle = f
         self._exchanged = self.n
@@ -329,7 +345,8 @@ class Coupling:
         """Advance vehicle and pavement ``t_n -> t_{n+1}`` with the forces of :meth:`exchange`."""
         self.exchange()
         t1 = _time.perf_counter()
-        self.vehicle.step(self.time, self.dt)
+        if self.n % self.k == 0:
+            self.vehicle.step(self.time, self.k * self.dt)
         t2 = _time.perf_counter()
         self.pavement.step(1)
         t3 = _time.perf_counter()

@@ -67,7 +67,8 @@ threads spinning between calls slowed numba's threads 3-fold on 2 cores.
 Iterations grow with the element aspect ratio of the tensor-product grading
 (measured to rtol 1e-8: Model 1 preset 59-64, the 1e6-element Model 2 preset
 41, graded deep validation boxes with aspect ratios up to ~60: ~500).
-``method="auto"`` picks ``direct`` up to :data:`DIRECT_MAX_DOFS` dofs.
+``method="auto"`` picks ``direct`` up to :data:`DIRECT_MAX_DOFS` dofs, and for
+strongly anisotropic meshes of moderate size (see :func:`solve_static`).
 """
 
 from __future__ import annotations
@@ -98,6 +99,7 @@ __all__ = [
     "assemble_bsr",
     "assemble_stiffness",
     "estimate_memory",
+    "max_aspect_ratio",
     "nested_dissection",
     "rigid_body_modes",
     "solve_static",
@@ -111,6 +113,11 @@ logger = logging.getLogger(__name__)
 BOUNDARIES = ("table2", "table2_roller", "bottom_fixed_only", "none")
 #: ``method="auto"`` uses the direct solver up to this many dofs (measured crossover, see module doc)
 DIRECT_MAX_DOFS = 8_000
+#: ... and also up to ANISOTROPIC_DIRECT_MAX_DOFS dofs when the largest element aspect ratio exceeds
+#: ANISOTROPIC_ASPECT (AMG-CG iterations grow with it: 131 784 dofs at aspect 300 took 1667
+#: iterations / 405 s against 71 s direct; Model 1, aspect 24, takes 59 iterations / 10 s)
+ANISOTROPIC_ASPECT = 40.0
+ANISOTROPIC_DIRECT_MAX_DOFS = 200_000
 
 #: extra keyword arguments for pyamg.smoothed_aggregation_solver (tuning experiments)
 _AMG_OPTIONS: dict = {}
@@ -587,6 +594,15 @@ def nested_dissection(node_shape: tuple[int, int, int], leaf: int = 64) -> NDArr
     return np.concatenate(out)
 
 
+def max_aspect_ratio(mesh: LayeredMesh) -> float:
+    """Largest edge ratio ``max(h) / min(h)`` over the bricks of the tensor-product mesh."""
+    dx, dy, dz = mesh.dx, mesh.dy, mesh.dz
+    # for each pair of axes the extreme ratio is attained by independent extremes
+    r = max(dx.max() / dy.min(), dy.max() / dx.min(), dx.max() / dz.min(), dz.max() / dx.min(),
+            dy.max() / dz.min(), dz.max() / dy.min())
+    return float(max(r, 1.0))
+
+
 def _mem_available() -> int:
     try:
         with open("/proc/meminfo") as fh:
@@ -602,8 +618,9 @@ def estimate_memory(mesh: LayeredMesh, method: str) -> int:
     """Estimated peak memory [bytes] of :func:`solve_static` with ``method`` (``direct``/``amg-cg``).
 
     BSR matrix: 76 bytes per 3x3 block. ``direct`` adds two CSR/CSC copies (12 bytes per entry)
-    and the SuperLU factors, about ``40 n_dofs^(4/3)`` entries of 12 bytes with the nested
-    dissection order (measured 37 n^(4/3) on a graded 20 280-element mesh). ``amg-cg`` adds the
+    and the SuperLU factors, about ``40 n_dofs^(4/3)`` entries with the nested dissection order
+    (measured 37 n^(4/3) at 65 000 and at 131 784 dofs), counted at 20 bytes per entry (measured
+    peak RSS 5.5 GiB at 131 784 dofs, estimate 5.3 GiB). ``amg-cg`` adds the
     smoothed-aggregation hierarchy and its setup temporaries, measured at about 2.6x the fine
     matrix, plus CG vectors (1e6 elements: estimate 7.7 GiB, measured peak RSS 7.0 GiB).
     """
@@ -612,7 +629,7 @@ def estimate_memory(mesh: LayeredMesh, method: str) -> int:
     n = 3 * mesh.n_nodes
     mat = 76 * nnzb
     if method == "direct":
-        fill = 12.0 * 40.0 * n ** (4.0 / 3.0)
+        fill = 20.0 * 40.0 * n ** (4.0 / 3.0)
         return int(mat + 2 * 12 * 9 * nnzb + fill)
     return int(mat * 3.6 + 20 * 8 * n)
 
@@ -869,7 +886,10 @@ def solve_static(
         Modulus used: ``E_static`` (Table 1 compressive modulus, default) or ``E``.
     formulation : {"incompatible", "full"}
     method : {"auto", "direct", "amg-cg"}
-        ``auto``: direct up to :data:`DIRECT_MAX_DOFS` dofs, AMG-preconditioned CG above.
+        ``auto``: direct up to :data:`DIRECT_MAX_DOFS` dofs, and up to
+        :data:`ANISOTROPIC_DIRECT_MAX_DOFS` when the largest element aspect ratio exceeds
+        :data:`ANISOTROPIC_ASPECT` and the factors fit in half the available memory;
+        AMG-preconditioned CG otherwise.
     rtol : float
         Relative residual ``|f - K u| / |f|`` for ``amg-cg`` (default 1e-8).
     maxiter : int
@@ -892,10 +912,16 @@ def solve_static(
         raise ValueError("boundary='none' leaves the stiffness singular; choose a constraint set")
     N = mesh.n_nodes
     n = 3 * N
-    if method == "auto":
-        method = "direct" if n <= DIRECT_MAX_DOFS else "amg-cg"
-    est = estimate_memory(mesh, method)
     avail = _mem_available()
+    aspect = max_aspect_ratio(mesh)
+    if method == "auto":
+        if n <= DIRECT_MAX_DOFS:
+            method = "direct"
+        elif aspect > ANISOTROPIC_ASPECT and n <= ANISOTROPIC_DIRECT_MAX_DOFS and estimate_memory(mesh, "direct") < 0.5 * avail:
+            method = "direct"
+        else:
+            method = "amg-cg"
+    est = estimate_memory(mesh, method)
     if check_memory and est > 0.9 * avail:
         raise MemoryError(
             f"static solve of {mesh.n_elements} elements ({n} dofs) with method={method!r} needs about "
@@ -970,6 +996,7 @@ def solve_static(
         t_assemble=t1 - t0, t_setup=t2 - t1, t_solve=t3 - t2, t_total=t4 - t0,
         mem_estimate=est, peak_rss=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
         boundary=boundary if isinstance(boundary, str) else "mask", analysis=analysis, formulation=formulation,
+        max_aspect_ratio=aspect,
     )
     logger.info(
         "static solve done: %s, %d iterations, residual %.2e, assemble %.2f s, setup %.2f s, solve %.2f s",

@@ -356,3 +356,24 @@ def test_unstable_run_stops_with_diagnosis_and_saved_state(tmp_path, monkeypatch
     assert str(e.step) in str(e) and e.layer in str(e)
     assert list((tmp_path / "bad" / "unstable").glob("ckpt_*.npz"))
     xr.open_dataset(tmp_path / "bad" / "results.nc").close()
+
+
+def test_multi_rate_vehicle_error_is_first_order_in_the_macro_step():
+    """Multi-rate exchange (the vehicle stepped every k pavement steps, inputs held): against the
+    single-rate run, the quarter car's error doubles with k (first order in k dt: measured ratios
+    1.98-1.99; accepted 1.8-2.2). Measured at k = 2 on a class E road: 4.5e-6 m on a 3.8e-4 m
+    mass-centre response (1.2 %); so multi-rate is an option for cheap vehicles' sake, not the default."""
+    mesh = small_mesh()
+    road = RoadProfile("E", seed=3).tabulated(-1.0, 6.0)
+    res = {}
+    for k in (1, 2, 4, 8):
+        c, car, _ = quarter_car_coupling(mesh, road=road)
+        c.options = CouplingOptions(speed=10.0, extrapolate=True, vehicle_every=k)
+        c.k = k
+        for _ in range(8 * (int(0.03 / c.dt) // 8)):
+            c.step()
+        c.exchange()
+        res[k] = car.outputs()["cg_z"]
+    e = np.array([abs(res[k] - res[1]) for k in (2, 4, 8)])
+    ratios = e[1:] / e[:-1]
+    assert np.all((ratios > 1.8) & (ratios < 2.2)), ratios
