@@ -122,17 +122,7 @@ def _unflatten(arrays: Mapping[str, np.ndarray], kinds: Mapping[str, Any]) -> di
 
 
 # --------------------------------------------------------------------------- files
-def _fsync_dir(path: Path) -> None:
-    try:
-        fd = os.open(path, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
+from cosim.results import _fsync_dir  # noqa: E402  (one helper for both durable writers)
 
 
 def _sha256_file(path: Path) -> str:
