@@ -143,6 +143,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["layered"]:  # the Burmister CLI parses its own options
+        from pavement.layered_elastic import main as le_main
+
+        return int(le_main(argv[1:]) or 0)
     parser = build_parser()
     args = parser.parse_args(argv)
     _setup_logging(args)

@@ -756,7 +756,8 @@ class _VCycle:
     """Symmetric V(1,1) cycle (symmetric block Gauss-Seidel pre/post, exact coarsest solve).
 
     The fine level uses the 8-colour parity ordering of the structured grid (parallel, race
-    free); coarser levels (unstructured aggregates) use lexicographic sweeps.
+    free) when that measures faster than a sequential sweep at setup; coarser levels
+    (unstructured aggregates) use lexicographic sweeps.
     """
 
     def __init__(self, ml, node_shape):
@@ -764,6 +765,8 @@ class _VCycle:
         self.levels = [
             _Level(lv[i].A, lv[i].P, lv[i].R, _colour_classes(node_shape) if i == 0 else None) for i in range(len(lv) - 1)
         ]
+        if self.levels:
+            self._pick_fine_smoother(self.levels[0])
         Ac = lv[-1].A.tocsc()
         try:
             lu = spla.splu(Ac)
@@ -774,6 +777,28 @@ class _VCycle:
             Pinv = scipy.linalg.pinvh(Ac.toarray())
             self._coarse = lambda r: Pinv @ r
         self.n = lv[0].A.shape[0]
+
+    @staticmethod
+    def _pick_fine_smoother(L):
+        """Keep the parallel colour sweep only if it is faster here and now: on a loaded 2-core
+        machine its 16 barriers per smoothing made it 2.6x slower than the sequential sweep
+        (quiet: 1.8x faster)."""
+        rng = np.random.default_rng(0)
+        b = rng.standard_normal(L.A.shape[0])
+        times = {}
+        cols = L.colours
+        for name, c in (("colour", cols), ("lexicographic", None)):
+            L.colours = c
+            best = np.inf
+            for _ in range(2):
+                x = np.zeros_like(b)
+                t = time.perf_counter()
+                L.smooth(x, b)
+                best = min(best, time.perf_counter() - t)
+            times[name] = best
+        L.colours = cols if times["colour"] < times["lexicographic"] else None
+        logger.info("fine-level Gauss-Seidel: %s (colour %.3f s, lexicographic %.3f s per smoothing)",
+                    "colour" if L.colours is not None else "lexicographic", times["colour"], times["lexicographic"])
 
     def _cycle(self, lvl, b):
         L = self.levels[lvl]

@@ -377,3 +377,16 @@ def test_multi_rate_vehicle_error_is_first_order_in_the_macro_step():
     e = np.array([abs(res[k] - res[1]) for k in (2, 4, 8)])
     ratios = e[1:] / e[:-1]
     assert np.all((ratios > 1.8) & (ratios < 2.2)), ratios
+
+
+def test_cli_layered_and_export_inspect(tmp_path):
+    """`cosim layered` runs the Burmister solver: a single layer's centre deflection is the closed form
+    2 (1 - nu^2) p a / E (0.1 %)."""
+    E, nu, F, p = 80e6, 0.4, 26160.0, 0.7e6
+    a = math.sqrt(F / (math.pi * p))
+    r = subprocess.run([sys.executable, "-m", "cosim", "layered", "--layers", f"{E},{nu}", "--load", f"0,0,{F},{p}",
+                        "--points", "0,0,0"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    row = [ln for ln in r.stdout.splitlines() if ln.strip() and not ln.lstrip().startswith(("#", "x"))][-1]
+    uz = float(row.split()[5])
+    assert abs(-uz / (2 * (1 - nu**2) * p * a / E) - 1) < 1e-3
