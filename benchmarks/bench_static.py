@@ -41,7 +41,9 @@ def _peak_gib() -> float:
 def bench(name: str, method: str = "auto") -> dict:
     mesh = preset_mesh(name)
     layers = table1_layers()
-    f = _tyre_load(mesh, 0.0, 0.95)
+    (x0, x1), _, _ = mesh.bounds
+    x_load = 0.0 if x0 < -0.5 < 0.5 < x1 else 0.5 * (x0 + x1)  # Model 1: under the rear axle
+    f = _tyre_load(mesh, x_load, 0.95)
     t = time.perf_counter()
     K = assemble_stiffness(mesh, layers)
     t_csr = time.perf_counter() - t

@@ -218,7 +218,7 @@ def build_simulation(scn: Scenario, *, check_memory: bool = True, static_analysi
     layers = scn.pavement.build_layers()
     need = ExplicitSolver.estimate_memory(mesh)
     have = available_memory()
-    logger.info("mesh: %s", mesh.summary_dict())
+    logger.info("mesh: %s; explicit solver memory estimate %.1f MiB", mesh.summary_dict(), need / 2**20)
     if check_memory and need > 0.8 * have:
         raise ScenarioError([f"pavement.mesh: the mesh of {mesh.n_elements} elements needs about {need / 2**30:.2f} GiB,"
                              f" more than 80 % of the {have / 2**30:.2f} GiB available; coarsen it (h_fine, h_max, growth)"],

@@ -100,18 +100,18 @@ from numpy.typing import NDArray
 from pavement.mesh import LayeredMesh
 
 __all__ = [
-    "SHAPES",
-    "PROFILES",
     "BOWL_PEAK_TO_EDGE",
     "BOWL_WIDTH",
-    "Patches",
+    "PROFILES",
+    "SHAPES",
     "PatchWeights",
-    "bowl_parameters",
-    "pressure_profile",
-    "patch_weights",
-    "spread",
-    "sample",
+    "Patches",
     "SurfaceContact",
+    "bowl_parameters",
+    "patch_weights",
+    "pressure_profile",
+    "sample",
+    "spread",
 ]
 
 SHAPES = ("rectangle", "ellipse")
@@ -273,10 +273,8 @@ _GL_X, _GL_W = _gauss_table()
 def _locate(grid, v):
     """Index ``e`` of the interval ``[grid[e], grid[e+1]]`` containing ``v`` (clipped)."""
     e = np.searchsorted(grid, v) - 1
-    if e < 0:
-        e = 0
-    if e > grid.size - 2:
-        e = grid.size - 2
+    e = max(e, 0)
+    e = min(e, grid.size - 2)
     return e
 
 

@@ -41,12 +41,12 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from pavement.element import MONOMIALS, _RELAXED, constitutive_matrix
+from pavement.element import _RELAXED, MONOMIALS, constitutive_matrix
 from pavement.materials import Layer, MaterialArrays, material_arrays
 from pavement.mesh import LayeredMesh
 from pavement.static import _axis_operators
 
-__all__ = ["ProbeSet", "PlaneField", "plane_probes", "plane_field", "QUANTITIES"]
+__all__ = ["QUANTITIES", "PlaneField", "ProbeSet", "plane_field", "plane_probes"]
 
 #: component names accepted by :func:`plane_field`
 QUANTITIES = {
@@ -87,7 +87,7 @@ def _layer_index(mesh: LayeredMesh, layer) -> int:
             raise ValueError(f"layer={layer!r} not in mesh.layer_names {mesh.layer_names}")
         return mesh.layer_names.index(layer)
     li = int(layer)
-    if li not in set(int(v) for v in np.unique(mesh.slab_layer)):
+    if li not in {int(v) for v in np.unique(mesh.slab_layer)}:
         raise ValueError(f"layer={layer!r} is not in this mesh (slab layers {sorted(set(mesh.slab_layer.tolist()))})")
     return li
 
@@ -194,7 +194,7 @@ class ProbeSet:
         self._B = B
 
         # gather indices into the component-major ravel of u and trilinear weights
-        nnz_, nny, nnx = mesh.node_shape
+        _, nny, nnx = mesh.node_shape
         N = mesh.n_nodes
         idx = np.empty((n, 24), dtype=np.int64)
         Nw = np.empty((n, 8))

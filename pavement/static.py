@@ -60,12 +60,14 @@ to element shape, but its time and memory grow like n^2 and n^(4/3)
 preconditioned by a symmetric V(1,1) cycle on pyamg's smoothed-aggregation
 hierarchy (built on the BSR matrix, block size 3, strength theta = 0, the six
 rigid-body modes as near-null space, zeroed at constrained dofs). The cycle
-itself is ours (numba): block Gauss-Seidel with the 8-colour parity order of
-the grid on the fine level (parallel, race free), lexicographic below, exact
-coarsest solve; CG's vector operations are numba kernels too, because BLAS
+itself is ours (numba): symmetric block Gauss-Seidel, on the fine level in the
+8-colour parity order of the grid (parallel, race free) or sequential,
+whichever measures faster at setup (on this shared 2-core machine the
+parallel sweep is 1.8x faster when idle and 2.6x slower when loaded),
+lexicographic below, exact coarsest solve; CG's vector operations are numba kernels too, because BLAS
 threads spinning between calls slowed numba's threads 3-fold on 2 cores.
 Iterations grow with the element aspect ratio of the tensor-product grading
-(measured to rtol 1e-8: Model 1 preset 59-64, the 1e6-element Model 2 preset
+(measured to rtol 1e-8: Model 1 preset 59-71, the 1e6-element Model 2 preset
 41, graded deep validation boxes with aspect ratios up to ~60: ~500).
 ``method="auto"`` picks ``direct`` up to :data:`DIRECT_MAX_DOFS` dofs, and for
 strongly anisotropic meshes of moderate size (see :func:`solve_static`).
@@ -94,17 +96,17 @@ __all__ = [
     "BOUNDARIES",
     "DIRECT_MAX_DOFS",
     "StaticResult",
-    "axis_matrices",
-    "boundary_mask",
     "assemble_bsr",
     "assemble_stiffness",
+    "axis_matrices",
+    "boundary_mask",
     "estimate_memory",
     "max_aspect_ratio",
     "nested_dissection",
     "rigid_body_modes",
     "solve_static",
-    "to_node_major",
     "to_component_major",
+    "to_node_major",
 ]
 
 logger = logging.getLogger(__name__)
@@ -940,9 +942,7 @@ def solve_static(
     avail = _mem_available()
     aspect = max_aspect_ratio(mesh)
     if method == "auto":
-        if n <= DIRECT_MAX_DOFS:
-            method = "direct"
-        elif aspect > ANISOTROPIC_ASPECT and n <= ANISOTROPIC_DIRECT_MAX_DOFS and estimate_memory(mesh, "direct") < 0.5 * avail:
+        if n <= DIRECT_MAX_DOFS or aspect > ANISOTROPIC_ASPECT and n <= ANISOTROPIC_DIRECT_MAX_DOFS and estimate_memory(mesh, "direct") < 0.5 * avail:
             method = "direct"
         else:
             method = "amg-cg"
@@ -968,7 +968,7 @@ def solve_static(
     elif method == "direct":
         perm = (3 * nested_dissection(mesh.node_shape)[:, None] + np.arange(3)).ravel()
         Kc = A.tocsr()[perm][:, perm].tocsc()
-        lu = spla.splu(Kc, permc_spec="NATURAL", diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
+        lu = spla.splu(Kc, permc_spec="NATURAL", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
         t2 = time.perf_counter()
         x = np.empty(n)
         x[perm] = lu.solve(b[perm])
@@ -980,7 +980,7 @@ def solve_static(
 
         B = rigid_body_modes(mesh)
         B[fixed_nm] = 0.0
-        opts = dict(symmetry="hermitian", strength=("symmetric", {"theta": 0.0}), max_coarse=1000, improve_candidates=None)
+        opts = {"symmetry": "hermitian", "strength": ("symmetric", {"theta": 0.0}), "max_coarse": 1000, "improve_candidates": None}
         opts.update(_AMG_OPTIONS)
         # pyamg draws random start vectors (spectral-radius estimates of the smoothers) from NumPy's
         # global generator: seed it for the setup so the solve is reproducible, then restore it
@@ -1016,13 +1016,13 @@ def solve_static(
     R *= mask.reshape(3, N).T
     reactions = np.ascontiguousarray(R.T).reshape((3,) + mesh.node_shape)
     t4 = time.perf_counter()
-    info = dict(
-        method=method, n_dofs=n, n_free=int(n - fixed_nm.sum()), iterations=iterations, residual=res,
-        t_assemble=t1 - t0, t_setup=t2 - t1, t_solve=t3 - t2, t_total=t4 - t0,
-        mem_estimate=est, peak_rss=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
-        boundary=boundary if isinstance(boundary, str) else "mask", analysis=analysis, formulation=formulation,
-        max_aspect_ratio=aspect,
-    )
+    info = {
+        "method": method, "n_dofs": n, "n_free": int(n - fixed_nm.sum()), "iterations": iterations, "residual": res,
+        "t_assemble": t1 - t0, "t_setup": t2 - t1, "t_solve": t3 - t2, "t_total": t4 - t0,
+        "mem_estimate": est, "peak_rss": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
+        "boundary": boundary if isinstance(boundary, str) else "mask", "analysis": analysis,
+        "formulation": formulation, "max_aspect_ratio": aspect,
+    }
     logger.info(
         "static solve done: %s, %d iterations, residual %.2e, assemble %.2f s, setup %.2f s, solve %.2f s",
         method, iterations, res, info["t_assemble"], info["t_setup"], info["t_solve"],

@@ -15,7 +15,7 @@ from pavement.contact import (
     sample,
     spread,
 )
-from pavement.mesh import graded_axis, layered_mesh
+from pavement.mesh import layered_mesh
 
 
 @pytest.fixture(scope="module")
@@ -105,7 +105,7 @@ def test_bowl_profile_mean_and_ratio(shape):
     q0 = pressure_profile(0.0, 0.0, shape, "bowl")
     q1 = pressure_profile(1.0, 0.0, shape, "bowl")
     assert abs(q0 / q1 - BOWL_PEAK_TO_EDGE) < 1e-12
-    A, s, m = bowl_parameters(shape)
+    A, _, m = bowl_parameters(shape)
     assert A > 0 and 0 < m < 1
 
 

@@ -12,12 +12,12 @@ import math
 import numpy as np
 import pytest
 
+from pavement import static as st
 from pavement.contact import Patches, patch_weights, spread
 from pavement.element import brick_stiffness
 from pavement.materials import Layer, material_arrays, table1_layers
 from pavement.mesh import LayeredMesh, graded_axis, layered_mesh, preset_mesh
 from pavement.response import ProbeSet
-from pavement import static as st
 from pavement.static import (
     assemble_bsr,
     assemble_stiffness,
@@ -200,13 +200,13 @@ def boussinesq_fe(n: int, D: float, h_max: float = 10.0, growth: float = 1.3, z_
     pts = np.stack([np.full(zs.size, xc), np.full(zs.size, xc), -zs], axis=1)
     axis = pts.copy()
     axis[:, :2] = 0.0
-    return dict(
-        mesh=m, result=res, ratio=-res.u[2, -1, 0, 0] / w0, zs=zs,
-        szz=ProbeSet(m, layer, pts).stress(res.u)[:, 2],
-        szz_exact=halfspace_circular_load(BOUS_E, BOUS_NU, CircularLoad(0.0, 0.0, a, BOUS_P), pts).stress[:, 2],
-        szz_axis=ProbeSet(m, layer, axis).stress(res.u)[:, 2],
-        szz_axis_exact=-BOUS_P * (1 - zs**3 / (a * a + zs * zs) ** 1.5),
-    )
+    return {
+        "mesh": m, "result": res, "ratio": -res.u[2, -1, 0, 0] / w0, "zs": zs,
+        "szz": ProbeSet(m, layer, pts).stress(res.u)[:, 2],
+        "szz_exact": halfspace_circular_load(BOUS_E, BOUS_NU, CircularLoad(0.0, 0.0, a, BOUS_P), pts).stress[:, 2],
+        "szz_axis": ProbeSet(m, layer, axis).stress(res.u)[:, 2],
+        "szz_axis_exact": -BOUS_P * (1 - zs**3 / (a * a + zs * zs) ** 1.5),
+    }
 
 
 def test_boussinesq_coarse():
@@ -288,13 +288,18 @@ def table1_fe(m: LayeredMesh, y_load: float, shape: str = "ellipse"):
     ub = ProbeSet(m, layers, pts).displacement(res.u)[:, 2]
     ps = ProbeSet(m, layers, [[0.0, y_load, -0.15]] * 2, layer=["base", "asphalt"])
     e = ps.strain(res.u)
-    return dict(basin=ub, ezz_base=e[0, 2], exx_asphalt=e[1, 0], eyy_asphalt=e[1, 1], info=res.info)
+    return {"basin": ub, "ezz_base": e[0, 2], "exx_asphalt": e[1, 0], "eyy_asphalt": e[1, 1], "info": res.info}
 
 
 def table1_burmister(y_load: float, dual: bool, rigid_below: float | None = None):
     """Burmister reference; ``rigid_below`` replaces the material below that depth by a 1000x stiffer
     half-space (a bonded, nearly rigid base: like the FE's fixed bottom)."""
-    from pavement.layered_elastic import CircularLoad, ElasticLayer, elastic_layers_from, layered_response
+    from pavement.layered_elastic import (
+        CircularLoad,
+        ElasticLayer,
+        elastic_layers_from,
+        layered_response,
+    )
 
     bl = elastic_layers_from(table1_layers(), "static")
     if rigid_below is not None:
@@ -309,16 +314,17 @@ def table1_burmister(y_load: float, dual: bool, rigid_below: float | None = None
     ub = layered_response(bl, loads, pts).displacement[:, 2]
     below = layered_response(bl, loads, [[0.0, y_load, -0.15]], interface_side="below").strain[0]
     above = layered_response(bl, loads, [[0.0, y_load, -0.15]], interface_side="above").strain[0]
-    return dict(basin=ub, ezz_base=below[2], exx_asphalt=above[0], eyy_asphalt=above[1])
+    return {"basin": ub, "ezz_base": below[2], "exx_asphalt": above[0], "eyy_asphalt": above[1]}
 
 
 def test_table1_fixed_bottom_model_vs_burmister_rigid_base():
     """Paper's Model 1 geometry (2.69 m deep, fixed bottom; quarter of 15 m x 10 m), one tyre, coarse
-    mesh (h = a/2): centre deflection vs Burmister with a (nearly) rigid bonded base at 2.69 m (the
-    like-for-like layered solution; lateral boundaries at 5-7.5 m are the remaining difference):
-    within 3 %. The same FE model is far below the Burmister half-space (natural soil
-    infinitely deep): measured ratio ~0.77 (the paper's model used infinite elements below 2.69 m
-    and found 4 %); asserted only as < 0.85 to pin the sign and size of the effect."""
+    mesh (h = a/2): centre deflection vs Burmister with a (nearly) rigid bonded base at 2.69 m
+    (E = 80 GPa half-space below 2.69 m: the like-for-like layered solution; lateral boundaries at
+    5-7.5 m are the remaining difference): within 3 % (measured -0.9 %; -0.5 % at h = a/4 and
+    a/8). The same FE model is far below the Burmister half-space (natural soil infinitely deep):
+    measured ratio 0.76 (the paper's Model 1 had infinite elements below 2.69 m and found 4 %);
+    asserted only as < 0.85 to pin the sign and size of the effect."""
     m = table1_mesh(2.69, 7.5, 5.0, 0.0, n=2)
     fe = table1_fe(m, 0.0)
     rb = table1_burmister(0.0, False, rigid_below=2.69)
@@ -331,10 +337,13 @@ def test_table1_fixed_bottom_model_vs_burmister_rigid_base():
 @pytest.mark.parametrize("dual", [False, True])
 def test_table1_deep_extension_vs_burmister(dual):
     """Table 1 structure with the natural soil (80 MPa, nu 0.4) extended to 100 m depth and 100 m
-    laterally (quarter model, h = a/4), one rear tyre (26.16 kN, 0.7 MPa, a = 0.109 m) or the dual
-    pair (0.32 m): centre deflection vs the Burmister half-space within 3 % (truncation at 100 m
-    costs about 1 %: Burmister with a rigid base at 100 m differs from the half-space by that much).
-    Strains are reported in the lead's report, not asserted tighter than 15 %."""
+    laterally (quarter model, h = a/4, ~40 000-46 000 elements, direct solve ~80 s), one rear tyre
+    (26.16 kN, 0.7 MPa, a = 0.109 m) or the dual pair (0.32 m): centre deflection vs the Burmister
+    half-space (independent code) within 3 % (measured -1.2 % single, -1.6 % dual; the truncation
+    at 100 m accounts for -0.7 % / -0.9 %: Burmister with a rigid base at 100 m). Interface strains
+    converge only like h (2.69 m model: e_zz top of base -16 %, -9 %, -4.4 % at h = a/2, a/4, a/8);
+    at h = a/4 measured e_zz(top of base) -9.1 % / -9.8 % and e_xx(bottom of asphalt) +6.3 % /
+    +7.6 %, asserted within 15 %."""
     y_load = 0.5 * DUAL_SPACING if dual else 0.0
     m = table1_mesh(100.0, 100.0, 100.0, y_load, n=4, h_max=8.0)
     fe = table1_fe(m, y_load)
