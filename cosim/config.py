@@ -83,6 +83,7 @@ results with :func:`dump_toml`; ``load(dump(s)) == s``.
 
 from __future__ import annotations
 
+import abc
 import dataclasses
 import difflib
 import hashlib
@@ -211,11 +212,12 @@ def _suggest(word: str, choices: Sequence[str]) -> str:
     return f" (did you mean {m[0]!r}?)" if m else ""
 
 
-class _Spec:
+class _Spec(abc.ABC):
     """How one field is parsed from TOML data and written back."""
 
-    def parse(self, v: Any, key: str, ctx: _Ctx) -> Any:  # pragma: no cover - interface
-        raise NotImplementedError
+    @abc.abstractmethod
+    def parse(self, v: Any, key: str, ctx: _Ctx) -> Any:
+        """The validated value of ``v`` at ``key`` (problems recorded in ``ctx``)."""
 
     def dump(self, v: Any) -> Any:
         return v

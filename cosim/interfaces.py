@@ -39,6 +39,14 @@ from numpy.typing import NDArray
 Causality = Literal["force", "motion"]
 
 
+class CausalityError(NotImplementedError):
+    """A method of the other causality was called (e.g. ``set_surface_motion`` on a ``"force"`` vehicle)."""
+
+    @classmethod
+    def for_force_vehicle(cls, vehicle: object) -> "CausalityError":
+        return cls(f"{type(vehicle).__name__} has causality 'force': use contact_motion/set_contact_forces")
+
+
 @dataclass(frozen=True)
 class TyreSet:
     """Tyre parameters of all contact points of a vehicle, shape ``(n_contacts,)`` each.

@@ -43,6 +43,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from cosim.interfaces import VehicleModel
+from cosim.tyre import tyre_force
+from pavement import contact as _contact
 
 logger = logging.getLogger(__name__)
 
@@ -140,6 +142,7 @@ class Coupling:
         self.timers = {"pavement": 0.0, "vehicle": 0.0, "coupling": 0.0}
         self._weights = None
         self._exchanged: int | None = None
+        self._fast_contact = isinstance(contact, _contact.SurfaceContact)
 
     # -- geometry and exchange ---------------------------------------------
     @property
@@ -171,13 +174,11 @@ class Coupling:
         self.patch_length = length
         self.patch_width = width
         if np.any(on_fe):
-            from pavement.contact import Patches, SurfaceContact
-
-            if isinstance(self.contact, SurfaceContact):
+            if self._fast_contact:
                 self._weights = self._fast_weights(xy[on_fe, 0], xy[on_fe, 1], length[on_fe], width[on_fe], on_fe)
             else:  # any other load/sample operator with the same interface
                 pm = self.patch_model
-                self._weights = self.contact.weights(Patches(xy[on_fe, 0], xy[on_fe, 1], length[on_fe], width[on_fe],
+                self._weights = self.contact.weights(_contact.Patches(xy[on_fe, 0], xy[on_fe, 1], length[on_fe], width[on_fe],
                                                              shape=pm.shape, profile=pm.profile))
         else:
             self._weights = None
@@ -186,8 +187,7 @@ class Coupling:
     def _fast_weights(self, x, y, length, width, on_fe):
         """Patch weights through :func:`pavement.contact.patch_weights`' kernel without re-validating
         the (already checked) per-contact constants every step."""
-        from pavement import contact as C
-
+        C = _contact
         if not hasattr(self, "_wconst"):
             pm = self.patch_model
             n = self.n_contacts
@@ -236,8 +236,6 @@ class Coupling:
 
     def _contact_forces(self, zs, vzs) -> NDArray[np.float64]:
         if self.vehicle.causality == "force":
-            from cosim.tyre import tyre_force
-
             z, vz = self.vehicle.contact_motion()
             return tyre_force(zs - np.asarray(z), vzs - np.asarray(vz), self.tyre.stiffness, self.tyre.damping)
         if self.n % self.k == 0:

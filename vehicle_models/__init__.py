@@ -28,6 +28,7 @@ from .params import (
     half_truck,
     quarter_car_default,
 )
+from .params import __all__ as _params_all
 from .quarter_car import QuarterCar
 
 _LAZY = {
@@ -40,20 +41,7 @@ _LAZY = {
     "inspect_fmu": "fmu_vehicle",
 }
 
-__all__ = [
-    "GRAVITY",
-    "TyreParams",
-    "QuarterCarParams",
-    "AxleParams",
-    "TruckParams",
-    "HalfTruckParams",
-    "LinearSystem",
-    "quarter_car_default",
-    "eq1168g1",
-    "half_truck",
-    "QuarterCar",
-    *_LAZY,
-]
+__all__ = [*_params_all, "QuarterCar", *_LAZY]
 
 
 def __getattr__(name: str) -> Any:

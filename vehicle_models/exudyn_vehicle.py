@@ -79,7 +79,7 @@ from exudyn.itemInterface import (
 )
 from numpy.typing import NDArray
 
-from cosim.interfaces import TyreSet
+from cosim.interfaces import CausalityError, TyreSet
 
 from .params import (
     HalfTruckParams,
@@ -224,8 +224,7 @@ class _ExudynVehicle:
         self._apply_forces(self._fz)
 
     def set_surface_motion(self, z: NDArray[np.float64], vz: NDArray[np.float64]) -> None:
-        raise NotImplementedError(
-            f"{type(self).__name__} has causality 'force': use contact_motion/set_contact_forces")
+        raise CausalityError.for_force_vehicle(self)
 
     def contact_forces(self) -> NDArray[np.float64]:
         """The contact forces last set [N] (the tyre law lives in the coupling)."""

@@ -27,7 +27,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from cosim.interfaces import TyreSet
+from cosim.interfaces import CausalityError, TyreSet
 
 from .params import QuarterCarParams, quarter_car_default
 
@@ -133,7 +133,7 @@ class QuarterCar:
         self._f = float(np.asarray(fz, dtype=float).reshape(-1)[0])
 
     def set_surface_motion(self, z: NDArray[np.float64], vz: NDArray[np.float64]) -> None:
-        raise NotImplementedError("QuarterCar has causality 'force': use contact_motion/set_contact_forces")
+        raise CausalityError.for_force_vehicle(self)
 
     def contact_forces(self) -> NDArray[np.float64]:
         """The contact force last set [N] (the tyre law lives in the coupling)."""
