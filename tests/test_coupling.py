@@ -279,6 +279,13 @@ def test_sigkill_then_resume_is_bit_identical(tmp_path):
     scn = _write_scenario(tmp_path, duration=0.05, ckpt=150)
     full, killed = tmp_path / "full", tmp_path / "killed"
     env = dict(os.environ, NUMBA_NUM_THREADS="2")
+    # warm numba's on-disk cache first, so every compared process runs the same cached machine code
+    # (a process that JIT-compiles the kernels itself was seen to differ at 1e-9 after a few hundred
+    # steps; see the issue note)
+    warm = _write_scenario(tmp_path / "warm", duration=0.01, ckpt=150) if (tmp_path / "warm").mkdir() is None else None
+    r = subprocess.run([sys.executable, "-m", "cosim", "run", str(warm), "--out", str(tmp_path / "warm_out"), "-q"],
+                       capture_output=True, text=True, timeout=600, env=env)
+    assert r.returncode == 0, r.stderr
     r = subprocess.run([sys.executable, "-m", "cosim", "run", str(scn), "--out", str(full), "-q"],
                        capture_output=True, text=True, timeout=600, env=env)
     assert r.returncode == 0, r.stderr
