@@ -10,8 +10,11 @@ Element-steps/s = elements x steps / wall seconds of ``ExplicitSolver.step``
 without energy tracking), best of several repeats. The NumPy baseline is the
 same closed-form kernel vectorised over all elements
 (:func:`pavement.kernels.internal_forces_numpy`) plus a vectorised update,
-measured in the same run on the same mesh. The machine is shared: the load
-average is printed with the results.
+measured in the same run on the same mesh. The viscoelastic line runs the
+same mesh with the asphalt of :func:`pavement.materials.table1_viscoelastic_layers`
+(3 Prony terms; Maxwell branch forces of the asphalt slabs each step) and
+prints its ratio to the elastic run of the same settings. The machine is
+shared: the load average is printed with the results.
 """
 
 from __future__ import annotations
@@ -30,7 +33,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from pavement import kernels as K  # noqa: E402
 from pavement.explicit import ExplicitSolver  # noqa: E402
-from pavement.materials import table1_layers  # noqa: E402
+from pavement.materials import table1_layers, table1_viscoelastic_layers  # noqa: E402
 from pavement.mesh import LayeredMesh, layered_mesh, preset_mesh  # noqa: E402
 
 NAMES = ("asphalt", "base", "subbase", "subgrade")
@@ -61,8 +64,9 @@ def _patch_load(s: ExplicitSolver) -> None:
     s.f_surface[nny // 2 - 2:nny // 2 + 2, nnx // 2 - 2:nnx // 2 + 2] = -0.7e6 * 0.05 * 0.05
 
 
-def time_solver(mesh, threads, track, steps, repeats, boundary="fixed"):
-    s = ExplicitSolver(mesh, table1_layers()[:4], boundary=boundary, threads=threads, track_energy=track)
+def time_solver(mesh, threads, track, steps, repeats, boundary="fixed", layers=None):
+    layers = table1_layers()[:4] if layers is None else layers
+    s = ExplicitSolver(mesh, layers, boundary=boundary, threads=threads, track_energy=track)
     _patch_load(s)
     s.step(2)  # compile / warm up
     best = np.inf
@@ -151,6 +155,12 @@ def main(argv=None) -> None:
                 row[(threads, track)] = rate
                 print(f"  threads={threads} energy={'on ' if track else 'off'}  {rate / 1e6:7.1f} M element-steps/s"
                       f"   {bpe:5.0f} B/element   load {os.getloadavg()[0]:.2f}")
+        for threads in (1, 2) if maxthr >= 2 else (1,):
+            rate, bpe, sv = time_solver(mesh, threads, True, steps, repeats, layers=table1_viscoelastic_layers()[:4])
+            ve = sv.viscoelastic
+            print(f"  threads={threads} energy=on  viscoelastic asphalt ({ve.tau.size} terms, slabs {ve.ka}..{ve.kb - 1}"
+                  f" of {nz}): {rate / 1e6:7.1f} M element-steps/s = {rate / row[(threads, True)]:.2f} x elastic"
+                  f"   load {os.getloadavg()[0]:.2f}")
         fr = time_numba_forces(s, max(steps // 5, 2), repeats)
         nsteps_np = max(2, steps // 10)
         np_step, np_force = time_numpy(s, nsteps_np, 2 if args.quick else 3)

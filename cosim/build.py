@@ -235,7 +235,9 @@ def build_simulation(scn: Scenario, *, check_memory: bool = True, static_analysi
     vehicle = build_vehicle(scn)
     patch_model = _patch_model(scn)
     check_vehicle_path(scn, mesh, vehicle, patch_model)
-    pavement = ExplicitSolver(mesh, layers, boundary=scn.pavement.boundary, formulation=scn.solver.formulation,
+    boundary = "absorbing" if scn.pavement.boundary == "dashpots" else scn.pavement.boundary
+    pavement = ExplicitSolver(mesh, layers, boundary=boundary, springs=scn.pavement.boundary != "dashpots",
+                              formulation=scn.solver.formulation,
                               safety=scn.solver.safety, dt=dt, threads=threads, track_energy=True)
     from pavement.contact import SurfaceContact
 
@@ -259,13 +261,16 @@ def build_simulation(scn: Scenario, *, check_memory: bool = True, static_analysi
 _COMPONENT = {"xx": 0, "yy": 1, "zz": 2, "yz": 3, "xz": 4, "xy": 5}
 
 
-def quantity_values(ps, u, v, quantities) -> np.ndarray:
-    """Values (n_points, n_quantities) of named quantities (``uz``, ``vz``, ``exx``, ``sxz``, ...) from a ProbeSet."""
+def quantity_values(ps, u, v, quantities, branches=None) -> np.ndarray:
+    """Values (n_points, n_quantities) of named quantities (``uz``, ``vz``, ``exx``, ``sxz``, ...) from a ProbeSet.
+
+    ``branches``: the pavement's viscoelastic histories (``ExplicitSolver.viscoelastic.Q``) or None.
+    """
     need = {q[0] for q in quantities}
     disp = ps.displacement(u) if "u" in need else None
     vel = ps.displacement(v) if "v" in need else None
     strain = ps.strain(u) if "e" in need else None
-    stress = ps.stress(u) if "s" in need else None
+    stress = ps.stress(u, branches) if "s" in need else None
     out = np.empty((len(ps), len(quantities)))
     for j, q in enumerate(quantities):
         if q[0] == "u":
@@ -300,7 +305,8 @@ class ProbeRecorder:
         out: dict[str, float] = {}
         for idx, ps in self._sets:
             qs = sorted({self.quantities[i] for i in idx})
-            vals = quantity_values(ps, pavement.u, pavement.v, qs)
+            ve = getattr(pavement, "viscoelastic", None)
+            vals = quantity_values(ps, pavement.u, pavement.v, qs, None if ve is None else ve.Q)
             for j, i in enumerate(idx):
                 out[self.names[i]] = float(vals[j, qs.index(self.quantities[i])])
         return out
@@ -317,8 +323,8 @@ class PlaneSampler:
                                                    formulation=formulation)
         self.z = z
 
-    def fields(self, u, v, quantities) -> dict[str, np.ndarray]:
-        vals = quantity_values(self.probes, u, v, list(quantities))
+    def fields(self, u, v, quantities, branches=None) -> dict[str, np.ndarray]:
+        vals = quantity_values(self.probes, u, v, list(quantities), branches)
         return {q: vals[:, j].reshape(self.y.size, self.x.size) for j, q in enumerate(quantities)}
 
 

@@ -30,14 +30,19 @@ Schema (SI units; defaults in brackets; "req." = required)
 
     title = ""                                   free text
     [pavement]
-      layers_preset = "table1"                   (when no [[pavement.layers]]) the paper's Table 1
+      layers_preset = "table1"                   (when no [[pavement.layers]]) the paper's Table 1, or
+                                                 "table1_viscoelastic" (its asphalt with Prony terms)
       [[pavement.layers]]                        top to bottom, instead of a preset
         name (req., identifier), thickness [m] (>0; omit on the last => half-space),
         E [Pa] (req., >0), E_static [Pa] (>0, [E]), nu (req., -1 < nu < 0.5), rho [kg/m^3] (req., >0),
-        damping_ratio (0 <= z < 1, [pavement.damping_ratio])
+        damping_ratio (0 <= z < 1, [pavement.damping_ratio]),
+        prony = [[g, tau], ...]  viscoelastic layer (Prony series, E = instantaneous modulus):
+                 0 < g < 1, sum g < 1, tau [s] > 0 and distinct; [[] = elastic]
       damping_ratio = 0.02                       Rayleigh damping ratio of preset layers / default
       damping_band = [2.0, 100.0]                [Hz], 0 < f1 < f2: Rayleigh ratio exact at both
-      boundary = "absorbing"                     "absorbing" | "fixed" (sides and bottom)
+      boundary = "absorbing"                     "absorbing" (dashpots + springs) | "fixed" (Table 2 supports) |
+                                                 "dashpots" (dashpots holding the static reactions, no springs:
+                                                 how ABAQUS infinite elements act in explicit dynamics)
       [pavement.mesh]
         preset = "demo"                          tiny|small|demo|model1|model2|model3; other keys override it.
                                                  Without a preset: length|x_range, width|y_range, h_fine, h_max req.
@@ -133,7 +138,7 @@ PROBE_QUANTITIES = ("uz", "ux", "uy", "vz", "exx", "eyy", "ezz", "exy", "exz", "
                     "sxx", "syy", "szz", "sxy", "sxz", "syz")
 """Quantities a probe or snapshot can record (u: m, v: m/s, e: strain, s: Pa)."""
 
-LAYER_PRESETS = ("table1",)
+LAYER_PRESETS = ("table1", "table1_viscoelastic")
 MESH_PRESETS = ("tiny", "small", "demo", "model1", "model2", "model3")
 VEHICLE_PRESETS = ("eq1168g1",)
 ROUGHNESS_CLASSES = ("none", "A", "B", "C", "D", "E", "F", "G", "H")
@@ -345,6 +350,32 @@ class _List(_Spec):
         return [self.item.dump(x) for x in v]
 
 
+@dataclass(frozen=True)
+class _Prony(_Spec):
+    """Prony terms ``[[g, tau], ...]``: weights in (0, 1) summing below 1, distinct times > 0 s."""
+
+    def parse(self, v: Any, key: str, ctx: _Ctx) -> Any:
+        pair = _List(_Num(lo=0.0, lo_open=True), length=2)
+        terms = _List(pair).parse(v, key, ctx)
+        if not _ok(terms):
+            return INVALID
+        n_errors = len(ctx.errors)
+        for i, (g, _tau) in enumerate(terms):
+            if not g < 1.0:
+                ctx.error(f"{key}[{i}][0]", g, "weight g must be in (0, 1)")
+        total = sum(g for g, _ in terms)
+        if len(ctx.errors) == n_errors and terms and not total < 1.0:
+            ctx.error(key, v, f"Prony weights sum to {total:g}; the sum must be < 1 (long-term fraction 1 - sum > 0)")
+        taus = [t for _, t in terms]
+        if len(set(taus)) != len(taus):
+            ctx.error(key, v, f"relaxation times tau [s] must be distinct, got {taus}")
+        bad = len(ctx.errors) > n_errors
+        return INVALID if bad else tuple((float(g), float(t)) for g, t in terms)
+
+    def dump(self, v: Any) -> Any:
+        return [[g, t] for g, t in v]
+
+
 _INTERVAL = _List(_Num(unit="m"), length=2, increasing=True)
 _INTERVALS = _List(_INTERVAL)
 
@@ -514,6 +545,7 @@ class LayerConfig:
     nu: float = _f(_Poisson(lo=-1.0, hi=0.5, lo_open=True, hi_open=True), required=True, doc="Poisson's ratio")
     rho: float = _f(_Num(lo=0.0, lo_open=True, unit="kg/m^3"), required=True, doc="density [kg/m^3]")
     damping_ratio: float | None = _f(_Num(lo=0.0, hi=1.0, hi_open=True))
+    prony: tuple[tuple[float, float], ...] = _f(_Prony(), ())
 
     @classmethod
     def _resolve(cls, vals: dict, key: str, ctx: _Ctx) -> None:
@@ -617,7 +649,7 @@ class PavementConfig:
     damping_ratio: float = _f(_Num(lo=0.0, hi=1.0, hi_open=True), 0.02)
     damping_band: tuple[float, float] = _f(_List(_Num(lo=0.0, lo_open=True, unit="Hz"), length=2,
                                                  increasing=True), (2.0, 100.0))
-    boundary: str = _f(_Choice(("absorbing", "fixed")), "absorbing")
+    boundary: str = _f(_Choice(("absorbing", "fixed", "dashpots")), "absorbing")
     mesh: MeshConfig = _f(_Table(MeshConfig), MeshConfig(preset="demo"))
 
     @classmethod
@@ -675,7 +707,8 @@ class PavementConfig:
         for ly in self.layer_list():
             if ly.name not in meshed:
                 continue
-            layer = Layer(ly.name, meshed[ly.name], E=ly.E, E_static=ly.E_static, nu=ly.nu, rho=ly.rho)
+            layer = Layer(ly.name, meshed[ly.name], E=ly.E, E_static=ly.E_static, nu=ly.nu, rho=ly.rho,
+                          prony=tuple(ly.prony or ()))
             out.append(layer.with_damping_ratio(ly.damping_ratio, f1, f2) if ly.damping_ratio else layer)
         return tuple(out)
 
@@ -708,20 +741,22 @@ class PavementConfig:
         return layered_mesh(thicknesses=[t for _, t in ml], layer_names=[n for n, _ in ml], **kw)
 
 
-def _table1_tuples() -> list[dict]:
-    from pavement.materials import table1_layers
+def _table1_tuples(preset: str = "table1") -> list[dict]:
+    from pavement.materials import table1_layers, table1_viscoelastic_layers
 
-    return [dict(name=ly.name, thickness=ly.thickness, E=ly.E, E_static=ly.E_static, nu=ly.nu, rho=ly.rho)
-            for ly in table1_layers()]
+    layers = table1_viscoelastic_layers() if preset == "table1_viscoelastic" else table1_layers()
+    return [dict(name=ly.name, thickness=ly.thickness, E=ly.E, E_static=ly.E_static, nu=ly.nu, rho=ly.rho,
+                 prony=ly.prony) for ly in layers]
 
 
 def _layer_tuples(preset: str | None, layers: tuple[LayerConfig, ...] | None,
                   damping_ratio: float | None = None) -> list[dict]:
     if layers is not None:
         return [dict(name=ly.name, thickness=ly.thickness, E=ly.E, E_static=ly.E_static, nu=ly.nu, rho=ly.rho,
-                     damping_ratio=ly.damping_ratio if ly.damping_ratio is not None else damping_ratio)
+                     damping_ratio=ly.damping_ratio if ly.damping_ratio is not None else damping_ratio,
+                     prony=ly.prony)
                 for ly in layers]
-    out = _table1_tuples()
+    out = _table1_tuples(preset or "table1")
     for d in out:
         d["damping_ratio"] = damping_ratio
     return out

@@ -35,11 +35,18 @@ SUMMARY = "summary.json"
 
 
 def _static_solver(sim: Simulation, analysis: str):
-    """``f_surface -> (u, reactions)`` for the coupled static iteration (reuses nothing between calls)."""
+    """``f_surface -> (u, reactions)`` for the coupled static iteration (reuses nothing between calls).
+
+    With ``analysis="dynamic"`` (the initial state of a dynamic run) viscoelastic
+    layers take their long-term modulus: the truck has stood long enough for
+    the branches to relax, which is the state the dynamic run starts from.
+    """
     from pavement.static import solve_static
 
+    layers = tuple(ly.long_term() for ly in sim.layers) if analysis == "dynamic" else sim.layers
+
     def solve(f_surface):
-        res = solve_static(sim.mesh, sim.layers, f_surface, boundary="table2", analysis=analysis,
+        res = solve_static(sim.mesh, layers, f_surface, boundary="table2", analysis=analysis,
                            formulation=sim.scenario.solver.formulation)
         logger.info("static solve: %s", {k: v for k, v in res.info.items() if isinstance(v, (int, float, str))})
         return res.u, res.reactions
@@ -106,7 +113,9 @@ def _callbacks(sim: Simulation, writer, out_dir: Path):
 
     def snapshot(coupling, n):
         for plane, ps in samplers.items():
-            for f, arr in ps.fields(coupling.pavement.u, coupling.pavement.v, sim.scenario.output.snapshot_fields).items():
+            ve = coupling.pavement.viscoelastic
+            for f, arr in ps.fields(coupling.pavement.u, coupling.pavement.v, sim.scenario.output.snapshot_fields,
+                                    None if ve is None else ve.Q).items():
                 writer.write_snapshot(plane, coupling.time, f, arr)
         if sim.scenario.output.vtk:
             from cosim.vtk import write_vtk

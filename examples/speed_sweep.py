@@ -112,12 +112,16 @@ QUANTITIES = {"deflection": ("defl", -1.0), "ezz_base_top": ("ezz_base_top", -1.
 
 
 def build_scenario(speed_kmh: float, mesh: dict, *, damping_ratio: float = 0.0, threads: int = 0,
-                   boundary: str = "absorbing"):
-    """The sweep's scenario at one speed (demo scenario with the sweep's layout, mesh and probes)."""
+                   boundary: str = "absorbing", layers: str = "table1"):
+    """The sweep's scenario at one speed (demo scenario with the sweep's layout, mesh and probes).
+
+    ``layers``: ``pavement.layers_preset`` (``"table1"`` elastic, ``"table1_viscoelastic"``).
+    """
     from cosim.config import load_builtin, override
 
     changes = {
         "title": f"speed sweep: EQ1168G1 at {speed_kmh:g} km/h",
+        "pavement.layers_preset": layers,
         "pavement.damping_ratio": float(damping_ratio),
         "pavement.boundary": boundary,
         "pavement.mesh": dict(mesh),
@@ -135,6 +139,9 @@ def build_scenario(speed_kmh: float, mesh: dict, *, damping_ratio: float = 0.0, 
 class StaticCache:
     """``f_surface -> (u, reactions)`` with the dynamic moduli, remembering solutions by mesh and load.
 
+    Viscoelastic layers take their long-term modulus (the relaxed state a
+    dynamic run starts from, and the slow limit of a moving load).
+
     All speeds start from the same coupled static equilibrium (same position,
     same loads) and its static solves do not depend on the dynamic boundary;
     pass one instance to several :func:`run` calls to solve each only once.
@@ -148,13 +155,14 @@ class StaticCache:
     def for_sim(self, sim):
         from pavement.static import solve_static
 
-        key0 = (sim.mesh.n_elements, sim.mesh.shape, tuple(float(ly.E) for ly in sim.layers))
+        layers = tuple(ly.long_term() for ly in sim.layers)
+        key0 = (sim.mesh.n_elements, sim.mesh.shape, tuple(float(ly.E) for ly in layers))
 
         def solve(f_surface):
             key = repr(key0).encode() + np.ascontiguousarray(f_surface).tobytes()
             if key not in self._cache:
                 t0 = time.perf_counter()
-                res = solve_static(sim.mesh, sim.layers, f_surface, boundary="table2", analysis="dynamic",
+                res = solve_static(sim.mesh, layers, f_surface, boundary="table2", analysis="dynamic",
                                    formulation=sim.scenario.solver.formulation)
                 self.wall += time.perf_counter() - t0
                 self.solves += 1
@@ -313,7 +321,7 @@ def _run_one(scn, solver: StaticCache, out_dir: Path) -> dict:
         attrs={"speed_kmh": scn.run.speed_kmh or v * 3.6, "dt": sim.dt, "n_elements": sim.mesh.n_elements,
                "damping_ratio": scn.pavement.damping_ratio},
     )
-    ds.to_netcdf(out_dir / f"{scn.pavement.boundary}_{v * 3.6:06.2f}kmh.nc")
+    ds.to_netcdf(out_dir / f"{scn.pavement.boundary}_{scn.pavement.layers_preset}_{v * 3.6:06.2f}kmh.nc")
     return {
         "speed_kmh": v * 3.6,
         "steps": summary.steps,
@@ -331,7 +339,7 @@ def _run_one(scn, solver: StaticCache, out_dir: Path) -> dict:
 
 def run(speeds_kmh=DEFAULT_SPEEDS, out_dir: str | Path = "speed-sweep", mesh: dict | None = None, quick: bool = False,
         *, damping_ratio: float = 0.0, threads: int = 0, boundary: str = "absorbing", static: bool = True,
-        static_cache: StaticCache | None = None) -> dict:
+        static_cache: StaticCache | None = None, layers: str = "table1") -> dict:
     """Run the sweep and return its results (also written to ``out_dir/sweep.json``).
 
     Parameters
@@ -339,7 +347,8 @@ def run(speeds_kmh=DEFAULT_SPEEDS, out_dir: str | Path = "speed-sweep", mesh: di
     speeds_kmh : sequence of float
         Speeds [km/h] (> 0). With ``quick=True`` and the default, :data:`QUICK_SPEEDS`.
     out_dir : path
-        Output folder: ``<boundary>_<v>kmh.nc`` probe histories per speed and ``sweep_<boundary>.json``.
+        Output folder: ``<boundary>_<layers>_<v>kmh.nc`` probe histories per speed and
+        ``sweep_<boundary>_<layers>.json``.
     mesh : dict, optional
         ``pavement.mesh`` table (default :data:`FULL_MESH`, or :data:`QUICK_MESH` with ``quick``).
     quick : bool
@@ -348,14 +357,20 @@ def run(speeds_kmh=DEFAULT_SPEEDS, out_dir: str | Path = "speed-sweep", mesh: di
         ``pavement.damping_ratio`` (0: no Rayleigh damping, ~5x fewer steps than 0.02).
     threads : int
         numba threads of the pavement solver (0: all).
-    boundary : {"absorbing", "fixed"}
+    boundary : {"absorbing", "fixed", "dashpots"}
         ``pavement.boundary`` of the coupled runs (the static solves always use
         the Table 2 supports). ``"fixed"`` is the like-for-like check of the slow
-        limit; ``"absorbing"`` (the scenario default) is the physical model.
+        limit; ``"absorbing"`` (the scenario default) is the physical model;
+        ``"dashpots"`` drops its springs (the static reactions are held and the
+        boundary nodes are free to drift: ABAQUS' infinite elements in an
+        explicit dynamic step behave this way).
     static : bool
         Also compute the static reference (three static solves).
     static_cache : StaticCache, optional
         Shared between calls to reuse static solves.
+    layers : {"table1", "table1_viscoelastic"}
+        ``pavement.layers_preset``: the paper's elastic Table 1, or with the
+        viscoelastic asphalt of :func:`pavement.materials.table1_viscoelastic_layers`.
 
     Returns
     -------
@@ -377,15 +392,17 @@ def run(speeds_kmh=DEFAULT_SPEEDS, out_dir: str | Path = "speed-sweep", mesh: di
     t0 = time.perf_counter()
     runs = []
     for s in speeds:
-        scn = build_scenario(s, mesh, damping_ratio=damping_ratio, threads=threads, boundary=boundary)
+        scn = build_scenario(s, mesh, damping_ratio=damping_ratio, threads=threads, boundary=boundary, layers=layers)
         r = _run_one(scn, solver, out)
         logger.info("%.1f km/h: %d steps in %.1f s", s, r["steps"], r["wall_s"])
         runs.append(r)
-    result = {"speeds_kmh": speeds, "mesh": mesh, "damping_ratio": damping_ratio, "boundary": boundary, "probe_x": PROBE_X,
+    result = {"speeds_kmh": speeds, "mesh": mesh, "damping_ratio": damping_ratio, "boundary": boundary, "layers": layers,
+              "probe_x": PROBE_X,
               "probe_y": PROBE_Y, "lead_m": LEAD, "tail_m": TAIL, "runs": runs}
     result["n_elements"] = runs[0]["n_elements"]
     if static:
-        scn0 = build_scenario(speeds[0], mesh, damping_ratio=damping_ratio, threads=threads, boundary=boundary)
+        scn0 = build_scenario(speeds[0], mesh, damping_ratio=damping_ratio, threads=threads, boundary=boundary,
+                              layers=layers)
         ref = static_reference(scn0, solver)
         result["static"] = ref
         slow = runs[0]["metrics"]
@@ -396,13 +413,13 @@ def run(speeds_kmh=DEFAULT_SPEEDS, out_dir: str | Path = "speed-sweep", mesh: di
     result["static_solves"] = solver.solves
     result["static_wall_s"] = solver.wall
     result["wall_s"] = time.perf_counter() - t0
-    (out / f"sweep_{boundary}.json").write_text(json.dumps(result, indent=2, default=float))
+    (out / f"sweep_{boundary}_{layers}.json").write_text(json.dumps(result, indent=2, default=float))
     return result
 
 
 def format_table(res: dict) -> str:
     """Plain-text table of a :func:`run` result."""
-    lines = [f"boundary = {res['boundary']}, damping_ratio = {res['damping_ratio']}, {res['n_elements']} elements, probe at x = {res['probe_x']} m, y = {res['probe_y']} m"]
+    lines = [f"layers = {res.get('layers', 'table1')}, boundary = {res['boundary']}, damping_ratio = {res['damping_ratio']}, {res['n_elements']} elements, probe at x = {res['probe_x']} m, y = {res['probe_y']} m"]
     units = {"deflection": (1e3, "mm"), "ezz_base_top": (1e6, "ue"), "ezz_surface": (1e6, "ue")}
     for q, (k, u) in units.items():
         lines.append(f"\n{q} [{u}] (positive down / compression)")
@@ -429,22 +446,24 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="tiny mesh, 10 and 90 km/h")
     ap.add_argument("--damping-ratio", type=float, default=0.0, help="pavement.damping_ratio (default 0)")
     ap.add_argument("--threads", type=int, default=0, help="pavement solver threads (0: all)")
-    ap.add_argument("--boundary", default="absorbing", choices=("absorbing", "fixed"),
+    ap.add_argument("--boundary", default="absorbing", choices=("absorbing", "fixed", "dashpots"),
                     help="pavement.boundary of the coupled runs")
     ap.add_argument("--also-fixed", type=float, nargs="*", default=None,
                     help="speeds [km/h] to rerun with the fixed boundary (like-for-like with the static solves)")
     ap.add_argument("--no-static", action="store_true", help="skip the static reference")
+    ap.add_argument("--layers", default="table1", choices=("table1", "table1_viscoelastic"),
+                    help="pavement.layers_preset: elastic Table 1 or its viscoelastic-asphalt variant")
     a = ap.parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
     speeds = a.speeds if a.speeds else (QUICK_SPEEDS if a.quick else DEFAULT_SPEEDS)
     cache = StaticCache()
     res = run(speeds, a.out, quick=a.quick, damping_ratio=a.damping_ratio, threads=a.threads, boundary=a.boundary,
-              static=not a.no_static, static_cache=cache)
+              static=not a.no_static, static_cache=cache, layers=a.layers)
     print(format_table(res))
     print(f"\nwall {res['wall_s']:.1f} s ({res['static_solves']} static solves so far, {res['static_wall_s']:.1f} s)")
     if a.also_fixed:
         res = run(a.also_fixed, a.out, quick=a.quick, damping_ratio=a.damping_ratio, threads=a.threads,
-                  boundary="fixed", static=not a.no_static, static_cache=cache)
+                  boundary="fixed", static=not a.no_static, static_cache=cache, layers=a.layers)
         print("\n" + format_table(res))
         print(f"\nwall {res['wall_s']:.1f} s ({res['static_solves']} static solves so far, {res['static_wall_s']:.1f} s)")
     return 0

@@ -34,6 +34,16 @@ Boundaries (``boundary=``)
               rigid drift of the box under a net dynamic load and act on
               ``u - u_ref`` (anchored at the initial state).
 
+Viscoelastic layers
+-------------------
+Layers with Prony terms (:class:`pavement.materials.Layer` ``prony``) get
+generalised Maxwell branches (:mod:`pavement.viscoelastic`): the main kernel
+runs with their long-term moduli, the branch forces of the nodal histories
+are added each step as (minus) external forces, and the histories are
+advanced after it. ``E`` of such a layer is the instantaneous modulus, which
+sets the stable step. A run starts fully relaxed (zero histories), so its
+initial static state is the one of the long-term moduli.
+
 Energies
 --------
 ABAQUS-like, see :meth:`ExplicitSolver.energies`. The path integrals are
@@ -65,6 +75,7 @@ from pavement import kernels as _k
 from pavement.element import brick_stiffness
 from pavement.materials import Layer, material_arrays
 from pavement.mesh import LayeredMesh
+from pavement.viscoelastic import MaxwellBranches, viscoelastic_slabs
 
 __all__ = ["InstabilityError", "ExplicitSolver", "stable_time_step", "element_omega_max", "MIN_PARALLEL_ELEMENTS"]
 
@@ -310,6 +321,12 @@ class ExplicitSolver:
         self._rho = np.ascontiguousarray(mat.rho[sl])
         self._alpha = np.ascontiguousarray(mat.alpha[sl])
         self._beta = np.ascontiguousarray(mat.beta[sl])
+        # viscoelastic slabs: the main kernel carries the long-term part E g_inf
+        self._ve_region = viscoelastic_slabs(mesh, self.layers)
+        if self._ve_region is not None:
+            ginf = np.array([self.layers[int(li)].g_inf for li in sl])
+            self._lam = np.ascontiguousarray(self._lam * ginf)
+            self._mu = np.ascontiguousarray(self._mu * ginf)
         c1, c2, muf = _k.formulation_constants(self._lam, self._mu, formulation)
         self._c1, self._c2, self._muf = (np.ascontiguousarray(a) for a in (c1, c2, muf))
         self._rz = 0.25 / dz
@@ -337,6 +354,8 @@ class ExplicitSolver:
         side = (((ii == 0) | (ii == nnx - 1)) | ((jj == 0) | (jj == nny - 1))).ravel()
         self._emask = np.where(side, 0.0, 1.0)
         self._emxy = self._emask * self._mxy
+        self._ve = (MaxwellBranches(mesh, self.layers, formulation, (self._ex_r, self._ex_h, self._ey_r, self._ey_h))
+                    if self._ve_region is not None else None)
         # boundary coefficients [free, c_d, k_s, f_b, u_ref] x component, per boundary group
         self._bot_coef = np.zeros((5, 3, npl))  # plane 0 (every node)
         self._yrow_coef = np.zeros((nnz, 2, 5, 3, nnx))  # planes >= 1, rows j = 0, nny - 1
@@ -348,6 +367,9 @@ class ExplicitSolver:
         self._fzs = np.zeros(npl)
         self._fc = np.zeros((3, 1, 1, 1))
         self._has_fc = False
+        self._fc0 = None  # the user's constant forces when branch forces share _fc (viscoelastic)
+        if self._ve is not None:
+            self.f_ext = None
         # thread blocks and buffers
         self._kblock = _blocks(nz, self.threads if mesh.n_elements >= MIN_PARALLEL_ELEMENTS else 1)
         self._chunk_rows = max(1, int(round(CHUNK_ELEMENTS / nnx)))
@@ -537,6 +559,8 @@ class ExplicitSolver:
         den = mz + 0.5 * self._dt * cz
         self._qa = (mz - 0.5 * self._dt * cz) / den
         self._qb = self._dt / den
+        if self._ve is not None:
+            self._ve.set_dt(self._dt)
 
     @property
     def f_surface(self) -> NDArray[np.float64]:
@@ -564,23 +588,52 @@ class ExplicitSolver:
         static boundary reactions of :meth:`set_initial_state` are not stored
         here but per boundary node (``f_b`` of the boundary data).
         """
+        if self._ve is not None:
+            return self._fc0
         return self._fc if self._has_fc else None
 
     @f_ext.setter
     def f_ext(self, value: NDArray | None) -> None:
+        if value is not None:
+            value = np.asarray(value, dtype=float)
+            if value.shape != self.u.shape:
+                raise ValueError(f"f_ext must have shape {self.u.shape}, got {value.shape}")
+        if self._ve is not None:
+            # the kernel's constant-force array also carries minus the branch forces
+            self._fc0 = None if value is None else np.ascontiguousarray(value.copy())
+            self._fc = np.zeros(self.u.shape) if value is None else value.copy()
+            self._has_fc = True
+            self._apply_branch_forces()
+            return
         if value is None:
             self._fc = np.zeros((3, 1, 1, 1))
             self._has_fc = False
             return
-        value = np.asarray(value, dtype=float)
-        if value.shape != self.u.shape:
-            raise ValueError(f"f_ext must have shape {self.u.shape}, got {value.shape}")
         self._fc = np.ascontiguousarray(value.copy())
         self._has_fc = True
 
+    def _apply_branch_forces(self) -> None:
+        """``_fc = f_ext - f_branches`` on the viscoelastic planes (branch forces of the current histories)."""
+        ve = self._ve
+        f = ve.compute_forces()
+        planes = slice(ve.ka, ve.kb + 1)
+        if self._fc0 is None:
+            np.negative(f, out=self._fc[:, planes])
+        else:
+            np.subtract(self._fc0[:, planes], f, out=self._fc[:, planes])
+
+    @property
+    def viscoelastic(self) -> MaxwellBranches | None:
+        """The Maxwell branches of the viscoelastic layers (histories ``Q`` etc.), or None."""
+        return self._ve
+
     # ------------------------------------------------------------------ kernels
     def internal_forces(self, u: NDArray, v: NDArray | None = None, out: NDArray | None = None) -> NDArray[np.float64]:
-        """Internal forces ``K u`` (or ``K (u + beta v)`` if ``v`` is given) [N], shape of ``u``."""
+        """Internal forces ``K u`` (or ``K (u + beta v)`` if ``v`` is given) [N], shape of ``u``.
+
+        With viscoelastic layers ``K`` is the long-term stiffness (the branch
+        forces of the histories are :meth:`MaxwellBranches.compute_forces`).
+        """
         u = np.ascontiguousarray(u, dtype=float)
         if u.shape != self.u.shape:
             raise ValueError(f"u must have shape {self.u.shape}, got {u.shape}")
@@ -604,17 +657,28 @@ class ExplicitSolver:
         prev = numba.get_num_threads()
         numba.set_num_threads(min(self.threads, self._kblock.size - 1))
         try:
-            _k.explicit_steps(
+            if self._ve is None:
+                self._steps(n)
+            else:
+                ve = self._ve
+                for _ in range(n):
+                    ve.begin_step(self.v)
+                    self._steps(1)
+                    ve.update(self.v, self._dt)
+                    self._apply_branch_forces()
+        finally:
+            numba.set_num_threads(prev)
+        self.n_steps += n
+        self.time += n * self._dt
+
+    def _steps(self, n: int) -> None:
+        _k.explicit_steps(
                 n, self.u, self.v, self._beta, self._ex_r, self._ex_h, self._ey_r, self._ey_h, self._rz, self._hz,
                 self._lam, self._mu, self._c1, self._c2, self._muf, self._qa, self._qb, self._mz, self._cz, self._dt,
                 self._fzs, self._fc, self._has_fc, self._inv_mxy, self._mxy, self._emxy, self._emask,
                 self._bot_coef, self._yrow_coef, self._xend_coef, self._kblock, self._chunk_rows, self._bufs,
                 self._zero_plane, self._scratch, self.track_energy, self._eacc,
             )
-        finally:
-            numba.set_num_threads(prev)
-        self.n_steps += n
-        self.time += n * self._dt
 
     # ------------------------------------------------------------------ state
     def set_initial_state(self, u0: NDArray, f_const: NDArray | None = None) -> None:
@@ -627,19 +691,22 @@ class ExplicitSolver:
         (formerly fixed) boundary nodes, ``K u0 - f_surface - f_const``, are
         applied there as constant forces and the springs are anchored at
         ``u0``, so ``u0`` is an equilibrium of the dynamic model under the
-        current ``f_surface``.
+        current ``f_surface``. Viscoelastic branches start relaxed (zero
+        histories): ``u0`` should be the static state of the long-term moduli.
         """
         u0 = np.asarray(u0, dtype=float)
         if u0.shape != self.u.shape:
             raise ValueError(f"u0 must have shape {self.u.shape}, got {u0.shape}")
         self.u[...] = u0
         self.v[...] = 0.0
+        if self._ve is not None:
+            self._ve.reset()
         self.f_ext = f_const
         if self.boundary == "absorbing":
             r = self.internal_forces(self.u)
             r[2, -1] -= self.f_surface
-            if self._has_fc:
-                r -= self._fc
+            if self.f_ext is not None:
+                r -= self.f_ext
             self._scatter_boundary(3, r)
             self._scatter_boundary(4, self.u)
         self.time = 0.0
@@ -663,10 +730,11 @@ class ExplicitSolver:
             "n_steps": np.array(self.n_steps),
             "dt": np.array(self._dt),
             "f_surface": self._fzs.copy(),
-            "f_ext": self._fc.copy() if self._has_fc else np.zeros(0),
+            "f_ext": np.zeros(0) if self.f_ext is None else self.f_ext.copy(),
             "boundary_coef": np.concatenate([g[3:].ravel() for g in self._group_views()]),
             "eacc": self._eacc.copy(),
             "energy_ref": np.array([self._e0, self._se_ref, self._emax]),
+            **({} if self._ve is None else self._ve.get_state()),
         }
 
     def set_state(self, state: dict[str, NDArray]) -> None:
@@ -682,6 +750,10 @@ class ExplicitSolver:
         if dt != self._dt:
             self.dt = dt
         self._fzs[:] = state["f_surface"]
+        if self._ve is not None:
+            if "ve_Q" not in state:
+                raise ValueError("state has no viscoelastic histories ('ve_Q') but this model has viscoelastic layers")
+            self._ve.set_state(state)
         self.f_ext = state["f_ext"] if state["f_ext"].size else None
         flat = state["boundary_coef"]
         pos = 0
@@ -719,8 +791,10 @@ class ExplicitSolver:
 
     def _reset_energy(self) -> None:
         self._eacc[...] = 0.0
+        if self._ve is not None:
+            self._ve.work[:] = 0.0
         self._se_ref = self._strain_shadow()
-        self._e0 = self._kinetic() + self._se_ref
+        self._e0 = self._kinetic() + self._se_ref + (0.0 if self._ve is None else self._ve.stored_energy())
         self._emax = abs(self._e0)
 
     def energies(self) -> dict[str, float]:
@@ -743,6 +817,14 @@ class ExplicitSolver:
         kinetic/work bookkeeping only, with ``beta = 0`` it also checks that
         the internal forces are conservative. Without ``track_energy`` the
         path integrals are NaN.
+
+        With viscoelastic layers ``strain`` is the long-term part, the
+        branches add ``viscoelastic_stored`` (``1/2 sum_j q_j . K(E g_j) q_j``,
+        included in ``total``) and ``damping_viscoelastic`` (creep dissipation:
+        the work done on the branches less what they store; part of
+        ``damping``); the branch work is part of ``internal_work``, not of
+        ``external_work``. Like ``damping_beta`` the dissipation comes from
+        that identity, so the balance checks the rest of the bookkeeping.
         """
         ke = self._kinetic()
         se = self._strain_shadow()
@@ -751,7 +833,15 @@ class ExplicitSolver:
         else:
             wint = wext = dal = dab = float("nan")
         dbeta = (wint - (se - self._se_ref)) if np.any(self._beta > 0) else 0.0
-        total = ke + se + dal + dbeta + dab
+        ve_stored = dve = 0.0
+        if self._ve is not None:
+            # the kernel saw minus the branch forces as external forces: move their work to the internal side
+            wve = float(self._ve.work[0]) if self.track_energy else float("nan")
+            wext += wve
+            wint += wve
+            ve_stored = self._ve.stored_energy()
+            dve = wve - ve_stored
+        total = ke + se + dal + dbeta + dab + ve_stored + dve
         bal = total - wext - self._e0
         if math.isfinite(total):
             self._emax = max(self._emax, abs(total), abs(wext + self._e0), ke + abs(se))
@@ -760,9 +850,11 @@ class ExplicitSolver:
             "kinetic": ke,
             "strain": se,
             "external_work": wext,
-            "damping": dal + dbeta,
+            "damping": dal + dbeta + dve,
             "damping_alpha": dal,
             "damping_beta": dbeta,
+            "damping_viscoelastic": dve,
+            "viscoelastic_stored": ve_stored,
             "absorbed": dab,
             "internal_work": wint,
             "initial": self._e0,
@@ -804,6 +896,8 @@ class ExplicitSolver:
         for val in self.__dict__.values():
             if isinstance(val, np.ndarray):
                 total += val.nbytes
+        if self._ve is not None:
+            total += self._ve.memory_bytes()
         return int(total)
 
     @staticmethod

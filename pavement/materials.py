@@ -1,9 +1,21 @@
-"""Layer materials: linear elasticity per layer, Rayleigh damping, the paper's Table 1.
+"""Layer materials: linear (visco)elasticity per layer, Rayleigh damping, the paper's Table 1.
 
 All values SI (Pa, kg/m^3, m). Table 1 of Cao et al. gives thicknesses, a
 compressive ("static") modulus, a dynamic modulus and Poisson's ratios; it gives
 no densities and no Poisson ratio for the natural soil. The values we add are
 marked *assumed* below and documented in the README.
+
+Viscoelastic layers
+-------------------
+A layer may carry a Prony series (generalised Maxwell model, as ABAQUS'
+``*VISCOELASTIC, TIME=PRONY`` with equal shear and bulk series)::
+
+    E(t) = E (g_inf + sum_i g_i exp(-t / tau_i)),   g_inf = 1 - sum_i g_i > 0
+
+with a constant Poisson's ratio, so the whole constitutive matrix relaxes in
+proportion. ``E`` is then the *instantaneous* modulus (it sets the stable time
+step) and ``E g_inf`` the long-term one (the truck at rest for a long time:
+the relaxed static initial state, :meth:`Layer.long_term`).
 """
 
 from __future__ import annotations
@@ -23,7 +35,10 @@ __all__ = [
     "s_wave_speed",
     "rayleigh_coefficients",
     "table1_layers",
+    "table1_viscoelastic_layers",
+    "TABLE1_ASPHALT_PRONY",
     "material_arrays",
+    "prony_table",
 ]
 
 
@@ -85,6 +100,11 @@ class Layer:
         Density [kg/m^3].
     alpha, beta : float
         Rayleigh damping ``C = alpha M + beta K`` [1/s], [s]; both >= 0.
+    prony : tuple of (g, tau)
+        Prony terms of a viscoelastic layer (module docstring): weights
+        ``g_i > 0`` with ``sum g_i < 1`` and relaxation times ``tau_i > 0`` [s],
+        distinct; empty (default) for an elastic layer. ``E`` is then the
+        instantaneous modulus.
     """
 
     name: str
@@ -95,6 +115,7 @@ class Layer:
     rho: float
     alpha: float = 0.0
     beta: float = 0.0
+    prony: tuple[tuple[float, float], ...] = ()
 
     def __post_init__(self) -> None:
         if self.thickness is not None and not (math.isfinite(self.thickness) and self.thickness > 0):
@@ -110,6 +131,50 @@ class Layer:
             val = getattr(self, field)
             if not (math.isfinite(val) and val >= 0):
                 raise ValueError(f"layer {self.name!r}: Rayleigh {field}={val!r} must be >= 0")
+        terms = tuple((float(g), float(t)) for g, t in self.prony)
+        object.__setattr__(self, "prony", terms)
+        for i, (g, t) in enumerate(terms):
+            if not (math.isfinite(g) and 0.0 < g < 1.0):
+                raise ValueError(f"layer {self.name!r}: prony[{i}] weight g={g!r} must be in (0, 1)")
+            if not (math.isfinite(t) and t > 0.0):
+                raise ValueError(f"layer {self.name!r}: prony[{i}] relaxation time tau={t!r} must be > 0 s")
+        if terms and not sum(g for g, _ in terms) < 1.0:
+            raise ValueError(f"layer {self.name!r}: the Prony weights sum to {sum(g for g, _ in terms)!r}; "
+                             "the sum must be < 1 (g_inf = 1 - sum > 0)")
+        if len({t for _, t in terms}) != len(terms):
+            raise ValueError(f"layer {self.name!r}: Prony relaxation times must be distinct, got {[t for _, t in terms]}")
+
+    @property
+    def viscoelastic(self) -> bool:
+        """True for a layer with Prony terms."""
+        return bool(self.prony)
+
+    @property
+    def g_inf(self) -> float:
+        """Long-term fraction ``1 - sum g_i`` of the modulus (1 for an elastic layer)."""
+        return 1.0 - sum(g for g, _ in self.prony)
+
+    @property
+    def E_long(self) -> float:
+        """Long-term (fully relaxed) Young's modulus ``E g_inf`` [Pa]."""
+        return self.E * self.g_inf
+
+    def relaxation_modulus(self, t: float | NDArray) -> float | NDArray:
+        """``E(t)`` [Pa] of the Prony series at times ``t >= 0`` [s] (``E`` for an elastic layer)."""
+        t = np.asarray(t, dtype=float)
+        out = self.g_inf + sum(g * np.exp(-t / tau) for g, tau in self.prony)
+        return self.E * out
+
+    def long_term(self) -> "Layer":
+        """Elastic copy with the long-term modulus ``E g_inf`` (itself for an elastic layer).
+
+        The static state of a viscoelastic structure loaded for a long time:
+        the Maxwell branches have relaxed, so the dynamic run that starts from
+        it starts with zero branch stresses.
+        """
+        if not self.prony:
+            return self
+        return replace(self, E=self.E_long, prony=())
 
     def with_damping_ratio(self, zeta: float, f1: float = 2.0, f2: float = 100.0) -> "Layer":
         """Copy with Rayleigh damping giving ratio ``zeta`` at ``f1`` and ``f2`` [Hz]."""
@@ -142,6 +207,52 @@ def table1_layers() -> tuple[Layer, ...]:
         Layer("subgrade", 2.00, E=80e6, E_static=80e6, nu=0.40, rho=1900.0),
         Layer("natural_soil", None, E=80e6, E_static=80e6, nu=0.40, rho=1900.0),
     )
+
+
+#: Prony terms ``(g, tau [s])`` of the viscoelastic Table 1 asphalt (ASSUMED, see
+#: :func:`table1_viscoelastic_layers`): instantaneous 3000 MPa (Table 1 dynamic),
+#: long-term 1200 MPa (Table 1 compressive), relaxing over 0.01-1 s.
+TABLE1_ASPHALT_PRONY: tuple[tuple[float, float], ...] = ((0.2, 0.01), (0.2, 0.1), (0.2, 1.0))
+
+
+def table1_viscoelastic_layers() -> tuple[Layer, ...]:
+    """Table 1 with a viscoelastic asphalt layer (Prony series), the other layers elastic.
+
+    The paper treats its asphalt as elastic with a "dynamic modulus" and
+    notes its load-duration dependence (section 3.2). This preset keeps the
+    table's two asphalt moduli as the two ends of a relaxation curve:
+    ``E(0) = 3000 MPa`` (dynamic) and ``E(inf) = 1200 MPa`` (compressive),
+    i.e. ``sum g_i = 0.6``, spread in equal parts over ``tau = 0.01, 0.1, 1 s``
+    (:data:`TABLE1_ASPHALT_PRONY`). The relaxation times are an *assumption*
+    (one term per decade across the loading and recovery times of a truck
+    axle at 5-90 km/h: 0.01-0.3 s under a tyre, 0.2-4 s between the axles), not
+    a fitted master curve; give measured Prony terms for a real mix. Poisson's
+    ratio stays 0.35 (constant-ratio relaxation).
+    """
+    layers = list(table1_layers())
+    layers[0] = replace(layers[0], prony=TABLE1_ASPHALT_PRONY)
+    return tuple(layers)
+
+
+def prony_table(layers: Sequence[Layer]) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Prony terms of all layers on a common list of relaxation times.
+
+    Returns
+    -------
+    tau : ndarray (m,)
+        Distinct relaxation times of all layers, ascending [s] (``m = 0`` if all are elastic).
+    g : ndarray (n_layers, m)
+        Weight of each time per layer (0 where a layer lacks it).
+    g_inf : ndarray (n_layers,)
+        Long-term fractions (1 for elastic layers).
+    """
+    tau = np.array(sorted({t for ly in layers for _, t in ly.prony}), dtype=float)
+    g = np.zeros((len(layers), tau.size))
+    for li, ly in enumerate(layers):
+        for w, t in ly.prony:
+            g[li, int(np.searchsorted(tau, t))] = w
+    g_inf = np.array([ly.g_inf for ly in layers], dtype=float)
+    return tau, g, g_inf
 
 
 @dataclass(frozen=True)

@@ -25,6 +25,10 @@ Conventions
   faces (and across layer interfaces, where stresses and strains really jump).
   Displacements are the trilinear interpolation of the nodal values (the
   bubble displacements, zero at the nodes, are left out).
+* In a viscoelastic layer (Prony terms, :mod:`pavement.viscoelastic`) the
+  stress of a dynamic state also depends on the Maxwell branch histories:
+  pass them (``ExplicitSolver.viscoelastic.Q``) to :meth:`ProbeSet.stress`.
+  Strains and displacements need only ``u``.
 * A point on an element face belongs, along x and y, to the element on the
   larger-coordinate side (the last element for the last node line); along z to
   the element *below* the face (the top slab for ``z = 0``), unless ``layer``
@@ -42,9 +46,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pavement.element import _RELAXED, MONOMIALS, constitutive_matrix
-from pavement.materials import Layer, MaterialArrays, material_arrays
+from pavement.materials import Layer, MaterialArrays, material_arrays, prony_table
 from pavement.mesh import LayeredMesh
 from pavement.static import _axis_operators
+from pavement.viscoelastic import viscoelastic_slabs
 
 __all__ = ["QUANTITIES", "PlaneField", "ProbeSet", "plane_field", "plane_probes"]
 
@@ -117,7 +122,9 @@ class ProbeSet:
         interface or slab face; ``None`` = the element below (see the module docstring).
         A point that does not touch the requested layer raises ``ValueError``.
     analysis : {"static", "dynamic"}
-        Modulus set used for the stresses.
+        Modulus set used for the stresses. With ``"dynamic"``, probes in
+        viscoelastic layers use the instantaneous modulus on the displacement
+        and the branch histories (:meth:`stress`).
     formulation : {"incompatible", "full"}
 
     Attributes
@@ -209,6 +216,26 @@ class ProbeSet:
         self._nodes = nodes
         self._N = Nw
 
+        # probes in viscoelastic layers (dynamic states): gather indices into the branch histories
+        region = None
+        if analysis == "dynamic" and not isinstance(layers, MaterialArrays):
+            region = viscoelastic_slabs(mesh, list(layers))
+        self._ve = None
+        if region is not None:
+            ka, kb = region
+            _, g, g_inf = prony_table(list(layers))
+            sel = np.nonzero(g[L].sum(axis=1) > 0)[0]
+            if sel.size:
+                npr = kb - ka + 1
+                nreg = npr * nny * nnx
+                ridx = np.empty((sel.size, 24), dtype=np.int64)
+                for a in range(8):
+                    bx, by, bz = a & 1, (a >> 1) & 1, (a >> 2) & 1
+                    rn = ((ek[sel] + bz - ka) * nny + (ej[sel] + by)) * nnx + (ei[sel] + bx)
+                    for c in range(3):
+                        ridx[:, 3 * a + c] = c * nreg + rn
+                self._ve = (sel, g_inf[L[sel]], g[L[sel]], ridx, (g.shape[1], 3, npr, nny, nnx))
+
     def __len__(self) -> int:
         return self.points.shape[0]
 
@@ -234,9 +261,39 @@ class ProbeSet:
         e[:, 3:] *= 0.5
         return e
 
-    def stress(self, u: NDArray) -> NDArray[np.float64]:
-        """Cauchy stress (n, 6) [Pa], Voigt ``xx, yy, zz, yz, xz, xy``, tension positive."""
+    @property
+    def viscoelastic_points(self) -> NDArray[np.int64]:
+        """Indices of the probes in viscoelastic layers (their stresses need the branch histories)."""
+        return np.zeros(0, np.int64) if self._ve is None else self._ve[0]
+
+    def stress(self, u: NDArray, branches: NDArray | None = None) -> NDArray[np.float64]:
+        """Cauchy stress (n, 6) [Pa], Voigt ``xx, yy, zz, yz, xz, xy``, tension positive.
+
+        Parameters
+        ----------
+        u : ndarray (3, nnz, nny, nnx)
+            Nodal displacement [m].
+        branches : ndarray (m, 3, npr, nny, nnx), optional
+            Maxwell branch histories of the viscoelastic region
+            (``ExplicitSolver.viscoelastic.Q``); required when probes lie in
+            viscoelastic layers of a dynamic state, where the stress is
+            ``D(E) (g_inf eps(u) + sum_j g_j eps(q_j))``.
+        """
         e = self.engineering_strain(u)
+        if self._ve is not None:
+            sel, ginf, g, ridx, shape = self._ve
+            if branches is None:
+                raise ValueError(f"probes {sel.tolist()} lie in viscoelastic layers: their stress needs the branch "
+                                 "histories (pass branches=ExplicitSolver.viscoelastic.Q)")
+            branches = np.asarray(branches)
+            if branches.shape != shape:
+                raise ValueError(f"branches has shape {branches.shape}, expected {shape}")
+            Bq = self._B[sel]
+            ew = ginf[:, None] * e[sel]
+            flat = branches.reshape(shape[0], -1)
+            for j in range(shape[0]):
+                ew += g[:, j, None] * np.einsum("nij,nj->ni", Bq, flat[j][ridx])
+            e[sel] = ew
         s = np.empty_like(e)
         tr = e[:, 0] + e[:, 1] + e[:, 2]
         lam = self.lam[:, None]

@@ -754,3 +754,16 @@ def test_save_resolved_and_speed_warning(tmp_path, caplog):
     with caplog.at_level("WARNING", logger="cosim.config"):
         scenario_from_dict({"run": {"speed": 60.0, "duration": 0.1}})
     assert "did you mean speed_kmh" in caplog.text
+
+
+@pytest.mark.parametrize("boundary, solver_boundary, springs", [("absorbing", "absorbing", True),
+                                                                 ("dashpots", "absorbing", False),
+                                                                 ("fixed", "fixed", False)])
+def test_boundary_choices_reach_the_solver(boundary, solver_boundary, springs):
+    from cosim.build import build_simulation
+
+    mesh = {"length": 9.0, "width": 4.0, "h_fine": 0.3, "h_max": 0.6, "growth": 1.4}
+    s = override(load_builtin("demo"), {"pavement.boundary": boundary, "pavement.mesh": mesh, "run.x_start": 6.5,
+                                        "run.duration": 0.001, "probes": [], "output.snapshot_times": []})
+    sim = build_simulation(s)
+    assert (sim.pavement.boundary, sim.pavement.springs) == (solver_boundary, springs)

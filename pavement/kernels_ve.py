@@ -1,0 +1,68 @@
+"""numba kernel of the viscoelastic (Maxwell branch) update, see :mod:`pavement.viscoelastic`.
+
+Kept apart from the driver: arrays and scalars in, preallocated arrays out.
+"""
+
+from __future__ import annotations
+
+from numba import njit
+
+__all__ = ["branch_update"]
+
+
+@njit(cache=True)
+def branch_update(Q, a, b, gamma, v, vold, ka, dt, f, H, acc):
+    """Advance the branch histories over one step and accumulate the branch work.
+
+    For every node of the viscoelastic region and every relaxation time ``j``::
+
+        du      = dt v_{n+1/2}                     (= u_{n+1} - u_n)
+        acc[0] += f_n . dt (v_{n-1/2} + v_{n+1/2})/2   (work on the branches, paired
+                                                    as the solver pairs its work integrals)
+        Q_j     = a_j Q_j + b_j du                 (exact for u linear in the step)
+        H_p     = sum_j gamma[p, j] Q_j            (fields the force passes act on)
+
+    Parameters
+    ----------
+    Q : ndarray (m, 3, npr, nny, nnx)
+        Branch histories ``q_j`` [m] of the region's node planes, updated in place.
+    a, b : ndarray (m,)
+        ``exp(-dt/tau_j)`` and ``tau_j/dt (1 - exp(-dt/tau_j))``.
+    gamma : ndarray (P, m)
+        Combination weights of the force passes.
+    v : ndarray (3, nnz, nny, nnx)
+        Mid-step velocity ``v_{n+1/2}`` of the whole mesh [m/s]; planes ``ka .. ka + npr - 1`` are read.
+    vold : ndarray (3, npr, nny, nnx)
+        ``v_{n-1/2}`` of the region's planes [m/s].
+    ka : int
+        First node plane of the region.
+    dt : float
+        Time step [s].
+    f : ndarray (3, npr, nny, nnx)
+        Branch forces ``f_n`` of the step [N] (as applied: ``K_ve H`` at ``t_n``).
+    H : ndarray (P, 3, npr, nny, nnx)
+        Output: the combined histories at ``t_{n+1}``.
+    acc : ndarray (1,)
+        Running sum of the branch work [J].
+    """
+    m = Q.shape[0]
+    npass = H.shape[0]
+    npr = Q.shape[2]
+    nny = Q.shape[3]
+    nnx = Q.shape[4]
+    w = 0.0
+    for c in range(3):
+        for k in range(npr):
+            for jy in range(nny):
+                for ix in range(nnx):
+                    vn = v[c, ka + k, jy, ix]
+                    du = dt * vn
+                    w += f[c, k, jy, ix] * (0.5 * dt * (vold[c, k, jy, ix] + vn))
+                    for j in range(m):
+                        Q[j, c, k, jy, ix] = a[j] * Q[j, c, k, jy, ix] + b[j] * du
+                    for p in range(npass):
+                        h = 0.0
+                        for j in range(m):
+                            h += gamma[p, j] * Q[j, c, k, jy, ix]
+                        H[p, c, k, jy, ix] = h
+    acc[0] += w
