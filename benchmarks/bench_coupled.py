@@ -22,7 +22,11 @@ state: the runs start from the vehicle's rigid-road wheel loads on an
 undeformed pavement, which does not change the cost of a step. The machines
 are shared and noisy; the load average is printed.
 
-Usage: ``python benchmarks/bench_coupled.py [--steps 3000] [--threads 0] [--model3-steps 200]``
+With ``--mesh small`` the same scenario (0.1 s long) runs on that mesh
+instead of ``demo``: the coupling and vehicle cost per step hardly depends
+on the mesh, so small meshes show the overhead fraction at its worst.
+
+Usage: ``python benchmarks/bench_coupled.py [--steps 3000] [--threads 0] [--model3-steps 200] [--mesh demo]``
 """
 
 from __future__ import annotations
@@ -51,6 +55,9 @@ def scenario(damping_ratio: float | None, threads: int, mesh_preset: str = "demo
     changes: dict = {"static.enabled": False, "solver.threads": threads, "pavement.mesh": {"preset": mesh_preset}}
     if damping_ratio is not None:
         changes["pavement.damping_ratio"] = damping_ratio
+    if mesh_preset == "small":  # 8 m long: the front axle (x = 6 m at t = 0) leaves it after 0.11 s
+        changes["run.duration"] = 0.1
+        changes["output.snapshot_times"] = []
     return override(load_builtin("demo"), changes)
 
 
@@ -108,6 +115,7 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=3000, help="coupled steps per measurement (default 3000)")
     ap.add_argument("--threads", type=int, default=0, help="pavement threads (0: all cores)")
     ap.add_argument("--model3-steps", type=int, default=200, help="steps on the Model 3 mesh itself (0: skip)")
+    ap.add_argument("--mesh", default="demo", help="mesh preset of the measured scenario (default demo)")
     a = ap.parse_args(argv)
     if a.steps < 1:
         raise SystemExit(f"--steps={a.steps} must be >= 1")
@@ -117,8 +125,8 @@ def main(argv=None) -> int:
     cases = {"with Rayleigh beta (damping_ratio 0.02)": None, "without Rayleigh damping (damping_ratio 0)": 0.0}
     demo = {}
     for name, zeta in cases.items():
-        demo[name] = measure(scenario(zeta, a.threads), a.steps)
-        report(f"demo, {name}", demo[name])
+        demo[name] = measure(scenario(zeta, a.threads, a.mesh), a.steps)
+        report(f"{a.mesh}, {name}", demo[name])
 
     m3 = {}
     if a.model3_steps > 0:
@@ -135,7 +143,7 @@ def main(argv=None) -> int:
         dt3 = stable_time_step(mesh3, layers, safety=scn.solver.safety, formulation=scn.solver.formulation)
         steps3 = math.ceil(MODEL3_SECONDS / dt3)
         d = demo[name]
-        rates = [("demo rate", d["element_steps_per_s"], d["overhead_per_step_s"])]
+        rates = [(f"{a.mesh} rate", d["element_steps_per_s"], d["overhead_per_step_s"])]
         if name in m3:
             rates.append(("model3 rate", m3[name]["element_steps_per_s"], m3[name]["overhead_per_step_s"]))
             dt_solver = m3[name]["dt"]

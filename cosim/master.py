@@ -42,8 +42,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from cosim import _exchange_kernels as _k
 from cosim.interfaces import VehicleModel
-from cosim.tyre import tyre_force
+from cosim.tyre import PAPER_PATCH_WIDTH, PAPER_SQRT_RATIO, PatchModel, tyre_force
 from pavement import contact as _contact
 
 logger = logging.getLogger(__name__)
@@ -142,7 +143,52 @@ class Coupling:
         self.timers = {"pavement": 0.0, "vehicle": 0.0, "coupling": 0.0}
         self._weights = None
         self._exchanged: int | None = None
-        self._fast_contact = isinstance(contact, _contact.SurfaceContact)
+        self._force_causality = vehicle.causality == "force"
+        # the exchange in three numba kernels (cosim._exchange_kernels) for the package's own surface
+        # operators and patch model; any other load/sample operator or patch model takes the NumPy path
+        self._fast = (isinstance(contact, _contact.SurfaceContact) and type(patch_model) is PatchModel
+                      and hasattr(mesh, "y") and hasattr(pavement, "surface_uz"))
+        if self._fast:
+            self._init_fast()
+
+    def _init_fast(self) -> None:
+        """Per-contact constants and preallocated work arrays of the kernel exchange."""
+        C = _contact
+        n = self.n_contacts
+        pm = self.patch_model
+        mesh = self.pavement.mesh
+        tyre = self.tyre
+
+        def vec(a):
+            return np.ascontiguousarray(np.broadcast_to(np.asarray(a, dtype=float), (n,)))
+
+        self._xn = np.ascontiguousarray(mesh.x, dtype=float)
+        self._yn = np.ascontiguousarray(mesh.y, dtype=float)
+        self._pressure, self._tread = vec(tyre.pressure), vec(tyre.width)
+        self._kt, self._ct = vec(tyre.stiffness), vec(tyre.damping)
+        self._rule = _k.RULES.index(pm.length_rule)
+        self._shape_factor = 1.0 if pm.shape == "rectangle" else math.pi / 4.0
+        self._shape = np.full(n, C.SHAPES.index(pm.shape), dtype=np.int64)
+        self._prof = np.full(n, C.PROFILES.index(pm.profile), dtype=np.int64)
+        self._ngauss = np.full(n, self.contact.n_gauss or 4, dtype=np.int64)
+        self._bowl = np.zeros((3, n))
+        self._bowl[1] = 1.0
+        if pm.profile == "bowl":
+            self._bowl[:, :] = np.array(C.bowl_parameters(pm.shape))[:, None]
+        self._clip = 1 if self.contact.outside == "clip" else 0
+        self._f_size = np.zeros(n)
+        self._geom = np.zeros((2, n))
+        self.patch_length, self.patch_width = self._geom[0], self._geom[1]
+        self.on_fe = np.zeros(n, dtype=bool)
+        self._idx = np.zeros(n, dtype=np.int64)
+        self._cpat = np.zeros((7, n))
+        self._ipat = np.zeros((3, n), dtype=np.int64)
+        self._lay = np.zeros((6, n + 1), dtype=np.int64)
+        self._w = np.zeros(64 * max(n, 1))
+        self._cov = np.zeros(n)
+        self._scratch = np.zeros(C.weights_scratch_size(self._xn.size, self._yn.size))
+        self._m = 0
+        self.f_vehicle = np.zeros(n)
 
     # -- geometry and exchange ---------------------------------------------
     @property
@@ -167,47 +213,56 @@ class Coupling:
         on_fe = (xy[:, 0] >= lo) & (xy[:, 0] <= hi) & (fz > 0)
         return xy, np.asarray(length, float), np.asarray(width, float), on_fe
 
+    def _layout_fast(self, xy: NDArray[np.float64], f_now: NDArray[np.float64], f_prev: NDArray[np.float64],
+                     predict: bool) -> None:
+        """Patch geometry and weights at the contact points ``xy`` from ``f_now`` (``predict``: from
+        ``max(2 f_now - f_prev, 0)``) through :func:`cosim._exchange_kernels.patch_layout`."""
+        while True:
+            m = _k.patch_layout(self._xn, self._yn, xy, f_now, f_prev, 1 if predict else 0, self.fe_x_range[0],
+                                self.fe_x_range[1], self._pressure, self._tread, self._rule, self.patch_model.aspect,
+                                self._shape_factor, PAPER_PATCH_WIDTH, PAPER_SQRT_RATIO, self._shape, self._prof,
+                                self._bowl, self._ngauss, _contact.ELLIPSE_CELLS, _contact.BOWL_CELLS, self._clip,
+                                _contact._GL_X, _contact._GL_W, self._f_size, self._geom, self.on_fe, self._idx,
+                                self._cpat, self._ipat, self._lay, self._w, self._cov, self._scratch)
+            if m >= 0:
+                break
+            self._w = np.zeros(2 * -m)  # more weights than room: grow and redo
+        if not self._clip and m > 0 and self._lay[4, :m].any():
+            # let the validating path raise its clear error
+            c = self._cpat
+            self.contact.weights(_contact.Patches(c[0, :m], c[1, :m], c[2, :m], c[3, :m], shape=self.patch_model.shape,
+                                                  profile=self.patch_model.profile))
+        self._m = m
+
+    def fast_weights(self) -> _contact.PatchWeights | None:
+        """The weights of the last exchange as :class:`pavement.contact.PatchWeights` (copies; kernel path)."""
+        m = self._m
+        if m == 0:
+            return None
+        lay = self._lay
+        offset = lay[5, :m + 1].copy()
+        mesh = self.pavement.mesh
+        return _contact.PatchWeights(lay[0, :m].copy(), lay[1, :m].copy(), lay[2, :m].copy(), lay[3, :m].copy(), offset,
+                                     self._w[:offset[-1]].copy(), self._cov[:m].copy(), (mesh.y.size, mesh.x.size))
+
     def _prepare_weights(self, t: float, fz_for_size: NDArray[np.float64]):
+        if self._fast:
+            xy = np.ascontiguousarray(self.vehicle.contact_xy(t), dtype=float)
+            self.xy = xy
+            self._layout_fast(xy, np.ascontiguousarray(fz_for_size, dtype=float), self.f_prev, predict=False)
+            return xy
         xy, length, width, on_fe = self.patches(t, fz_for_size)
         self.on_fe = on_fe
         self.xy = xy
         self.patch_length = length
         self.patch_width = width
         if np.any(on_fe):
-            if self._fast_contact:
-                self._weights = self._fast_weights(xy[on_fe, 0], xy[on_fe, 1], length[on_fe], width[on_fe], on_fe)
-            else:  # any other load/sample operator with the same interface
-                pm = self.patch_model
-                self._weights = self.contact.weights(_contact.Patches(xy[on_fe, 0], xy[on_fe, 1], length[on_fe], width[on_fe],
-                                                             shape=pm.shape, profile=pm.profile))
+            pm = self.patch_model
+            self._weights = self.contact.weights(_contact.Patches(xy[on_fe, 0], xy[on_fe, 1], length[on_fe], width[on_fe],
+                                                                  shape=pm.shape, profile=pm.profile))
         else:
             self._weights = None
         return xy
-
-    def _fast_weights(self, x, y, length, width, on_fe):
-        """Patch weights through :func:`pavement.contact.patch_weights`' kernel without re-validating
-        the (already checked) per-contact constants every step."""
-        C = _contact
-        if not hasattr(self, "_wconst"):
-            pm = self.patch_model
-            n = self.n_contacts
-            shape = np.full(n, C.SHAPES.index(pm.shape), dtype=np.int64)
-            prof = np.full(n, C.PROFILES.index(pm.profile), dtype=np.int64)
-            bA, bs, bm = np.zeros(n), np.ones(n), np.zeros(n)
-            if pm.profile == "bowl":
-                bA[:], bs[:], bm[:] = C.bowl_parameters(pm.shape)
-            ng = np.full(n, self.contact.n_gauss or 4, dtype=np.int64)
-            self._wconst = (shape, prof, bA, bs, bm, ng, 1 if self.contact.outside == "clip" else 0)
-        shape, prof, bA, bs, bm, ng, clip = self._wconst
-        mesh = self.pavement.mesh
-        status, ix0, iy0, nxs, nys, offset, w, cov = C._weights_kernel(
-            mesh.x, mesh.y, x, y, length, width, shape[on_fe], prof[on_fe], bA[on_fe], bs[on_fe], bm[on_fe], ng[on_fe],
-            C.ELLIPSE_CELLS, C.BOWL_CELLS, clip, C._GL_X, C._GL_W)
-        if not clip and status.any():
-            # let the validating path raise its clear error
-            return self.contact.weights(C.Patches(x, y, length, width, shape=self.patch_model.shape,
-                                                  profile=self.patch_model.profile))
-        return C.PatchWeights(ix0, iy0, nxs, nys, offset, w, cov, (mesh.y.size, mesh.x.size))
 
     def _surface_height(self) -> NDArray[np.float64]:
         w = np.zeros(self.n_contacts)
@@ -242,7 +297,22 @@ class Coupling:
             self.vehicle.set_surface_motion(zs, vzs)
         return np.asarray(self.vehicle.contact_forces(), dtype=float)
 
+    def _sample_surface(self, field: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Pressure-weighted mean of a surface field (nny, nnx) under each patch (0 off the pavement)."""
+        zs = np.zeros(self.n_contacts)
+        if self._fast:
+            _k.sample_motion(self._m, self._idx, self._lay, self._w, np.ascontiguousarray(field, dtype=float),
+                             np.zeros((2, self.n_contacts)), 0, self.dt, 0, zs, np.zeros(self.n_contacts))
+        elif self._weights is not None:
+            zs[self.on_fe] = self.contact.sample(self._weights, field)
+        return zs
+
     def _apply_pavement_load(self, fz) -> None:
+        if self._fast:
+            fz = np.ascontiguousarray(fz, dtype=float)
+            _k.forces_and_spread(0, fz, fz, fz, fz, self._kt, self._ct, fz, 0, fz.copy(), self.f_prev, self._m, self._idx,
+                                 self._lay, self._w, self.pavement.f_surface, 0, self.f_vehicle)
+            return
         f = self.pavement.f_surface
         f[...] = 0.0
         if self._weights is not None:
@@ -280,9 +350,7 @@ class Coupling:
             xy = self._prepare_weights(t, forces)
             self._apply_pavement_load(forces)
             u, reactions = static_solve(self.pavement.f_surface.copy())
-            zs = np.zeros(self.n_contacts)
-            if self._weights is not None:
-                zs[self.on_fe] = self.contact.sample(self._weights, u[2, -1])
+            zs = self._sample_surface(u[2, -1])
             if self.road is not None:
                 zs += self.road.height(xy[:, 0])
             new = np.asarray(self.vehicle.static_equilibrium(zs), dtype=float)
@@ -315,6 +383,9 @@ class Coupling:
         """
         if self._exchanged == self.n:
             return
+        if self._fast:
+            self._exchange_fast()
+            return
         tc = _time.perf_counter()
         t = self.time
         # patch size from the force predicted at t_n (linear extrapolation: second order)
@@ -337,6 +408,49 @@ class Coupling:
         else:
             self.f_vehicle = f
         self._exchanged = self.n
+        self.timers["coupling"] += _time.perf_counter() - tc
+
+    def _exchange_fast(self) -> None:
+        """:meth:`exchange` through the kernels of :mod:`cosim._exchange_kernels` (same arithmetic)."""
+        tc = _time.perf_counter()
+        n, k, veh = self.n, self.k, self.vehicle
+        t = self.t0 + n * self.dt
+        xy = np.ascontiguousarray(veh.contact_xy(t), dtype=float)
+        self.xy = xy
+        # patch size from the force predicted at t_n (linear extrapolation: second order)
+        self._layout_fast(xy, self.f_now, self.f_prev, predict=n > 1)
+        m = self._m
+        zs, vzs = np.empty(self.n_contacts), np.empty(self.n_contacts)
+        self.n_hist = _k.sample_motion(m, self._idx, self._lay, self._w, self.pavement.surface_uz(), self.w_hist,
+                                       self.n_hist, self.dt, 1, zs, vzs)
+        if self.road is not None:
+            zs += self.road.height(xy[:, 0])
+            vzs += self.options.speed * self.road.slope(xy[:, 0])
+        on_step = n % k == 0
+        if self._force_causality:
+            z, vz = veh.contact_motion()
+            zt = np.ascontiguousarray(z, dtype=float)
+            vzt = np.ascontiguousarray(vz, dtype=float)
+            f_in, tyre_law = zs, 1
+            if not on_step:
+                mode = 0
+            elif self.options.extrapolate and n > 0 and k == 1:
+                mode = 2
+            else:
+                mode = 1
+        else:
+            if on_step:
+                veh.set_surface_motion(zs.copy(), vzs.copy())
+            f_in = np.ascontiguousarray(veh.contact_forces(), dtype=float)
+            zt = vzt = f_in
+            tyre_law, mode = 0, 1
+        shift = 1 if (n > 0 or self._exchanged is not None) else 0
+        _k.forces_and_spread(tyre_law, zs, vzs, zt, vzt, self._kt, self._ct, f_in, shift, self.f_now, self.f_prev, m,
+                             self._idx, self._lay, self._w, self.pavement.f_surface, mode, self.f_vehicle)
+        self.surface_z, self.surface_vz = zs, vzs
+        if self._force_causality and on_step:
+            veh.set_contact_forces(self.f_vehicle)
+        self._exchanged = n
         self.timers["coupling"] += _time.perf_counter() - tc
 
     def advance(self) -> None:

@@ -65,6 +65,8 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from cosim._exchange_kernels import RULES, patch_dimensions
+
 __all__ = [
     "tyre_force",
     "contact_area",
@@ -223,18 +225,16 @@ class PatchModel:
             With ``area = shape_factor * length * width = fz / pressure``
             (zero length for zero force).
         """
-        fz_arr = np.asarray(fz, dtype=float)
-        a = contact_area(fz_arr, pressure) / self._shape_factor   # length * width
-        rule = self.length_rule
-        if rule == "ratio":
-            w = np.sqrt(a / self.aspect)
-            return self.aspect * w, w
-        if rule == "paper_sqrt":
-            ln = np.sqrt(a / PAPER_SQRT_RATIO)
-            return ln, PAPER_SQRT_RATIO * ln
-        w = np.broadcast_to(np.asarray(PAPER_PATCH_WIDTH if rule == "paper" else width, dtype=float),
-                            fz_arr.shape).copy()
-        return a / w, w
+        fz_arr, p_arr, w_arr = np.broadcast_arrays(np.asarray(fz, dtype=float), np.asarray(pressure, dtype=float),
+                                                   np.asarray(width, dtype=float))
+        shape = fz_arr.shape
+        length = np.empty(shape)
+        w = np.empty(shape)
+        # the coupling's kernel exchange uses the same kernel
+        patch_dimensions(np.ascontiguousarray(fz_arr).ravel(), np.ascontiguousarray(p_arr).ravel(),
+                         np.ascontiguousarray(w_arr).ravel(), RULES.index(self.length_rule), float(self.aspect),
+                         self._shape_factor, PAPER_PATCH_WIDTH, PAPER_SQRT_RATIO, length.reshape(-1), w.reshape(-1))
+        return length, w
 
     def area(self, fz: ArrayLike, pressure: ArrayLike) -> NDArray[np.float64]:
         """Patch area ``fz / pressure`` [m^2]."""

@@ -316,28 +316,26 @@ def _line_weights(grid, lo, hi, c, sig, gauss, i0, out):
     return full
 
 
-@njit(cache=True)
-def _weights_kernel(xn, yn, px, py, pl, pw, shape, prof, bowlA, bowls, bowlm, ngauss, nsub_ell, nsub_bowl, clip, glx, glw):
-    """Weights of all patches; see :func:`patch_weights`. Returns
-    ``(status, ix0, iy0, nx, ny, offset, w, coverage)``; ``status[p] = 1`` if patch p leaves the mesh.
+def weights_scratch_size(nnx: int, nny: int) -> tuple[int, int]:
+    """Shape ``(5, m)`` of the float scratch :func:`_weights_fill` needs on a surface of ``nny x nnx`` nodes."""
+    return 5, 2 * nnx + 2 * nny + max(ELLIPSE_CELLS, BOWL_CELLS) + 2
 
-    Pressure ``q = c0 + A exp(-u^2/s^2) exp(-v^2/s^2)`` with ``c0 = 1 - A m`` (``A = 0``: uniform).
-    Rectangles: separable, exact 1-D integrals (erf/exp closed forms). Ellipses: Gauss-Legendre
-    in ``phi`` (``y = yc + b sin(phi)``) on cells split at mesh lines, their mirrors, the
-    crossings of the boundary with x mesh lines and ``nsub`` equal parts; exact chord integrals.
+
+@njit(cache=True)
+def _weights_layout(xn, yn, px, py, pl, pw, ix0, iy0, nxs, nys, offset, status):
+    """Node blocks of the patches ``(px, py, pl, pw)`` (n,) on the surface grid ``xn`` x ``yn``.
+
+    Writes ``ix0, iy0, nxs, nys, status`` (n,) and ``offset`` (n + 1,) in place (``status[p] = 1``
+    if patch p reaches beyond the mesh, 0 otherwise) and returns ``offset[n]``, the number of weights.
     """
     n = px.size
-    ix0 = np.empty(n, dtype=np.int64)
-    iy0 = np.empty(n, dtype=np.int64)
-    nxs = np.empty(n, dtype=np.int64)
-    nys = np.empty(n, dtype=np.int64)
-    status = np.zeros(n, dtype=np.int64)
-    offset = np.zeros(n + 1, dtype=np.int64)
+    offset[0] = 0
     X0 = xn[0]
     X1 = xn[-1]
     Y0 = yn[0]
     Y1 = yn[-1]
     for p in range(n):
+        status[p] = 0
         a = 0.5 * pl[p]
         b = 0.5 * pw[p]
         lo_x = max(px[p] - a, X0)
@@ -363,18 +361,29 @@ def _weights_kernel(xn, yn, px, py, pl, pw, shape, prof, bowlA, bowls, bowlm, ng
             nxs[p] = ex1 - ex0 + 2
             nys[p] = ey1 - ey0 + 2
         offset[p + 1] = offset[p] + nxs[p] * nys[p]
-    w = np.zeros(offset[n])
-    coverage = np.zeros(n)
-    if clip == 0:
-        for p in range(n):
-            if status[p] != 0:
-                return status, ix0, iy0, nxs, nys, offset, w, coverage
+    return offset[n]
+
+
+@njit(cache=True)
+def _weights_fill(xn, yn, px, py, pl, pw, shape, prof, bowlA, bowls, bowlm, ngauss, nsub_ell, nsub_bowl, glx, glw,
+                  ix0, iy0, nxs, nys, offset, w, coverage, scratch):
+    """Weights ``w[offset[p]:offset[p+1]]`` and ``coverage`` (n,) of the patches laid out by
+    :func:`_weights_layout`, in place (``w`` needs at least ``offset[n]`` entries; ``scratch``: float
+    ``(5, m)`` of :func:`weights_scratch_size`).
+
+    Pressure ``q = c0 + A exp(-u^2/s^2) exp(-v^2/s^2)`` with ``c0 = 1 - A m`` (``A = 0``: uniform).
+    Rectangles: separable, exact 1-D integrals (erf/exp closed forms). Ellipses: Gauss-Legendre
+    in ``phi`` (``y = yc + b sin(phi)``) on cells split at mesh lines, their mirrors, the
+    crossings of the boundary with x mesh lines and ``nsub`` equal parts; exact chord integrals.
+    """
+    n = px.size
+    Y0 = yn[0]
+    Y1 = yn[-1]
     for p in range(n):
         nxp = nxs[p]
         nyp = nys[p]
         if nxp == 0 or nyp == 0:
-            # entirely off the mesh: no weights (the line-weight scratch arrays below would be too
-            # short for the axis that does overlap the mesh)
+            # entirely off the mesh: no weights
             coverage[p] = 0.0
             continue
         a = 0.5 * pl[p]
@@ -385,12 +394,14 @@ def _weights_kernel(xn, yn, px, py, pl, pw, shape, prof, bowlA, bowls, bowlm, ng
         c0 = 1.0 - A * bowlm[p]
         sx = a * bowls[p]
         sy = b * bowls[p]
-        block = np.zeros((max(nyp, 1), max(nxp, 1)))
-        lu = np.empty(max(nxp, 1))
-        lg = np.empty(max(nxp, 1))
+        o = offset[p]
+        for q in range(o, o + nxp * nyp):
+            w[q] = 0.0
+        lu = scratch[0, :nxp]
+        lg = scratch[1, :nxp]
         if shape[p] == 0:
-            ru = np.empty(max(nyp, 1))
-            rg = np.empty(max(nyp, 1))
+            ru = scratch[2, :nyp]
+            rg = scratch[3, :nyp]
             Tux = _line_weights(xn, cx - a, cx + a, cx, sx, 0, ix0[p], lu)
             Tuy = _line_weights(yn, cy - b, cy + b, cy, sy, 0, iy0[p], ru)
             total = c0 * Tux * Tuy
@@ -398,20 +409,19 @@ def _weights_kernel(xn, yn, px, py, pl, pw, shape, prof, bowlA, bowls, bowlm, ng
                 Tgx = _line_weights(xn, cx - a, cx + a, cx, sx, 1, ix0[p], lg)
                 Tgy = _line_weights(yn, cy - b, cy + b, cy, sy, 1, iy0[p], rg)
                 total += A * Tgx * Tgy
-            if nxp > 0:
-                for jj in range(nyp):
-                    for ii in range(nxp):
-                        val = c0 * ru[jj] * lu[ii]
-                        if A != 0.0:
-                            val += A * rg[jj] * lg[ii]
-                        block[jj, ii] = val
+            for jj in range(nyp):
+                for ii in range(nxp):
+                    val = c0 * ru[jj] * lu[ii]
+                    if A != 0.0:
+                        val += A * rg[jj] * lg[ii]
+                    w[o + jj * nxp + ii] = val
         else:
             ng = ngauss[p]
             gx = glx[ng]
             gw = glw[ng]
             nsub = nsub_bowl if prof[p] == 1 else nsub_ell
             tol = 1e-13
-            tmp = np.empty(2 * yn.size + 2 * xn.size + nsub + 2)
+            tmp = scratch[4]
             nb = 0
             tmp[nb] = -0.5 * math.pi
             tmp[nb + 1] = 0.5 * math.pi
@@ -433,12 +443,12 @@ def _weights_kernel(xn, yn, px, py, pl, pw, shape, prof, bowlA, bowls, bowlm, ng
             for k in range(1, nsub):
                 tmp[nb] = math.pi * (k / nsub - 0.5)
                 nb += 1
-            srt = np.sort(tmp[:nb])
-            ph = np.empty(nb)
-            m_ = 0
+            ph = tmp[:nb]
+            ph.sort()
+            m_ = 0  # unique breakpoints, in place
             for k in range(nb):
-                if m_ == 0 or srt[k] - ph[m_ - 1] > tol:
-                    ph[m_] = srt[k]
+                if m_ == 0 or ph[k] - ph[m_ - 1] > tol:
+                    ph[m_] = ph[k]
                     m_ += 1
             ph[m_ - 1] = 0.5 * math.pi
             total = 0.0
@@ -460,25 +470,49 @@ def _weights_kernel(xn, yn, px, py, pl, pw, shape, prof, bowlA, bowls, bowlm, ng
                         ev = A * math.exp(-(v * b / sy) ** 2)
                         Tg = _line_weights(xn, cx - half, cx + half, cx, sx, 1, ix0[p], lg)
                     total += wy * (c0 * Tu + ev * Tg)
-                    if Y0 <= yq <= Y1 and nxp > 0:
+                    if Y0 <= yq <= Y1:
                         ey = _locate(yn, yq)
                         ty = (yq - yn[ey]) / (yn[ey + 1] - yn[ey])
-                        r0 = ey - iy0[p]
+                        r0 = o + (ey - iy0[p]) * nxp
+                        r1 = r0 + nxp
                         for ii in range(nxp):
                             val = c0 * lu[ii]
                             if A != 0.0:
                                 val += ev * lg[ii]
                             val *= wy
-                            block[r0, ii] += (1.0 - ty) * val
-                            block[r0 + 1, ii] += ty * val
+                            w[r0 + ii] += (1.0 - ty) * val
+                            w[r1 + ii] += ty * val
         cov = 0.0
-        o = offset[p]
-        for jj in range(nyp):
-            for ii in range(nxp):
-                val = block[jj, ii] / total
-                w[o + jj * nxp + ii] = val
-                cov += val
+        for q in range(o, o + nxp * nyp):
+            val = w[q] / total
+            w[q] = val
+            cov += val
         coverage[p] = cov
+
+
+@njit(cache=True)
+def _weights_kernel(xn, yn, px, py, pl, pw, shape, prof, bowlA, bowls, bowlm, ngauss, nsub_ell, nsub_bowl, clip, glx, glw):
+    """Weights of all patches (allocating driver of :func:`_weights_layout` and :func:`_weights_fill`;
+    see :func:`patch_weights`). Returns ``(status, ix0, iy0, nx, ny, offset, w, coverage)``;
+    ``status[p] = 1`` if patch p leaves the mesh (then, unless ``clip``, no weights are computed).
+    """
+    n = px.size
+    ix0 = np.empty(n, dtype=np.int64)
+    iy0 = np.empty(n, dtype=np.int64)
+    nxs = np.empty(n, dtype=np.int64)
+    nys = np.empty(n, dtype=np.int64)
+    status = np.zeros(n, dtype=np.int64)
+    offset = np.zeros(n + 1, dtype=np.int64)
+    size = _weights_layout(xn, yn, px, py, pl, pw, ix0, iy0, nxs, nys, offset, status)
+    w = np.zeros(size)
+    coverage = np.zeros(n)
+    if clip == 0:
+        for p in range(n):
+            if status[p] != 0:
+                return status, ix0, iy0, nxs, nys, offset, w, coverage
+    scratch = np.empty((5, 2 * xn.size + 2 * yn.size + max(nsub_ell, nsub_bowl) + 2))
+    _weights_fill(xn, yn, px, py, pl, pw, shape, prof, bowlA, bowls, bowlm, ngauss, nsub_ell, nsub_bowl, glx, glw,
+                  ix0, iy0, nxs, nys, offset, w, coverage, scratch)
     return status, ix0, iy0, nxs, nys, offset, w, coverage
 
 

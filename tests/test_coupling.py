@@ -397,3 +397,69 @@ def test_cli_layered_and_export_inspect(tmp_path):
     row = [ln for ln in r.stdout.splitlines() if ln.strip() and not ln.lstrip().startswith(("#", "x"))][-1]
     uz = float(row.split()[5])
     assert abs(-uz / (2 * (1 - nu**2) * p * a / E) - 1) < 1e-3
+
+
+class _MotionQuarterCar:
+    """The quarter car with its tyre inside (causality "motion"), for the exchange-path comparison."""
+
+    causality = "motion"
+
+    def __init__(self, car):
+        self.car = car
+        self.contact_names = car.contact_names
+        self._zs = np.zeros(1)
+        self._vzs = np.zeros(1)
+
+    def __getattr__(self, name):
+        return getattr(self.car, name)
+
+    def set_surface_motion(self, z, vz):
+        self._zs, self._vzs = np.array(z, float), np.array(vz, float)
+
+    def contact_forces(self):
+        from cosim.tyre import tyre_force
+
+        z, vz = self.car.contact_motion()
+        t = self.car.tyres()
+        f = tyre_force(self._zs - z, self._vzs - vz, t.stiffness, t.damping)
+        self.car.set_contact_forces(f)
+        return f
+
+
+@pytest.mark.parametrize("shape,profile,causality,k", [("rectangle", "uniform", "force", 1),
+                                                       ("ellipse", "bowl", "force", 1),
+                                                       ("rectangle", "bowl", "force", 3),
+                                                       ("ellipse", "uniform", "motion", 1)])
+def test_kernel_exchange_is_the_numpy_exchange_bit_for_bit(shape, profile, causality, k):
+    """The numba exchange (cosim._exchange_kernels: patch geometry, weights, sampling, BDF2 rate, tyre
+    law, spreading, extrapolation) does the NumPy path's arithmetic operation by operation: over 250
+    coupled steps on a rough road (patch sizes change every step; both causalities, multi-rate) every
+    contact force, vehicle force, surface height/rate, patch size, the vehicle state and the
+    pavement's displacement field are identical (exact equality)."""
+    mesh = small_mesh()
+    road = RoadProfile("D", seed=1).tabulated(-1.0, 6.0)
+    runs = []
+    for fast in (True, False):
+        layers = table1_layers()[:4]
+        pav = ExplicitSolver(mesh, layers, boundary="absorbing")
+        car = QuarterCar(quarter_car_default(), speed=10.0, x0=1.0, y0=0.0)
+        veh = car if causality == "force" else _MotionQuarterCar(car)
+        c = Coupling(pav, SurfaceContact(mesh, outside="clip"), veh, PatchModel(shape=shape, profile=profile), road,
+                     CouplingOptions(speed=10.0, vehicle_every=k))
+        assert c._fast
+        c._fast = fast
+        f = car.static_equilibrium(np.zeros(1))
+        c.f_now[:] = f
+        c.f_prev[:] = f
+        rows = []
+        for _ in range(250):
+            c.exchange()
+            rows.append(np.concatenate([c.f_now, c.f_prev, np.ravel(c.f_vehicle), c.surface_z, c.surface_vz,
+                                        c.patch_length, c.patch_width, car.get_state()["x"]]))
+            c.advance()
+        runs.append((np.array(rows), pav.u.copy(), pav.f_surface.copy()))
+    (a, ua, fa), (b, ub, fb) = runs
+    assert np.ptp(a[:, 0]) > 0 and np.all(a[:, 0] > 0)
+    np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(ua, ub)
+    np.testing.assert_array_equal(fa, fb)
