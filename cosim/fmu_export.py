@@ -23,7 +23,7 @@ Variable naming convention (``<c>`` = contact name, e.g. ``front_left``):
 ``<c>.fz``                 output      contact force on the tyre [N], positive up
 ``cg_z`` ``cg_vz``         output      body mass centre from its static position [m], [m/s]
 ``cg_az``                  output      body vertical acceleration [m/s^2]
-``pitch`` ``roll``         output      body angles [rad] (0 for planar models)
+``pitch`` ``roll``         output      body angles from the static state [rad] (0 for planar models)
 ``front_axle_z`` ...       output      further outputs of the Exudyn vehicle
 ``<c>.x_offset`` ``.y_offset``  output, constant  contact position from the reference point [m]
 ``<c>.pressure`` ``.width``     output, constant  tyre inflation pressure [Pa], tread width [m]
@@ -448,8 +448,8 @@ def export_vehicle_fmu(
         "cg_z": "body mass-centre vertical displacement from its static position [m]",
         "cg_vz": "body mass-centre vertical velocity [m/s]",
         "cg_az": "body mass-centre vertical acceleration [m/s^2]",
-        "pitch": "body pitch [rad], positive nose down",
-        "roll": "body roll [rad], positive left side up",
+        "pitch": "body pitch from its static equilibrium [rad], positive nose down",
+        "roll": "body roll from its static equilibrium [rad], positive left side up",
     }
     tyres = system.tyres
     spec = {

@@ -16,6 +16,8 @@ variable                       dimensions                      meaning [units]
 ``<output>``                   (time)                          vehicle outputs named by the vehicle, e.g.
                                                                ``cg_z`` [m], ``cg_vz`` [m s-1],
                                                                ``cg_az`` [m s-2], ``pitch``, ``roll`` [rad]
+                                                               (``cg_z``, ``pitch``, ``roll``: from the
+                                                               static equilibrium)
 ``contact``                    (contact)                       contact-point names (string coordinate)
 ``contact_force``              (time, contact)                 vertical force of the pavement on each tyre,
                                                                positive up [N]
@@ -121,11 +123,11 @@ _ENERGY_LONG_NAMES = {
 }
 
 _VEHICLE_OUTPUTS = {
-    "cg_z": ("m", "vertical displacement of the vehicle body mass centre from its reference position"),
+    "cg_z": ("m", "vertical displacement of the vehicle body mass centre from its static equilibrium"),
     "cg_vz": ("m s-1", "vertical velocity of the vehicle body mass centre"),
     "cg_az": ("m s-2", "vertical acceleration of the vehicle body mass centre"),
-    "pitch": ("rad", "body pitch angle about +y (positive nose down)"),
-    "roll": ("rad", "body roll angle about +x (positive left side up)"),
+    "pitch": ("rad", "body pitch angle about +y from its static equilibrium (positive nose down)"),
+    "roll": ("rad", "body roll angle about +x from its static equilibrium (positive left side up)"),
 }
 
 _CONTACT_SERIES = {

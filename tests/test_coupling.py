@@ -214,7 +214,8 @@ def _write_scenario(tmp_path, duration=0.008, ckpt=0):
 def test_cli_run_results_and_plot(tmp_path):
     """`cosim run` writes a self-describing results file (xarray-readable, units on every variable),
     the resolved scenario and a summary; `cosim plot` draws the figures from it. The truck starts in
-    the coupled static state, so the contact forces at t = 0 sum to m g (0.01 %)."""
+    the coupled static state, so the contact forces at t = 0 sum to m g (0.01 %) and cg_z, pitch and
+    roll (recorded from that state) are exactly 0 at t = 0."""
     import xarray as xr
 
     scn = _write_scenario(tmp_path)
@@ -228,6 +229,10 @@ def test_cli_run_results_and_plot(tmp_path):
         assert name in ds and "units" in ds[name].attrs
     f0 = ds.contact_force.isel(time=0).values
     assert abs(f0.sum() - 16000 * 9.81) < 1e-4 * 16000 * 9.81
+    # body motion is recorded from the coupled static state: exactly 0 at t = 0, then moving
+    for name in ("cg_z", "pitch", "roll"):
+        assert float(ds[name].isel(time=0)) == 0.0, name
+    assert np.ptp(ds.pitch.values) > 0
     assert ds.probe_defl.values.max() < 0  # deflected downwards
     assert "snap_surface_uz" in ds and np.isfinite(ds.snap_surface_uz.values).all()
     # energy balance of the pavement (kinetic + strain + damping + absorbed - external work): < 1 % of the total

@@ -344,6 +344,28 @@ def test_truck_settles_to_static_forces(load):
     assert fz[2] == pytest.approx(fz[3], rel=1e-3)
 
 
+def test_truck_pitch_and_roll_are_relative_to_the_static_state():
+    """Like cg_z, the pitch and roll outputs are measured from the static equilibrium: on a surface
+    with the left tyres 5 mm higher the equilibrium itself has pitch and roll (|q| > 0.1 mrad), yet
+    the outputs there are exactly 0; off equilibrium they are the coordinate changes (1e-12)."""
+    v = ExudynTruck(eq1168g1("standard"))
+    v.initialize(0.0)
+    zs = np.where(v.system.contact_offsets[:, 1] > 0, 0.005, 0.0)
+    v.static_equilibrium(zs)
+    q_eq, _ = v.coordinates()
+    ip, ir = v.system.pitch_index, v.system.roll_index
+    assert abs(q_eq[ip]) > 1e-4 and abs(q_eq[ir]) > 1e-4
+    o = v.outputs()
+    assert o["pitch"] == 0.0 and o["roll"] == 0.0 and o["cg_z"] == 0.0
+    dq = np.zeros_like(q_eq)
+    dq[0], dq[ip], dq[ir] = 0.01, 0.003, -0.002
+    v.set_initial_state(q_eq + dq)
+    o = v.outputs()
+    assert o["pitch"] == pytest.approx(0.003, rel=1e-12) and o["roll"] == pytest.approx(-0.002, rel=1e-12)
+    assert o["cg_z"] == pytest.approx(0.01, rel=1e-12)
+    v.terminate()
+
+
 @pytest.mark.parametrize("cls", [ExudynQuarterCar, ExudynHalfTruck, ExudynTruck])
 def test_exudyn_static_equilibrium_is_exact(cls):
     """Consistency of the NumPy equilibrium and the Exudyn model: a damped coupled run on the rigid

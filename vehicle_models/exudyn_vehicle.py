@@ -56,7 +56,9 @@ equilibrium (set by :meth:`static_equilibrium`; before that, from the
 reference configuration) [m]; ``cg_vz`` [m/s]; ``cg_az`` [m/s^2] from the
 equations of motion with the current state and the forces of the last step;
 ``pitch`` [rad] (positive nose down) and ``roll`` [rad] (positive left side
-up), both 0 for planar models; and the unsprung displacements from their
+up), like ``cg_z`` changes from the static equilibrium (e.g. the EQ1168G1's
+static pitch of about 1.85 mrad on the compliant pavement is not in them),
+both 0 for planar models; and the unsprung displacements from their
 static positions: ``unsprung_z`` (quarter car), ``front_axle_z``,
 ``rear_axle_z`` (half truck, truck), ``front_axle_roll``,
 ``rear_axle_roll`` (truck).
@@ -275,8 +277,8 @@ class _ExudynVehicle:
             "cg_z": float(q[ib] - self._q_ref[ib]),
             "cg_vz": float(v[ib]),
             "cg_az": float(a),
-            "pitch": 0.0 if s.pitch_index is None else float(q[s.pitch_index]),
-            "roll": 0.0 if s.roll_index is None else float(q[s.roll_index]),
+            "pitch": 0.0 if s.pitch_index is None else float(q[s.pitch_index] - self._q_ref[s.pitch_index]),
+            "roll": 0.0 if s.roll_index is None else float(q[s.roll_index] - self._q_ref[s.roll_index]),
         }
         for name, i in self._output_map:
             out[name] = float(q[i] - self._q_ref[i])
