@@ -98,7 +98,7 @@ def patch_layout(xn, yn, xy, f_now, f_prev, predict, fe_lo, fe_hi, pressure, tre
         Patch shape and profile codes (:data:`pavement.contact.SHAPES`, ``PROFILES``) and Gauss
         points of the ellipse rule.
     bowl : ndarray (3, n)
-        Bowl parameters ``(A, s, m)`` per contact (:func:`pavement.contact.bowl_parameters`).
+        Bowl parameters ``(c0, c1, r0)`` per contact (:func:`pavement.contact.bowl_parameters`).
     nsub_ell, nsub_bowl, clip : int
         Minimum ellipse cells (uniform / bowl); 1: drop the parts of patches beyond the mesh.
     glx, glw : ndarray (17, 16)
@@ -113,7 +113,7 @@ def patch_layout(xn, yn, xy, f_now, f_prev, predict, fe_lo, fe_hi, pressure, tre
         Output: ``idx[:m]`` are the contacts on the pavement, in order.
     cpat : ndarray (7, n), ipat : ndarray of int64 (3, n)
         Output: the first ``m`` columns hold the patches on the pavement (centre x, y, length,
-        width, bowl A, s, m; shape, profile, Gauss points).
+        width, bowl c0, c1, r0; shape, profile, Gauss points).
     lay : ndarray of int64 (6, n + 1)
         Output: rows ``ix0, iy0, nx, ny, status`` (first ``m`` entries) and ``offset`` (``m + 1``)
         of the weight blocks (see :class:`pavement.contact.PatchWeights`).
@@ -157,9 +157,9 @@ def patch_layout(xn, yn, xy, f_now, f_prev, predict, fe_lo, fe_hi, pressure, tre
     py = cpat[1, :m]
     pl = cpat[2, :m]
     pw = cpat[3, :m]
-    bA = cpat[4, :m]
-    bs = cpat[5, :m]
-    bm = cpat[6, :m]
+    b0 = cpat[4, :m]
+    b1 = cpat[5, :m]
+    br = cpat[6, :m]
     pshape = ipat[0, :m]
     pprof = ipat[1, :m]
     png = ipat[2, :m]
@@ -169,9 +169,9 @@ def patch_layout(xn, yn, xy, f_now, f_prev, predict, fe_lo, fe_hi, pressure, tre
         py[p] = xy[i, 1]
         pl[p] = length[i]
         pw[p] = width[i]
-        bA[p] = bowl[0, i]
-        bs[p] = bowl[1, i]
-        bm[p] = bowl[2, i]
+        b0[p] = bowl[0, i]
+        b1[p] = bowl[1, i]
+        br[p] = bowl[2, i]
         pshape[p] = shape[i]
         pprof[p] = prof[i]
         png[p] = ngauss[i]
@@ -188,7 +188,7 @@ def patch_layout(xn, yn, xy, f_now, f_prev, predict, fe_lo, fe_hi, pressure, tre
                 return m
     if size > w.size:
         return -size
-    _weights_fill(xn, yn, px, py, pl, pw, pshape, pprof, bA, bs, bm, png, nsub_ell, nsub_bowl, glx, glw,
+    _weights_fill(xn, yn, px, py, pl, pw, pshape, pprof, b0, b1, br, png, nsub_ell, nsub_bowl, glx, glw,
                   ix0, iy0, nxs, nys, offset, w, coverage[:m], scratch)
     return m
 

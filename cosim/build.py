@@ -239,7 +239,8 @@ def build_simulation(scn: Scenario, *, check_memory: bool = True, static_analysi
                               safety=scn.solver.safety, dt=dt, threads=threads, track_energy=True)
     from pavement.contact import SurfaceContact
 
-    contact = SurfaceContact(mesh, outside="clip")
+    contact = SurfaceContact(mesh, outside="clip", bowl_peak_ratio=patch_model.bowl_peak_ratio,
+                             bowl_radius=patch_model.bowl_radius)
     road = None
     if scn.road.roughness != "none":
         from cosim.road import RoadProfile

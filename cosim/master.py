@@ -172,9 +172,9 @@ class Coupling:
         self._prof = np.full(n, C.PROFILES.index(pm.profile), dtype=np.int64)
         self._ngauss = np.full(n, self.contact.n_gauss or 4, dtype=np.int64)
         self._bowl = np.zeros((3, n))
-        self._bowl[1] = 1.0
+        self._bowl[0] = 1.0
         if pm.profile == "bowl":
-            self._bowl[:, :] = np.array(C.bowl_parameters(pm.shape))[:, None]
+            self._bowl[:, :] = np.array(C.bowl_parameters(pm.shape, pm.bowl_peak_ratio, pm.bowl_radius))[:, None]
         self._clip = 1 if self.contact.outside == "clip" else 0
         self._f_size = np.zeros(n)
         self._geom = np.zeros((2, n))

@@ -46,14 +46,16 @@ y_c)/width`` in ``[-1, 1]^2`` (rectangle) or the unit disc (ellipse):
 ``"uniform"``
     ``p = fz / A``.
 ``"bowl"``
-    The "upside-down bowl" of the paper's Fig. 9: about 0.7 MPa over most of
-    the patch and 2 MPa at the centre at 0.7 MPa inflation. We use a
-    plateau plus a compact central dome, ``p = (fz/A) (c0 + c1 (1 -
+    The "upside-down bowl" of the paper's Fig. 9 (about 0.7 MPa over most of
+    the patch, 2 MPa at the centre at 0.7 MPa inflation, same total force):
+    a plateau plus a compact central dome, ``p = (fz/A) (c0 + c1 (1 -
     rho^2/r0^2)^2)`` for ``rho = sqrt(xi^2 + eta^2) < r0`` and ``(fz/A) c0``
-    outside, with ``c0 + c1 = peak_ratio`` (centre / mean, default 2/0.7)
-    and ``c0, c1`` chosen so that the profile integrates exactly to ``fz``.
-    With ``r0 = 0.25`` the plateau is 0.678 MPa (rectangle) or 0.672 MPa
-    (ellipse) at 0.7 MPa.
+    elsewhere, ``c0 + c1 = bowl_peak_ratio`` (centre / mean, default 2/0.7),
+    ``c0, c1`` such that the profile integrates exactly to ``fz``. With ``r0 =
+    0.25`` the plateau is 0.678 MPa (rectangle) or 0.672 MPa (ellipse) at
+    0.7 MPa. The one definition is :func:`pavement.contact.bowl_profile`
+    (:func:`bowl_shape` is the same function); the pavement's load weights
+    integrate the same profile.
 """
 
 from __future__ import annotations
@@ -66,6 +68,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from cosim._exchange_kernels import RULES, patch_dimensions
+from pavement.contact import bowl_profile
 
 __all__ = [
     "tyre_force",
@@ -123,37 +126,8 @@ def contact_area(fz: ArrayLike, pressure: ArrayLike) -> NDArray[np.float64]:
     return np.maximum(np.asarray(fz, dtype=float), 0.0) / np.asarray(pressure, dtype=float)
 
 
-def bowl_shape(xi: ArrayLike, eta: ArrayLike, shape: Literal["rectangle", "ellipse"] = "rectangle",
-               peak_ratio: float = 2.0 / 0.7, radius: float = 0.25) -> NDArray[np.float64]:
-    """Dimensionless bowl profile with mean 1 over the normalised patch.
-
-    Parameters
-    ----------
-    xi, eta : array_like
-        Normalised patch coordinates (broadcast together).
-    shape : {"rectangle", "ellipse"}
-        Normalised domain ``[-1, 1]^2`` (area 4) or the unit disc (area pi).
-    peak_ratio : float
-        Centre value (= centre pressure / mean pressure).
-    radius : float
-        Dome radius ``r0`` in normalised units, ``0 < r0 <= 1``.
-
-    Returns
-    -------
-    ndarray
-        ``c0 + c1 (1 - rho^2/r0^2)^2`` inside the dome, ``c0`` elsewhere on the
-        patch, 0 outside the patch; its integral over the domain equals the
-        domain's area.
-    """
-    xi = np.asarray(xi, dtype=float)
-    eta = np.asarray(eta, dtype=float)
-    dome_mean = (math.pi * radius**2 / 3.0) / (4.0 if shape == "rectangle" else math.pi)
-    c1 = (peak_ratio - 1.0) / (1.0 - dome_mean)
-    c0 = 1.0 - c1 * dome_mean
-    r2 = xi * xi + eta * eta
-    u = np.clip(1.0 - r2 / radius**2, 0.0, None)
-    s = c0 + c1 * u * u
-    return np.where(_inside(xi, eta, shape), s, 0.0)
+bowl_shape = bowl_profile
+"""The bowl profile, :func:`pavement.contact.bowl_profile` (``bowl_shape(xi, eta, shape, peak_ratio, radius)``)."""
 
 
 def _inside(xi: NDArray[np.float64], eta: NDArray[np.float64], shape: str) -> NDArray[np.bool_]:

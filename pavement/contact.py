@@ -36,22 +36,22 @@ and a pressure ``profile``:
 ``"uniform"``
     ``q = 1``.
 ``"bowl"``
-    The upside-down bowl of the paper's Fig. 9 (about 0.7 MPa over most of the
-    patch, about 2 MPa near the centre, at 0.7 MPa inflation). With ``u, v`` the
-    coordinates normalised by the half axes (``|u|, |v| <= 1``) and
-    ``r^2 = u^2 + v^2``::
+    The upside-down bowl of the paper's Fig. 9: about 0.7 MPa over most of the
+    patch and 2 MPa at the centre, at 0.7 MPa inflation and the same total force.
+    With ``u, v`` the coordinates normalised by the half axes (``|u|, |v| <= 1``)
+    and ``rho^2 = u^2 + v^2``, a plateau plus a compact central dome::
 
-        q(u, v) = 1 + A (exp(-r^2 / s^2) - m),     s = BOWL_WIDTH = 0.3
+        q(u, v) = c0 + c1 (1 - rho^2 / r0^2)^2   for rho < r0,     c0 elsewhere on the patch
 
-    ``m`` is the mean of ``exp(-r^2/s^2)`` over the unit patch
-    (ellipse: ``s^2 (1 - exp(-1/s^2))``; rectangle: ``(s sqrt(pi) erf(1/s) / 2)^2``),
-    so the mean of ``q`` over the patch is exactly 1 and the patch force is the
-    mean pressure times the area. ``A`` sets the centre-to-edge ratio
-    ``q(0) / q(r = 1) = BOWL_PEAK_TO_EDGE = 2 / 0.7``. For a mean pressure of
-    0.7 MPa this gives 0.60 MPa at the edge and 1.71 MPa at the centre of an
-    ellipse (0.62 and 1.77 MPa on a rectangle, whose corners drop to 0.62 MPa);
-    the paper's absolute values (0.7 and 2 MPa) correspond to a mean pressure of
-    0.82 MPa (ellipse; 0.79 MPa rectangle) with the same shape. :func:`pressure_profile` evaluates it.
+    with ``c0 + c1 = BOWL_PEAK_RATIO = 2 / 0.7`` (centre / mean pressure) and
+    ``c0 = 1 - c1 d`` (``d = (pi r0^2 / 3) / area of the unit patch``, the mean of
+    the dome), so the mean of ``q`` over the patch is exactly 1 and the patch
+    force is the mean (inflation) pressure times the area. With ``r0 =
+    BOWL_RADIUS = 0.25`` and 0.7 MPa: centre 2.0 MPa, plateau 0.678 MPa
+    (rectangle) / 0.672 MPa (ellipse). :func:`bowl_profile` is the one definition
+    (also :func:`cosim.tyre.bowl_shape` and :meth:`cosim.tyre.PatchModel.pressure`);
+    of the shapes tried it matches Fig. 9 best (a Gaussian bowl with the same
+    mean and a centre/edge ratio of 2/0.7 gave only 0.60 / 1.71 MPa).
 
 Patches may sit anywhere and move every step; they may cover elements
 partly. A patch reaching beyond the mesh surface raises ``ValueError`` unless
@@ -61,23 +61,23 @@ weights of the patch sum to its ``coverage`` < 1, not renormalised.
 
 Integration
 -----------
-The bowl is ``q = c0 + A g(u) g(v)`` with ``g(t) = exp(-t^2/s^2)``, a sum of
-separable terms, and on each element the shape functions are linear in x and
-in y. Hence:
+On each element the shape functions are linear in x and in y. Hence:
 
-* rectangles (uniform or bowl) are integrated **exactly** (to rounding): the
-  weights are outer products of 1-D integrals of the hat functions times 1 or
-  ``g``, in closed form (``erf`` and ``exp``), element by element;
-* ellipses: the outer variable is ``phi`` with ``y = y_c + (W/2) sin(phi)``
+* the plateau of rectangles (uniform rectangles entirely) is integrated
+  **exactly** (to rounding): the weights are outer products of 1-D integrals
+  of the hat functions, element by element;
+* ellipses, and the bowl's dome (an ellipse of semi-axes ``r0 L/2, r0 W/2``
+  with the polynomial ``(1 - rho^2)^2``): the outer variable is ``phi`` with ``y = y_c + (W/2) sin(phi)``
   (chord ``x_c +- (L/2) cos(phi)``; this removes the
   square-root ends), integrated by Gauss-Legendre (``n_gauss`` points, default
   4) on cells split at the y mesh lines and their mirrors about the centre, at
   the crossings of the boundary with the x mesh lines, and into at least
-  ``ELLIPSE_CELLS`` (uniform) or ``BOWL_CELLS`` (bowl) equal parts; each chord
-  is integrated exactly as for rectangles. The integrand is smooth on every
+  ``ELLIPSE_CELLS`` (patch ellipse) or ``BOWL_CELLS`` (dome) equal parts; each
+  chord is integrated exactly (a polynomial along it). The integrand is smooth on every
   cell, so the weights converge spectrally: the default differs from a
-  16-point rule by at most ~1e-7 (uniform) and ~1e-6 (bowl) of the largest
-  weight (measured max 1.05e-6; ``tests/test_contact.py`` checks 2e-6).
+  16-point rule by at most ~1e-7 of the largest weight for ellipses (measured
+  max 1.1e-7; ``tests/test_contact.py`` checks 2e-6) and ~4e-10 for bowl
+  rectangles (checks 2e-9).
 
 In every case the force and the first moments are exact to rounding:
 ``sum_node P = 1`` (partition of unity, the same integral normalises) and
@@ -100,14 +100,15 @@ from numpy.typing import NDArray
 from pavement.mesh import LayeredMesh
 
 __all__ = [
-    "BOWL_PEAK_TO_EDGE",
-    "BOWL_WIDTH",
+    "BOWL_PEAK_RATIO",
+    "BOWL_RADIUS",
     "PROFILES",
     "SHAPES",
     "PatchWeights",
     "Patches",
     "SurfaceContact",
     "bowl_parameters",
+    "bowl_profile",
     "patch_weights",
     "pressure_profile",
     "sample",
@@ -116,10 +117,10 @@ __all__ = [
 
 SHAPES = ("rectangle", "ellipse")
 PROFILES = ("uniform", "bowl")
-#: centre-to-edge pressure ratio of the bowl profile (paper Fig. 9: 2 MPa / 0.7 MPa)
-BOWL_PEAK_TO_EDGE = 2.0 / 0.7
-#: Gaussian radius of the bowl's central peak, in units of the patch half axes
-BOWL_WIDTH = 0.3
+#: centre / mean pressure of the bowl profile (paper Fig. 9: 2 MPa at 0.7 MPa inflation)
+BOWL_PEAK_RATIO = 2.0 / 0.7
+#: radius of the bowl's central dome, in units of the patch half axes
+BOWL_RADIUS = 0.25
 #: ellipses: the outer (phi) quadrature is split into at least this many equal cells (uniform / bowl)
 ELLIPSE_CELLS = 4
 BOWL_CELLS = 8
@@ -198,29 +199,66 @@ class Patches:
         return np.where(self.shape == 1, 0.25 * math.pi * a, a)
 
 
-def bowl_parameters(shape: str, peak_to_edge: float = BOWL_PEAK_TO_EDGE, width: float = BOWL_WIDTH) -> tuple[float, float, float]:
-    """``(A, s, m)`` of the bowl profile ``q = 1 + A (exp(-r^2/s^2) - m)`` for ``shape``.
+def bowl_parameters(shape: str, peak_ratio: float = BOWL_PEAK_RATIO, radius: float = BOWL_RADIUS
+                    ) -> tuple[float, float, float]:
+    """``(c0, c1, r0)`` of the bowl ``q = c0 + c1 (1 - rho^2/r0^2)^2`` (``rho < r0``) on ``shape``.
 
-    ``m`` makes the mean over the unit patch 1; ``A`` gives ``q(0)/q(r=1) = peak_to_edge``.
+    Parameters
+    ----------
+    shape : {"rectangle", "ellipse"}
+        Unit patch ``[-1, 1]^2`` (area 4) or the unit disc (area pi).
+    peak_ratio : float
+        Centre / mean pressure ``c0 + c1``, >= 1 [-].
+    radius : float
+        Dome radius ``r0`` in units of the half axes, ``0 < r0 <= 1``.
+
+    Returns
+    -------
+    c0, c1, r0 : float
+        Plateau and dome amplitude (mean of ``q`` over the patch exactly 1) and ``r0``.
     """
     if shape not in SHAPES:
         raise ValueError(f"shape={shape!r} must be one of {SHAPES}")
-    if not (peak_to_edge >= 1.0):
-        raise ValueError(f"peak_to_edge={peak_to_edge!r} must be >= 1")
-    if not (width > 0):
-        raise ValueError(f"width={width!r} must be > 0")
-    s = float(width)
-    if shape == "ellipse":
-        m = s * s * (1.0 - math.exp(-1.0 / (s * s)))
-    else:
-        m = (0.5 * s * math.sqrt(math.pi) * math.erf(1.0 / s)) ** 2
-    e1 = math.exp(-1.0 / (s * s))
-    R = float(peak_to_edge)
-    A = (R - 1.0) / ((1.0 - m) - R * (e1 - m))
-    return A, s, m
+    if not (1.0 <= peak_ratio < math.inf):
+        raise ValueError(f"peak_ratio={peak_ratio!r} must be >= 1")
+    if not (0.0 < radius <= 1.0):
+        raise ValueError(f"radius={radius!r} must be in (0, 1]")
+    dome_mean = (math.pi * radius**2 / 3.0) / (4.0 if shape == "rectangle" else math.pi)
+    c1 = (peak_ratio - 1.0) / (1.0 - dome_mean)
+    c0 = 1.0 - c1 * dome_mean
+    return c0, c1, float(radius)
 
 
-def pressure_profile(u: NDArray, v: NDArray, shape: str = "ellipse", profile: str = "bowl") -> NDArray[np.float64]:
+def bowl_profile(u: NDArray, v: NDArray, shape: str = "ellipse", peak_ratio: float = BOWL_PEAK_RATIO,
+                 radius: float = BOWL_RADIUS) -> NDArray[np.float64]:
+    """The bowl profile (module docstring): dimensionless pressure, mean 1 over the unit patch.
+
+    Parameters
+    ----------
+    u, v : array_like
+        Coordinates normalised by the half length / half width (broadcast together).
+    shape : {"rectangle", "ellipse"}
+    peak_ratio, radius : float
+        See :func:`bowl_parameters`.
+
+    Returns
+    -------
+    ndarray
+        ``c0 + c1 (1 - rho^2/r0^2)^2`` inside the dome, ``c0`` elsewhere on the patch, 0 outside;
+        times the mean pressure ``F / area`` [Pa] it is the contact pressure.
+    """
+    c0, c1, r0 = bowl_parameters(shape, peak_ratio, radius)
+    u = np.asarray(u, dtype=float)
+    v = np.asarray(v, dtype=float)
+    r2 = u * u + v * v
+    d = np.clip(1.0 - r2 / r0**2, 0.0, None)
+    q = c0 + c1 * d * d
+    inside = (r2 <= 1.0) if shape == "ellipse" else (np.abs(u) <= 1.0) & (np.abs(v) <= 1.0)
+    return np.where(inside, q, 0.0)
+
+
+def pressure_profile(u: NDArray, v: NDArray, shape: str = "ellipse", profile: str = "bowl", *,
+                     peak_ratio: float = BOWL_PEAK_RATIO, radius: float = BOWL_RADIUS) -> NDArray[np.float64]:
     """Normalised pressure ``q(u, v)`` (mean 1 over the unit patch), zero outside the shape.
 
     Parameters
@@ -230,6 +268,8 @@ def pressure_profile(u: NDArray, v: NDArray, shape: str = "ellipse", profile: st
         ellipse ``u^2 + v^2 <= 1``).
     shape, profile : str
         As in :class:`Patches`.
+    peak_ratio, radius : float
+        Bowl parameters (:func:`bowl_parameters`).
 
     Returns
     -------
@@ -238,18 +278,15 @@ def pressure_profile(u: NDArray, v: NDArray, shape: str = "ellipse", profile: st
     """
     if profile not in PROFILES:
         raise ValueError(f"profile={profile!r} must be one of {PROFILES}")
+    if shape not in SHAPES:
+        raise ValueError(f"shape={shape!r} must be one of {SHAPES}")
+    if profile == "bowl":
+        return bowl_profile(u, v, shape, peak_ratio, radius)
     u = np.asarray(u, dtype=float)
     v = np.asarray(v, dtype=float)
     r2 = u * u + v * v
-    if profile == "uniform":
-        q = np.ones_like(r2)
-        if shape not in SHAPES:
-            raise ValueError(f"shape={shape!r} must be one of {SHAPES}")
-    else:
-        A, s, m = bowl_parameters(shape)
-        q = 1.0 + A * (np.exp(-r2 / (s * s)) - m)
     inside = (r2 <= 1.0) if shape == "ellipse" else (np.abs(u) <= 1.0) & (np.abs(v) <= 1.0)
-    return np.where(inside, q, 0.0)
+    return np.where(inside, 1.0, 0.0)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -279,41 +316,114 @@ def _locate(grid, v):
 
 
 @njit(cache=True)
-def _moments(x0, x1, c, sig, gauss):
-    """``I0 = int f dx``, ``I1 = int f (x - c) dx`` over [x0, x1]; ``f = 1`` or ``exp(-(x-c)^2/sig^2)``."""
-    if gauss == 0:
+def _moments(x0, x1, c, sig, mode, h2):
+    """``I0 = int f dx``, ``I1 = int f (x - c) dx`` over [x0, x1] for ``f = 1`` (``mode`` 0) or
+    ``f = (h2 - ((x - c)/sig)^2)^2`` (``mode`` 2: the dome along a chord, ``h2`` its squared half
+    length in units of ``sig``), in closed form."""
+    if mode == 0:
         return x1 - x0, 0.5 * ((x1 - c) ** 2 - (x0 - c) ** 2)
     t0 = (x0 - c) / sig
     t1 = (x1 - c) / sig
-    I0 = 0.5 * sig * math.sqrt(math.pi) * (math.erf(t1) - math.erf(t0))
-    I1 = -0.5 * sig * sig * (math.exp(-t1 * t1) - math.exp(-t0 * t0))
-    return I0, I1
+    h4 = h2 * h2
+    P1 = t1 * (h4 - t1 * t1 * (2.0 * h2 / 3.0 - t1 * t1 / 5.0))
+    P0 = t0 * (h4 - t0 * t0 * (2.0 * h2 / 3.0 - t0 * t0 / 5.0))
+    s1 = t1 * t1
+    s0 = t0 * t0
+    Q1 = s1 * (0.5 * h4 - s1 * (0.5 * h2 - s1 / 6.0))
+    Q0 = s0 * (0.5 * h4 - s0 * (0.5 * h2 - s0 / 6.0))
+    return sig * (P1 - P0), sig * sig * (Q1 - Q0)
 
 
 @njit(cache=True)
-def _line_weights(grid, lo, hi, c, sig, gauss, i0, out):
+def _line_weights(grid, lo, hi, c, sig, mode, h2, i0, out):
     """Exact ``out[i - i0] = int_{[lo, hi] on the mesh} f N_i dx`` for the 1-D hat functions ``N_i``
     of ``grid`` (``f`` as in :func:`_moments`); ``out`` is zeroed first. Returns ``int_lo^hi f dx``
     (the whole interval, also the part beyond the mesh)."""
     for q in range(out.size):
         out[q] = 0.0
-    full, _ = _moments(lo, hi, c, sig, gauss)
+    full, _ = _moments(lo, hi, c, sig, mode, h2)
     l2 = max(lo, grid[0])
-    h2 = min(hi, grid[-1])
-    if h2 <= l2:
+    h2_ = min(hi, grid[-1])
+    if h2_ <= l2:
         return full
     e0 = _locate(grid, l2)
-    e1 = _locate(grid, h2)
+    e1 = _locate(grid, h2_)
     for e in range(e0, e1 + 1):
         x0 = max(l2, grid[e])
-        x1 = min(h2, grid[e + 1])
+        x1 = min(h2_, grid[e + 1])
         if x1 <= x0:
             continue
-        I0, I1 = _moments(x0, x1, c, sig, gauss)
+        I0, I1 = _moments(x0, x1, c, sig, mode, h2)
         right = (I1 + (c - grid[e]) * I0) / (grid[e + 1] - grid[e])
         out[e - i0] += I0 - right
         out[e + 1 - i0] += right
     return full
+
+
+@njit(cache=True)
+def _ellipse_add(xn, yn, cx, cy, a, b, mode, scale, ng, gx, gw, nsub, ix0, iy0, nxp, w, o, lu, tmp):
+    """Add ``scale * int_E f N dA`` over the ellipse ``E`` (centre ``cx, cy``, semi-axes ``a, b``)
+    to the block ``w[o:]`` (rows of ``nxp`` nodes from ``(iy0, ix0)``) and return ``scale * int_E f dA``
+    (also the part beyond the mesh). ``f = 1`` (``mode`` 0) or the dome ``(1 - rho^2)^2`` (``mode``
+    2, ``rho`` the normalised radius). Gauss-Legendre (``ng`` points) in ``phi``,
+    ``y = cy + b sin(phi)``, on cells split at the y mesh lines, their mirrors, the crossings of the
+    boundary with the x mesh lines and ``nsub`` equal parts; chords integrated exactly."""
+    Y0 = yn[0]
+    Y1 = yn[-1]
+    tol = 1e-13
+    nb = 0
+    tmp[nb] = -0.5 * math.pi
+    tmp[nb + 1] = 0.5 * math.pi
+    nb += 2
+    for yk in yn:
+        t = (yk - cy) / b
+        if -1.0 < t < 1.0:
+            f = math.asin(t)
+            tmp[nb] = f
+            tmp[nb + 1] = -f
+            nb += 2
+    for xk in xn:
+        t = abs(xk - cx) / a
+        if t < 1.0:
+            f = math.acos(t)
+            tmp[nb] = f
+            tmp[nb + 1] = -f
+            nb += 2
+    for k in range(1, nsub):
+        tmp[nb] = math.pi * (k / nsub - 0.5)
+        nb += 1
+    ph = tmp[:nb]
+    ph.sort()
+    m_ = 0  # unique breakpoints, in place
+    for k in range(nb):
+        if m_ == 0 or ph[k] - ph[m_ - 1] > tol:
+            ph[m_] = ph[k]
+            m_ += 1
+    ph[m_ - 1] = 0.5 * math.pi
+    total = 0.0
+    for jc in range(m_ - 1):
+        f0 = ph[jc]
+        f1 = ph[jc + 1]
+        for jg in range(ng):
+            fq = 0.5 * (f0 + f1) + 0.5 * (f1 - f0) * gx[jg]
+            cphi = math.cos(fq)
+            yq = cy + b * math.sin(fq)
+            wy = 0.5 * (f1 - f0) * gw[jg] * b * cphi
+            half = a * cphi
+            if half <= 0.0:
+                continue
+            T = _line_weights(xn, cx - half, cx + half, cx, a, mode, cphi * cphi, ix0, lu)
+            total += scale * wy * T
+            if Y0 <= yq <= Y1:
+                ey = _locate(yn, yq)
+                ty = (yq - yn[ey]) / (yn[ey + 1] - yn[ey])
+                r0 = o + (ey - iy0) * nxp
+                r1 = r0 + nxp
+                for ii in range(nxp):
+                    val = scale * wy * lu[ii]
+                    w[r0 + ii] += (1.0 - ty) * val
+                    w[r1 + ii] += ty * val
+    return total
 
 
 def weights_scratch_size(nnx: int, nny: int) -> tuple[int, int]:
@@ -365,20 +475,19 @@ def _weights_layout(xn, yn, px, py, pl, pw, ix0, iy0, nxs, nys, offset, status):
 
 
 @njit(cache=True)
-def _weights_fill(xn, yn, px, py, pl, pw, shape, prof, bowlA, bowls, bowlm, ngauss, nsub_ell, nsub_bowl, glx, glw,
+def _weights_fill(xn, yn, px, py, pl, pw, shape, prof, bowl_c0, bowl_c1, bowl_r0, ngauss, nsub_ell, nsub_bowl, glx, glw,
                   ix0, iy0, nxs, nys, offset, w, coverage, scratch):
     """Weights ``w[offset[p]:offset[p+1]]`` and ``coverage`` (n,) of the patches laid out by
     :func:`_weights_layout`, in place (``w`` needs at least ``offset[n]`` entries; ``scratch``: float
     ``(5, m)`` of :func:`weights_scratch_size`).
 
-    Pressure ``q = c0 + A exp(-u^2/s^2) exp(-v^2/s^2)`` with ``c0 = 1 - A m`` (``A = 0``: uniform).
-    Rectangles: separable, exact 1-D integrals (erf/exp closed forms). Ellipses: Gauss-Legendre
-    in ``phi`` (``y = yc + b sin(phi)``) on cells split at mesh lines, their mirrors, the
-    crossings of the boundary with x mesh lines and ``nsub`` equal parts; exact chord integrals.
+    Pressure ``q = c0 + c1 (1 - rho^2/r0^2)^2`` inside the central dome ``rho < r0``, ``c0``
+    elsewhere (``bowl_c0, bowl_c1, bowl_r0`` of :func:`bowl_parameters`; uniform: ``c0 = 1,
+    c1 = 0``). The plateau term: rectangles exactly (outer products of 1-D hat integrals), ellipses
+    by :func:`_ellipse_add`; the dome (an ellipse of semi-axes ``r0 L/2, r0 W/2``) by
+    :func:`_ellipse_add`. The same integrals normalise (partition of unity to rounding).
     """
     n = px.size
-    Y0 = yn[0]
-    Y1 = yn[-1]
     for p in range(n):
         nxp = nxs[p]
         nyp = nys[p]
@@ -390,98 +499,28 @@ def _weights_fill(xn, yn, px, py, pl, pw, shape, prof, bowlA, bowls, bowlm, ngau
         b = 0.5 * pw[p]
         cx = px[p]
         cy = py[p]
-        A = bowlA[p] if prof[p] == 1 else 0.0
-        c0 = 1.0 - A * bowlm[p]
-        sx = a * bowls[p]
-        sy = b * bowls[p]
+        c1 = bowl_c1[p] if prof[p] == 1 else 0.0
+        c0 = bowl_c0[p] if prof[p] == 1 else 1.0
         o = offset[p]
         for q in range(o, o + nxp * nyp):
             w[q] = 0.0
         lu = scratch[0, :nxp]
-        lg = scratch[1, :nxp]
+        ng = ngauss[p]
         if shape[p] == 0:
             ru = scratch[2, :nyp]
-            rg = scratch[3, :nyp]
-            Tux = _line_weights(xn, cx - a, cx + a, cx, sx, 0, ix0[p], lu)
-            Tuy = _line_weights(yn, cy - b, cy + b, cy, sy, 0, iy0[p], ru)
+            Tux = _line_weights(xn, cx - a, cx + a, cx, a, 0, 0.0, ix0[p], lu)
+            Tuy = _line_weights(yn, cy - b, cy + b, cy, b, 0, 0.0, iy0[p], ru)
             total = c0 * Tux * Tuy
-            if A != 0.0:
-                Tgx = _line_weights(xn, cx - a, cx + a, cx, sx, 1, ix0[p], lg)
-                Tgy = _line_weights(yn, cy - b, cy + b, cy, sy, 1, iy0[p], rg)
-                total += A * Tgx * Tgy
             for jj in range(nyp):
                 for ii in range(nxp):
-                    val = c0 * ru[jj] * lu[ii]
-                    if A != 0.0:
-                        val += A * rg[jj] * lg[ii]
-                    w[o + jj * nxp + ii] = val
+                    w[o + jj * nxp + ii] = c0 * ru[jj] * lu[ii]
         else:
-            ng = ngauss[p]
-            gx = glx[ng]
-            gw = glw[ng]
-            nsub = nsub_bowl if prof[p] == 1 else nsub_ell
-            tol = 1e-13
-            tmp = scratch[4]
-            nb = 0
-            tmp[nb] = -0.5 * math.pi
-            tmp[nb + 1] = 0.5 * math.pi
-            nb += 2
-            for yk in yn:
-                t = (yk - cy) / b
-                if -1.0 < t < 1.0:
-                    f = math.asin(t)
-                    tmp[nb] = f
-                    tmp[nb + 1] = -f
-                    nb += 2
-            for xk in xn:
-                t = abs(xk - cx) / a
-                if t < 1.0:
-                    f = math.acos(t)
-                    tmp[nb] = f
-                    tmp[nb + 1] = -f
-                    nb += 2
-            for k in range(1, nsub):
-                tmp[nb] = math.pi * (k / nsub - 0.5)
-                nb += 1
-            ph = tmp[:nb]
-            ph.sort()
-            m_ = 0  # unique breakpoints, in place
-            for k in range(nb):
-                if m_ == 0 or ph[k] - ph[m_ - 1] > tol:
-                    ph[m_] = ph[k]
-                    m_ += 1
-            ph[m_ - 1] = 0.5 * math.pi
-            total = 0.0
-            for jc in range(m_ - 1):
-                f0 = ph[jc]
-                f1 = ph[jc + 1]
-                for jg in range(ng):
-                    fq = 0.5 * (f0 + f1) + 0.5 * (f1 - f0) * gx[jg]
-                    v = math.sin(fq)
-                    yq = cy + b * v
-                    wy = 0.5 * (f1 - f0) * gw[jg] * b * math.cos(fq)
-                    half = a * math.cos(fq)
-                    if half <= 0.0:
-                        continue
-                    Tu = _line_weights(xn, cx - half, cx + half, cx, sx, 0, ix0[p], lu)
-                    ev = 0.0
-                    Tg = 0.0
-                    if A != 0.0:
-                        ev = A * math.exp(-(v * b / sy) ** 2)
-                        Tg = _line_weights(xn, cx - half, cx + half, cx, sx, 1, ix0[p], lg)
-                    total += wy * (c0 * Tu + ev * Tg)
-                    if Y0 <= yq <= Y1:
-                        ey = _locate(yn, yq)
-                        ty = (yq - yn[ey]) / (yn[ey + 1] - yn[ey])
-                        r0 = o + (ey - iy0[p]) * nxp
-                        r1 = r0 + nxp
-                        for ii in range(nxp):
-                            val = c0 * lu[ii]
-                            if A != 0.0:
-                                val += ev * lg[ii]
-                            val *= wy
-                            w[r0 + ii] += (1.0 - ty) * val
-                            w[r1 + ii] += ty * val
+            total = _ellipse_add(xn, yn, cx, cy, a, b, 0, c0, ng, glx[ng], glw[ng], nsub_ell, ix0[p], iy0[p], nxp,
+                                 w, o, lu, scratch[4])
+        if c1 != 0.0:
+            r0 = bowl_r0[p]
+            total += _ellipse_add(xn, yn, cx, cy, r0 * a, r0 * b, 2, c1, ng, glx[ng], glw[ng], nsub_bowl, ix0[p],
+                                  iy0[p], nxp, w, o, lu, scratch[4])
         cov = 0.0
         for q in range(o, o + nxp * nyp):
             val = w[q] / total
@@ -491,7 +530,8 @@ def _weights_fill(xn, yn, px, py, pl, pw, shape, prof, bowlA, bowls, bowlm, ngau
 
 
 @njit(cache=True)
-def _weights_kernel(xn, yn, px, py, pl, pw, shape, prof, bowlA, bowls, bowlm, ngauss, nsub_ell, nsub_bowl, clip, glx, glw):
+def _weights_kernel(xn, yn, px, py, pl, pw, shape, prof, bowl_c0, bowl_c1, bowl_r0, ngauss, nsub_ell, nsub_bowl, clip, glx,
+                    glw):
     """Weights of all patches (allocating driver of :func:`_weights_layout` and :func:`_weights_fill`;
     see :func:`patch_weights`). Returns ``(status, ix0, iy0, nx, ny, offset, w, coverage)``;
     ``status[p] = 1`` if patch p leaves the mesh (then, unless ``clip``, no weights are computed).
@@ -511,8 +551,8 @@ def _weights_kernel(xn, yn, px, py, pl, pw, shape, prof, bowlA, bowls, bowlm, ng
             if status[p] != 0:
                 return status, ix0, iy0, nxs, nys, offset, w, coverage
     scratch = np.empty((5, 2 * xn.size + 2 * yn.size + max(nsub_ell, nsub_bowl) + 2))
-    _weights_fill(xn, yn, px, py, pl, pw, shape, prof, bowlA, bowls, bowlm, ngauss, nsub_ell, nsub_bowl, glx, glw,
-                  ix0, iy0, nxs, nys, offset, w, coverage, scratch)
+    _weights_fill(xn, yn, px, py, pl, pw, shape, prof, bowl_c0, bowl_c1, bowl_r0, ngauss, nsub_ell, nsub_bowl, glx,
+                  glw, ix0, iy0, nxs, nys, offset, w, coverage, scratch)
     return status, ix0, iy0, nxs, nys, offset, w, coverage
 
 
@@ -598,8 +638,8 @@ def patch_weights(
     *,
     n_gauss: int | None = None,
     outside: str = "error",
-    peak_to_edge: float = BOWL_PEAK_TO_EDGE,
-    bowl_width: float = BOWL_WIDTH,
+    peak_ratio: float = BOWL_PEAK_RATIO,
+    radius: float = BOWL_RADIUS,
 ) -> PatchWeights:
     """Consistent surface weights ``P`` of the patches (see the module docstring).
 
@@ -612,7 +652,7 @@ def patch_weights(
         4 otherwise.
     outside : {"error", "clip"}
         What to do with patches that reach beyond the mesh surface.
-    peak_to_edge, bowl_width : float
+    peak_ratio, radius : float
         Bowl profile parameters (see :func:`bowl_parameters`).
 
     Returns
@@ -630,17 +670,16 @@ def patch_weights(
             ng[p] = int(n_gauss)
         else:
             ng[p] = 4
-    bA = np.zeros(n)
-    bs = np.ones(n)
-    bm = np.zeros(n)
+    b0 = np.ones(n)
+    b1 = np.zeros(n)
+    br = np.ones(n)
     for code, name in enumerate(SHAPES):
         sel = (patches.profile == 1) & (patches.shape == code)
         if sel.any():
-            A, s, m = bowl_parameters(name, peak_to_edge, bowl_width)
-            bA[sel], bs[sel], bm[sel] = A, s, m
+            b0[sel], b1[sel], br[sel] = bowl_parameters(name, peak_ratio, radius)
     status, ix0, iy0, nxs, nys, offset, w, cov = _weights_kernel(
         mesh.x, mesh.y, patches.x, patches.y, patches.length, patches.width, patches.shape, patches.profile,
-        bA, bs, bm, ng, ELLIPSE_CELLS, BOWL_CELLS, 1 if outside == "clip" else 0, _GL_X, _GL_W,
+        b0, b1, br, ng, ELLIPSE_CELLS, BOWL_CELLS, 1 if outside == "clip" else 0, _GL_X, _GL_W,
     )
     if outside == "error" and status.any():
         p = int(np.argmax(status))
@@ -705,16 +744,22 @@ class SurfaceContact:
         Policy for patches beyond the mesh (see :func:`patch_weights`).
     n_gauss : int, optional
         Gauss points per cell (see :func:`patch_weights`).
+    bowl_peak_ratio, bowl_radius : float
+        Bowl profile parameters (see :func:`bowl_parameters`).
     """
 
-    def __init__(self, mesh: LayeredMesh, *, outside: str = "error", n_gauss: int | None = None) -> None:
+    def __init__(self, mesh: LayeredMesh, *, outside: str = "error", n_gauss: int | None = None,
+                 bowl_peak_ratio: float = BOWL_PEAK_RATIO, bowl_radius: float = BOWL_RADIUS) -> None:
         self.mesh = mesh
         self.outside = outside
         self.n_gauss = n_gauss
+        self.bowl_peak_ratio = float(bowl_peak_ratio)
+        self.bowl_radius = float(bowl_radius)
 
     def weights(self, patches: Patches) -> PatchWeights:
         """Weights of ``patches`` (compute once per step, use for both spread and sample)."""
-        return patch_weights(self.mesh, patches, n_gauss=self.n_gauss, outside=self.outside)
+        return patch_weights(self.mesh, patches, n_gauss=self.n_gauss, outside=self.outside,
+                             peak_ratio=self.bowl_peak_ratio, radius=self.bowl_radius)
 
     def spread(self, weights: PatchWeights, forces: NDArray, out: NDArray) -> None:
         """See :func:`spread`."""

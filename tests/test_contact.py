@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from pavement.contact import (
-    BOWL_PEAK_TO_EDGE,
+    BOWL_PEAK_RATIO,
     Patches,
     SurfaceContact,
     bowl_parameters,
@@ -92,21 +92,50 @@ def test_sample_is_transpose_of_spread(graded_mesh):
 
 
 @pytest.mark.parametrize("shape", ["rectangle", "ellipse"])
-def test_bowl_profile_mean_and_ratio(shape):
-    """Bowl profile (module docstring): mean 1 over the unit patch (so the patch force is mean pressure
-    x area) and centre/edge ratio BOWL_PEAK_TO_EDGE. Reference: brute-force midpoint rule on a
-    4000^2 grid (error ~1e-6 for the ellipse edge) / closed form; tolerance 2e-5 / 1e-12."""
+def test_bowl_profile_mean_centre_and_plateau(shape):
+    """The one bowl definition (module docstring, paper Fig. 9): mean 1 over the unit patch, so the
+    patch force is inflation pressure x area (closed form 1e-14; midpoint rule on a 4000^2 grid
+    2e-5), centre/mean BOWL_PEAK_RATIO exactly, so at 0.7 MPa the centre is 2 MPa and the plateau
+    0.678 MPa (rectangle) / 0.672 MPa (ellipse); cosim.tyre uses this very function."""
+    from cosim import tyre
+
+    assert tyre.bowl_shape is pressure_profile.__globals__["bowl_profile"]
+    c0, c1, r0 = bowl_parameters(shape)
+    area = math.pi if shape == "ellipse" else 4.0
+    assert abs(c0 + c1 * (math.pi * r0**2 / 3.0) / area - 1.0) < 1e-14  # mean: plateau + dome
     n = 4000
     u = (np.arange(n) + 0.5) / n * 2 - 1
     U, V = np.meshgrid(u, u)
     q = pressure_profile(U, V, shape, "bowl")
-    area = math.pi if shape == "ellipse" else 4.0
     assert abs(q.sum() * (2 / n) ** 2 / area - 1) < 2e-5
-    q0 = pressure_profile(0.0, 0.0, shape, "bowl")
-    q1 = pressure_profile(1.0, 0.0, shape, "bowl")
-    assert abs(q0 / q1 - BOWL_PEAK_TO_EDGE) < 1e-12
-    A, _, m = bowl_parameters(shape)
-    assert A > 0 and 0 < m < 1
+    p = 0.7e6
+    assert abs(p * float(pressure_profile(0.0, 0.0, shape, "bowl")) - 2.0e6) < 1e-6
+    assert abs(p * BOWL_PEAK_RATIO - 2.0e6) < 1e-6
+    plateau = p * pressure_profile(np.array([0.5, 0.0, 0.26]), np.array([0.0, 0.9, 0.0]), shape, "bowl")
+    expect = 0.678e6 if shape == "rectangle" else 0.672e6
+    np.testing.assert_allclose(plateau, p * c0, rtol=1e-15)
+    assert abs(p * c0 - expect) < 0.5e3
+    assert float(pressure_profile(1.01, 0.0, shape, "bowl")) == 0.0
+
+
+def test_bowl_patch_force_is_preserved_on_the_mesh(graded_mesh):
+    """The load path: a bowl patch spread onto the surface carries exactly its force (1e-12) and its
+    nodal forces concentrate under the centre (the weight density near the centre exceeds the plateau's
+    by the centre/plateau pressure ratio within 10 %, on a patch much larger than the elements)."""
+    m = layered_mesh((0.0, 2.0), (-1.0, 1.0), [0.3], h_fine=0.02, h_max=0.3, growth=1.3, fine_x=[(0.4, 1.6)],
+                     fine_y=[(-0.6, 0.6)])
+    for shape in ("rectangle", "ellipse"):
+        P = Patches(1.0, 0.0, 1.0, 0.8, shape, "bowl")
+        f = np.zeros(m.node_shape[1:])
+        spread(patch_weights(m, P), [-30e3], f)
+        assert abs(f.sum() + 30e3) < 1e-12 * 30e3
+        dx = np.gradient(m.x)
+        dy = np.gradient(m.y)
+        dens = -f / np.outer(dy, dx)  # nodal force per tributary area ~ pressure [Pa]
+        ic, jc = np.argmin(abs(m.x - 1.0)), np.argmin(abs(m.y))
+        ip = np.argmin(abs(m.x - 1.3))
+        c0, c1, _ = bowl_parameters(shape)
+        assert abs(dens[jc, ic] / dens[jc, ip] / ((c0 + c1) / c0) - 1) < 0.1
 
 
 def test_weights_match_bruteforce_integral():
@@ -135,7 +164,8 @@ def test_weights_match_bruteforce_integral():
 
 def test_quadrature_convergence_documented():
     """Module docstring claim: default (4-point) ellipse weights within 2e-6 of the largest weight of a
-    16-point reference (measured up to 1.05e-6 for the bowl); rectangles are exact (1e-14)."""
+    16-point reference (measured up to 1.1e-7); uniform rectangles are exact (1e-14), bowl rectangles
+    (whose dome is integrated by the ellipse rule) within 2e-9 (measured up to 4.4e-10)."""
     rng = np.random.default_rng(4)
     m = layered_mesh((0.0, 4.0), (-1.5, 1.5), [0.3], h_fine=0.05, h_max=0.3, growth=1.3)
     for shape in ("rectangle", "ellipse"):
@@ -143,7 +173,7 @@ def test_quadrature_convergence_documented():
             P = _random_patches(rng, 20, shape, profile)
             D4 = patch_weights(m, P).dense()
             D16 = patch_weights(m, P, n_gauss=16).dense()
-            tol = 1e-14 if shape == "rectangle" else 2e-6
+            tol = (1e-14 if profile == "uniform" else 2e-9) if shape == "rectangle" else 2e-6
             assert np.abs(D4 - D16).max() <= tol * D16.max(), (shape, profile)
 
 
