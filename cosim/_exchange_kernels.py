@@ -254,7 +254,7 @@ def sample_motion(m, idx, lay, w, uz, hist, n_hist, dt, advance, w_now, vz):
 
 @njit(cache=True)
 def forces_and_spread(tyre_law, zs, vzs, zt, vzt, k, c, f_in, shift, f_now, f_prev, m, idx, lay, w, f_surface,
-                      vehicle_mode, f_vehicle):
+                      vehicle_mode, f_vehicle, clr, n_clr):
     """Contact forces at ``t_n``, the pavement load and the vehicle's force.
 
     Parameters
@@ -275,11 +275,23 @@ def forces_and_spread(tyre_law, zs, vzs, zt, vzt, k, c, f_in, shift, f_now, f_pr
     m, idx, lay, w
         Patches on the pavement and their weights (:func:`patch_layout`).
     f_surface : ndarray (nny, nnx)
-        Pavement surface nodal forces [N]: zeroed, then ``-F`` of every patch spread over it.
+        Pavement surface nodal forces [N]: cleared (see ``clr``), then ``-F`` of every patch spread over it.
     vehicle_mode : int
         0: leave ``f_vehicle``; 1: ``f_vehicle = F``; 2: ``f_vehicle = max(1.5 F - 0.5 f_prev, 0)``.
     f_vehicle : ndarray (n,)
         Force on the vehicle's tyres [N].
+    clr : ndarray of int (4, n + 1)
+        Node boxes ``i0, j0, nx, ny`` that the previous call wrote (the only
+        non-zero entries of ``f_surface`` if nothing else wrote it); replaced
+        by this call's boxes. Clearing those instead of the whole surface keeps
+        the cost independent of the mesh size.
+    n_clr : int
+        Number of boxes in ``clr``; negative: zero the whole ``f_surface``.
+
+    Returns
+    -------
+    int
+        The number of boxes now in ``clr`` (pass it to the next call).
     """
     n = f_now.size
     if shift == 1:
@@ -296,7 +308,18 @@ def forces_and_spread(tyre_law, zs, vzs, zt, vzt, k, c, f_in, shift, f_now, f_pr
         else:
             f = f_in[i]
         f_now[i] = f
-    f_surface[:, :] = 0.0
+    if n_clr < 0:
+        f_surface[:, :] = 0.0
+    else:
+        for p in range(n_clr):
+            for j in range(clr[3, p]):
+                for i in range(clr[2, p]):
+                    f_surface[clr[1, p] + j, clr[0, p] + i] = 0.0
+    for p in range(m):
+        clr[0, p] = lay[0, p]
+        clr[1, p] = lay[1, p]
+        clr[2, p] = lay[2, p]
+        clr[3, p] = lay[3, p]
     for p in range(m):
         F = -f_now[idx[p]]
         o = lay[5, p]
@@ -313,3 +336,4 @@ def forces_and_spread(tyre_law, zs, vzs, zt, vzt, k, c, f_in, shift, f_now, f_pr
         for i in range(n):
             v = 1.5 * f_now[i] - 0.5 * f_prev[i]
             f_vehicle[i] = 0.0 if v < 0.0 else v
+    return m

@@ -114,6 +114,13 @@ class Coupling:
     road : cosim.road.RoadProfile or None
         Roughness added on top of the pavement surface (``None``: smooth).
     options : CouplingOptions
+
+    Notes
+    -----
+    The coupling owns ``pavement.f_surface`` during a run: each exchange
+    clears only the nodes its previous exchange loaded, then spreads the new
+    forces. Code that writes ``f_surface`` between steps must call
+    :meth:`reset_surface_load` (``set_state`` and the static iteration do).
     """
 
     def __init__(self, pavement, contact, vehicle: VehicleModel, patch_model, road=None, options: CouplingOptions | None = None):
@@ -189,6 +196,9 @@ class Coupling:
         self._scratch = np.zeros(C.weights_scratch_size(self._xn.size, self._yn.size))
         self._m = 0
         self.f_vehicle = np.zeros(n)
+        # surface boxes written by the last spread (-1: unknown, clear everything)
+        self._clr = np.zeros((4, n + 1), dtype=np.int64)
+        self._n_clr = -1
 
     # -- geometry and exchange ---------------------------------------------
     @property
@@ -310,8 +320,9 @@ class Coupling:
     def _apply_pavement_load(self, fz) -> None:
         if self._fast:
             fz = np.ascontiguousarray(fz, dtype=float)
-            _k.forces_and_spread(0, fz, fz, fz, fz, self._kt, self._ct, fz, 0, fz.copy(), self.f_prev, self._m, self._idx,
-                                 self._lay, self._w, self.pavement.f_surface, 0, self.f_vehicle)
+            self._n_clr = _k.forces_and_spread(0, fz, fz, fz, fz, self._kt, self._ct, fz, 0, fz.copy(), self.f_prev,
+                                               self._m, self._idx, self._lay, self._w, self.pavement.f_surface, 0,
+                                               self.f_vehicle, self._clr, -1)
             return
         f = self.pavement.f_surface
         f[...] = 0.0
@@ -445,8 +456,9 @@ class Coupling:
             zt = vzt = f_in
             tyre_law, mode = 0, 1
         shift = 1 if (n > 0 or self._exchanged is not None) else 0
-        _k.forces_and_spread(tyre_law, zs, vzs, zt, vzt, self._kt, self._ct, f_in, shift, self.f_now, self.f_prev, m,
-                             self._idx, self._lay, self._w, self.pavement.f_surface, mode, self.f_vehicle)
+        self._n_clr = _k.forces_and_spread(tyre_law, zs, vzs, zt, vzt, self._kt, self._ct, f_in, shift, self.f_now,
+                                           self.f_prev, m, self._idx, self._lay, self._w, self.pavement.f_surface, mode,
+                                           self.f_vehicle, self._clr, self._n_clr)
         self.surface_z, self.surface_vz = zs, vzs
         if self._force_causality and on_step:
             veh.set_contact_forces(self.f_vehicle)
@@ -471,6 +483,10 @@ class Coupling:
         self.exchange()
         self.advance()
 
+    def reset_surface_load(self) -> None:
+        """Forget which surface nodes were loaded: the next exchange clears the whole ``f_surface``."""
+        self._n_clr = -1
+
     def pavement_load_total(self) -> float:
         """Sum of the vertical nodal loads currently applied to the pavement [N]."""
         return float(self.pavement.f_surface.sum())
@@ -493,6 +509,7 @@ class Coupling:
             raise ValueError(f"checkpoint dt={float(state['dt'])!r} differs from the solver's dt={self.dt!r}")
         self.n = int(state["n"])
         self.t0 = float(state["t0"])
+        self._n_clr = -1  # the restored surface load was not written by this object
         self.f_now = np.array(state["f_now"], float)
         self.f_prev = np.array(state["f_prev"], float)
         self.f_vehicle = np.array(state["f_vehicle"], float)

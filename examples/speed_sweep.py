@@ -56,6 +56,15 @@ Measured (full mode, 1 thread, shared 2-core machine; see the report for all num
   (~115 m/s; Mach <= 0.22), so the response is nearly quasi-static; most of the
   between-axle deflection of the absorbing runs is the boundary's quasi-static
   compliance (it is 3x the fixed-boundary value even at 5 km/h).
+* Viscoelastic asphalt (``--layers table1_viscoelastic``, absorbing): overlap 0.205,
+  0.215, 0.213, 0.207 at 5, 30, 60, 90 km/h; the rear-tyre deflection peak falls from 0.174
+  to 0.164 mm and the surface vertical strain under the tyre from 160 to 111 ue with speed.
+  Dashpot-only boundary (``--boundary dashpots``, elastic): the boundary drifts under the
+  moving load (rear peak 1.04 mm at 5 km/h, 0.43 mm at 90 km/h) and the overlap falls, 0.395,
+  0.149, 0.093, 0.096. Static layered elastic theory for the same six loads gives 0.601 on a
+  half-space and 0.131 on a rigid base at 2.69 m: the overlap level is the truncation's. A
+  12 m deep, 12 m wide, 19 m long absorbing box (``mesh`` with ``depth=12``, 66 552 elements)
+  gives 0.451, 0.444, 0.424 at 5, 30, 90 km/h (rear peak 0.24 mm; half-space 0.317 mm).
 * The vertical strains show no overlap (they turn tensile between the axles):
   -0.10 (base top) and -0.23 (surface) at every speed. At the surface the front
   tyre (y = -0.97 m) misses the probe laterally: its "front peak" is ~1 ue, not a peak.

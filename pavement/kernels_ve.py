@@ -47,22 +47,32 @@ def branch_update(Q, a, b, gamma, v, vold, ka, dt, f, H, acc):
     """
     m = Q.shape[0]
     npass = H.shape[0]
-    npr = Q.shape[2]
-    nny = Q.shape[3]
-    nnx = Q.shape[4]
+    n = Q.shape[2] * Q.shape[3] * Q.shape[4]
     w = 0.0
     for c in range(3):
-        for k in range(npr):
-            for jy in range(nny):
-                for ix in range(nnx):
-                    vn = v[c, ka + k, jy, ix]
-                    du = dt * vn
-                    w += f[c, k, jy, ix] * (0.5 * dt * (vold[c, k, jy, ix] + vn))
-                    for j in range(m):
-                        Q[j, c, k, jy, ix] = a[j] * Q[j, c, k, jy, ix] + b[j] * du
-                    for p in range(npass):
-                        h = 0.0
-                        for j in range(m):
-                            h += gamma[p, j] * Q[j, c, k, jy, ix]
-                        H[p, c, k, jy, ix] = h
+        # contiguous flat views: the region's planes are consecutive in each component block
+        vn = v[c, ka:ka + Q.shape[2]].ravel()
+        vo = vold[c].ravel()
+        fc = f[c].ravel()
+        wc = 0.0
+        for p in range(n):
+            wc += fc[p] * (vo[p] + vn[p])
+        w += 0.5 * dt * wc
+        for j in range(m):
+            qj = Q[j, c].ravel()
+            aj = a[j]
+            bj = b[j] * dt
+            for p in range(n):
+                qj[p] = aj * qj[p] + bj * vn[p]
+        for k in range(npass):
+            hk = H[k, c].ravel()
+            g0 = gamma[k, 0]
+            q0 = Q[0, c].ravel()
+            for p in range(n):
+                hk[p] = g0 * q0[p]
+            for j in range(1, m):
+                gj = gamma[k, j]
+                qj = Q[j, c].ravel()
+                for p in range(n):
+                    hk[p] += gj * qj[p]
     acc[0] += w

@@ -146,6 +146,8 @@ class _ExudynVehicle:
         n, nc = system.n_dofs, system.n_contacts
         self._n, self._nc = n, nc
         self._B = np.ascontiguousarray(system.contact_matrix)
+        self._offsets = np.ascontiguousarray(system.contact_offsets, dtype=float)
+        self._shift = np.zeros(2)
         self._Bt = np.ascontiguousarray(system.contact_matrix.T)
         self._fz = np.zeros(nc)
         self._q_ref = np.zeros(n)
@@ -207,10 +209,11 @@ class _ExudynVehicle:
         self._it.endTime = self._t
 
     def contact_xy(self, t: float) -> NDArray[np.float64]:
-        xy = np.array(self.system.contact_offsets, dtype=float)
-        xy[:, 0] += self.x0 + self.speed * t
-        xy[:, 1] += self.y0
-        return xy
+        # one array operation: this runs every step on cold caches (after the pavement step)
+        sh = self._shift
+        sh[0] = self.x0 + self.speed * t
+        sh[1] = self.y0
+        return self._offsets + sh
 
     def tyres(self) -> TyreSet:
         return self.system.tyres
