@@ -35,12 +35,22 @@ SUMMARY = "summary.json"
 
 
 def _static_solver(sim: Simulation, analysis: str):
-    """``f_surface -> (u, reactions)`` for the coupled static iteration (reuses nothing between calls)."""
-    from pavement.static import solve_static
+    """``f_surface -> (u, reactions)`` for the coupled static iteration.
+
+    One :class:`pavement.static.StaticSolver` serves every call: the stiffness and the AMG
+    hierarchy (or LU factors) are set up on the first call only, and each CG solve starts from
+    the previous solution (the contact forces change little between iterations). The solver is
+    freed with the returned function.
+    """
+    from pavement.static import StaticSolver
+
+    solver = StaticSolver(sim.mesh, sim.layers, boundary="table2", analysis=analysis,
+                          formulation=sim.scenario.solver.formulation)
+    last: list = [None]
 
     def solve(f_surface):
-        res = solve_static(sim.mesh, sim.layers, f_surface, boundary="table2", analysis=analysis,
-                           formulation=sim.scenario.solver.formulation)
+        res = solver.solve(f_surface, x0=last[0])
+        last[0] = res.u
         logger.info("static solve: %s", {k: v for k, v in res.info.items() if isinstance(v, (int, float, str))})
         return res.u, res.reactions
 

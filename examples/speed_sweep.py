@@ -18,7 +18,7 @@ little overlap). Strains are reported as compression magnitudes ``-e_zz``.
 For a like-for-like check of the slow run, the same quantities are computed
 by static solves with the **dynamic** moduli on the same mesh (truck at rest
 with the front axle, the mid-point between the axles, and the rear axle over
-the probe line; the paper's Table 2 supports, ``pavement.static.solve_static``).
+the probe line; the paper's Table 2 supports, ``pavement.static.StaticSolver``).
 The coupled runs use the absorbing (spring-dashpot) boundary of the scenario,
 so even a very slow run is not exactly the fixed-support static solution.
 
@@ -70,6 +70,7 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import logging
 import math
@@ -138,24 +139,46 @@ class StaticCache:
     All speeds start from the same coupled static equilibrium (same position,
     same loads) and its static solves do not depend on the dynamic boundary;
     pass one instance to several :func:`run` calls to solve each only once.
+    New loads on the same mesh reuse one :class:`pavement.static.StaticSolver`
+    (assembly and AMG hierarchy / LU factors set up once; the cache holds it,
+    and with it that memory, until a different mesh or material set comes or
+    the cache is dropped).
     """
 
     def __init__(self) -> None:
         self._cache: dict[bytes, tuple] = {}
+        self._solver_key = None
+        self._solver = None
         self.solves = 0
+        self.setups = 0
         self.wall = 0.0
 
-    def for_sim(self, sim):
-        from pavement.static import solve_static
+    def for_sim(self, sim, warm_start: bool = True):
+        """The solve function for ``sim``'s mesh and materials.
 
-        key0 = (sim.mesh.n_elements, sim.mesh.shape, tuple(float(ly.E) for ly in sim.layers))
+        ``warm_start``: start each CG solve from the previous solution of this function (the
+        coupled static iteration, whose loads change little); off for unrelated loads.
+        """
+        from pavement.static import StaticSolver
+
+        formulation = sim.scenario.solver.formulation
+        m = sim.mesh
+        geometry = hashlib.sha1(b"".join(np.ascontiguousarray(a).tobytes() for a in (m.x, m.y, m.z, m.slab_layer))).hexdigest()
+        key0 = (m.shape, geometry, tuple((float(ly.E), float(ly.nu)) for ly in sim.layers), formulation)
+        last: list = [None]
 
         def solve(f_surface):
             key = repr(key0).encode() + np.ascontiguousarray(f_surface).tobytes()
             if key not in self._cache:
                 t0 = time.perf_counter()
-                res = solve_static(sim.mesh, sim.layers, f_surface, boundary="table2", analysis="dynamic",
-                                   formulation=sim.scenario.solver.formulation)
+                if self._solver_key != key0:
+                    self._solver = None  # free the previous mesh's solver first
+                    self._solver = StaticSolver(sim.mesh, sim.layers, boundary="table2", analysis="dynamic",
+                                                formulation=formulation)
+                    self._solver_key = key0
+                    self.setups += 1
+                res = self._solver.solve(f_surface, x0=last[0] if warm_start else None)
+                last[0] = res.u
                 self.wall += time.perf_counter() - t0
                 self.solves += 1
                 self._cache[key] = (res.u, res.reactions)
@@ -191,7 +214,7 @@ def static_reference(scn, solver: StaticCache) -> dict[str, dict[str, float]]:
     # speed 1 m/s: the front axle is at x_start + t
     scn1 = _with(scn, {"run.speed_kmh": None, "run.speed": 1.0, "run.x_start": PROBE_X - LEAD})
     sim = build_simulation(scn1)
-    solve = solver.for_sim(sim)
+    solve = solver.for_sim(sim, warm_start=False)  # three unrelated truck positions
     forces = np.asarray(sim.vehicle.static_equilibrium(np.zeros(len(sim.vehicle.contact_names))), float)
     pm = sim.patch_model
     out = {}
@@ -394,6 +417,7 @@ def run(speeds_kmh=DEFAULT_SPEEDS, out_dir: str | Path = "speed-sweep", mesh: di
             for q in QUANTITIES}
         result["static_overlap"] = {q: ref["mid"][q] / ref["rear"][q] for q in QUANTITIES}
     result["static_solves"] = solver.solves
+    result["static_setups"] = solver.setups
     result["static_wall_s"] = solver.wall
     result["wall_s"] = time.perf_counter() - t0
     (out / f"sweep_{boundary}.json").write_text(json.dumps(result, indent=2, default=float))

@@ -19,6 +19,15 @@ Workflow::
     >>> bool(abs(res.reactions[2].sum() - 1e4) < 1e-6 * 1e4)   # reactions balance the load
     True
 
+Several loads on the same mesh and materials (the coupled static iteration): set up once with
+:class:`StaticSolver`, which keeps the stiffness and the LU factors / AMG hierarchy::
+
+    >>> solver = StaticSolver(mesh, table1_layers())
+    >>> r1 = solver.solve(f)
+    >>> r2 = solver.solve(2 * f, x0=r1.u)            # x0: warm start of CG (ignored by direct)
+    >>> bool(np.allclose(r2.u, 2 * r1.u, rtol=0, atol=1e-9 * abs(r1.u).max()))
+    True
+
 Degrees of freedom
 ------------------
 The public ordering (``assemble_stiffness``, ``f_ext``, ``u``) is the ravel of
@@ -96,6 +105,7 @@ __all__ = [
     "BOUNDARIES",
     "DIRECT_MAX_DOFS",
     "StaticResult",
+    "StaticSolver",
     "assemble_bsr",
     "assemble_stiffness",
     "axis_matrices",
@@ -825,12 +835,19 @@ class _VCycle:
         return spla.LinearOperator((self.n, self.n), matvec=self.apply, dtype=float)
 
 
-def _pcg(matvec, precond, b, rtol, maxiter):
+def _pcg(matvec, precond, b, rtol, maxiter, x0=None):
     """Preconditioned conjugate gradients with numba vector kernels (no BLAS threads in the loop,
-    which on 2 cores fight numba's threads). Stops at ``|r| <= rtol |b|``; returns (x, iterations, converged)."""
-    x = np.zeros_like(b)
-    r = b.copy()
+    which on 2 cores fight numba's threads). Starts from ``x0`` (zero if None; not modified) and
+    stops at ``|r| <= rtol |b|``; returns (x, iterations, converged)."""
     bnorm = math.sqrt(_dot_kernel(b, b))
+    if x0 is None:
+        x = np.zeros_like(b)
+        r = b.copy()
+    else:
+        x = np.array(x0, dtype=float)
+        r = b - matvec(x)
+        if math.sqrt(_dot_kernel(r, r)) <= rtol * bnorm:
+            return x, 0, True
     z = precond(r)
     p = z.copy()
     rz = _dot_kernel(r, z)
@@ -852,7 +869,7 @@ def _pcg(matvec, precond, b, rtol, maxiter):
 # --------------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class StaticResult:
-    """Result of :func:`solve_static`.
+    """Result of :func:`solve_static` and :meth:`StaticSolver.solve`.
 
     Attributes
     ----------
@@ -864,7 +881,9 @@ class StaticResult:
     info : dict
         ``method``, ``n_dofs``, ``n_free``, ``iterations``, ``residual`` (relative true residual
         ``|f - K u| / |f|`` on free dofs), ``t_assemble``, ``t_setup``, ``t_solve``, ``t_total``
-        [s], ``mem_estimate`` and ``peak_rss`` [bytes], ``boundary``, ``analysis``, ``formulation``.
+        [s], ``mem_estimate`` and ``peak_rss`` [bytes], ``boundary``, ``analysis``, ``formulation``,
+        ``max_aspect_ratio``, ``reused`` (an earlier solve of the same :class:`StaticSolver` paid
+        assembly and setup) and ``warm_start`` (CG started from a given ``x0``).
     """
 
     u: NDArray[np.float64]
@@ -884,6 +903,261 @@ def _as_force(mesh: LayeredMesh, f_ext: NDArray) -> NDArray[np.float64]:
     raise ValueError(f"f_ext has shape {f.shape}; expected {shape} or surface vertical forces {mesh.node_shape[1:]}")
 
 
+class StaticSolver:
+    """Static solver of one mesh, material set and constraint set, reusable for many loads.
+
+    The constructor checks the memory estimate and assembles the constrained stiffness once; the
+    first :meth:`solve` with a non-zero load (or :meth:`setup`) builds the AMG hierarchy or the
+    sparse LU factors, which later solves reuse. The coupled static iteration of
+    :meth:`cosim.master.Coupling.static_equilibrium` solves the same pavement for ~3 surface loads:
+    setup is about half of a Model 1 solve, and a warm start from the previous solution saves
+    about half of the remaining CG iterations (see ``benchmarks/bench_static.py``).
+
+    Parameters
+    ----------
+    mesh : LayeredMesh
+    layers : sequence of Layer or MaterialArrays
+        Materials indexed by ``mesh.slab_layer`` (e.g. :func:`pavement.materials.table1_layers`).
+    boundary : str or ndarray
+        Constraint set, see :func:`boundary_mask` (default ``"table2"``).
+    analysis : {"static", "dynamic"}
+        Modulus used: ``E_static`` (Table 1 compressive modulus, default) or ``E``.
+    formulation : {"incompatible", "full"}
+    method : {"auto", "direct", "amg-cg"}
+        ``auto``: direct up to :data:`DIRECT_MAX_DOFS` dofs, and up to
+        :data:`ANISOTROPIC_DIRECT_MAX_DOFS` when the largest element aspect ratio exceeds
+        :data:`ANISOTROPIC_ASPECT` and the factors fit in half the available memory;
+        AMG-preconditioned CG otherwise. The choice is in :attr:`method`.
+    rtol : float
+        Relative residual ``|f - K u| / |f|`` for ``amg-cg`` (default 1e-8).
+    maxiter : int
+        CG iteration limit; exceeding it raises ``RuntimeError``.
+    check_memory : bool
+        Refuse (``MemoryError``) when the estimate exceeds 90 % of MemAvailable.
+
+    Attributes
+    ----------
+    method : str
+        ``"direct"`` or ``"amg-cg"``.
+    t_assemble, t_setup : float
+        Wall time [s] of the assembly (constructor) and of the factorization / AMG setup (0 until
+        it ran).
+    n_solves : int
+        Number of :meth:`solve` calls so far.
+
+    Notes
+    -----
+    The solver keeps the stiffness and the hierarchy (``amg-cg``, about 3.6x the fine matrix) or
+    the LU factors (``direct``, see :func:`estimate_memory`) until it is garbage collected; drop
+    it when the solves are done.
+
+    Examples
+    --------
+    >>> from pavement.mesh import preset_mesh
+    >>> from pavement.materials import table1_layers
+    >>> mesh = preset_mesh("tiny")
+    >>> solver = StaticSolver(mesh, table1_layers())
+    >>> f = np.zeros(mesh.node_shape[1:])
+    >>> f[2, 8] = -1e4                                   # vertical force on one surface node [N]
+    >>> r1 = solver.solve(f)
+    >>> r2 = solver.solve(1.1 * f, x0=r1.u)              # same setup, warm start (CG only)
+    >>> bool(np.allclose(r2.u, 1.1 * r1.u, rtol=1e-6, atol=1e-6 * abs(r1.u).max()))
+    True
+    """
+
+    def __init__(
+        self,
+        mesh: LayeredMesh,
+        layers: Sequence[Layer] | MaterialArrays,
+        *,
+        boundary: str | NDArray = "table2",
+        analysis: str = "static",
+        formulation: str = "incompatible",
+        method: str = "auto",
+        rtol: float = 1e-8,
+        maxiter: int = 2000,
+        check_memory: bool = True,
+    ) -> None:
+        t0 = time.perf_counter()
+        if method not in ("auto", "direct", "amg-cg"):
+            raise ValueError(f"method={method!r} must be 'auto', 'direct' or 'amg-cg'")
+        if not (0 < rtol < 1):
+            raise ValueError(f"rtol={rtol!r} must be in (0, 1)")
+        mask = boundary_mask(mesh, boundary)
+        if isinstance(boundary, str) and boundary == "none":
+            raise ValueError("boundary='none' leaves the stiffness singular; choose a constraint set")
+        N = mesh.n_nodes
+        n = 3 * N
+        avail = _mem_available()
+        aspect = max_aspect_ratio(mesh)
+        if method == "auto":
+            if n <= DIRECT_MAX_DOFS or aspect > ANISOTROPIC_ASPECT and n <= ANISOTROPIC_DIRECT_MAX_DOFS and estimate_memory(mesh, "direct") < 0.5 * avail:
+                method = "direct"
+            else:
+                method = "amg-cg"
+        est = estimate_memory(mesh, method)
+        if check_memory and est > 0.9 * avail:
+            raise MemoryError(
+                f"static solve of {mesh.n_elements} elements ({n} dofs) with method={method!r} needs about "
+                f"{est / 2**30:.1f} GiB but only {avail / 2**30:.1f} GiB are available (MemAvailable); "
+                "use a coarser mesh or method='amg-cg'"
+            )
+        logger.info("static solver: %d elements, %d dofs, method %s, memory estimate %.2f GiB", mesh.n_elements, n, method, est / 2**30)
+        mat = _materials(mesh, layers, analysis)
+        self.mesh = mesh
+        self.method = method
+        self.rtol = float(rtol)
+        self.maxiter = int(maxiter)
+        self._mask = mask
+        self._fixed_nm = to_node_major(mask) > 0.5
+        self._A = assemble_bsr(mesh, mat, analysis, formulation, fixed=mask)
+        # reactions: full (unconstrained) rows of the constrained nodes
+        self._A6 = axis_matrices(mat.lam, mat.mu, formulation)
+        self._cnodes = np.nonzero(mask.reshape(3, N).any(axis=0))[0].astype(np.int64)
+        self._slab_layer = mesh.slab_layer.astype(np.int64)
+        self._est = est
+        self._aspect = aspect
+        self._meta = {"boundary": boundary if isinstance(boundary, str) else "mask", "analysis": analysis,
+                      "formulation": formulation}
+        self._ready = False
+        self._lu = self._perm = self._vcyc = self._fine = None
+        self.t_assemble = time.perf_counter() - t0
+        self.t_setup = 0.0
+        self.n_solves = 0
+        self._t_pending = self.t_assemble  # charged to the first solve's info
+
+    @property
+    def n_dofs(self) -> int:
+        """Number of degrees of freedom (constrained ones included)."""
+        return self._A.shape[0]
+
+    def setup(self) -> float:
+        """Build the LU factors (``direct``) or the AMG hierarchy (``amg-cg``) if not done yet.
+
+        Called by the first :meth:`solve` with a non-zero load; call it earlier to time it apart.
+
+        Returns
+        -------
+        float
+            The setup wall time [s] spent in this call (0 when already set up).
+        """
+        if self._ready:
+            return 0.0
+        t0 = time.perf_counter()
+        A = self._A
+        if self.method == "direct":
+            perm = (3 * nested_dissection(self.mesh.node_shape)[:, None] + np.arange(3)).ravel()
+            Kc = A.tocsr()[perm][:, perm].tocsc()
+            self._lu = spla.splu(Kc, permc_spec="NATURAL", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
+            self._perm = perm
+            del Kc
+            logger.info("SuperLU (nested dissection order): %d factor entries", self._lu.L.nnz + self._lu.U.nnz)
+        else:
+            import pyamg
+
+            B = rigid_body_modes(self.mesh)
+            B[self._fixed_nm] = 0.0
+            opts = {"symmetry": "hermitian", "strength": ("symmetric", {"theta": 0.0}), "max_coarse": 1000, "improve_candidates": None}
+            opts.update(_AMG_OPTIONS)
+            # pyamg draws random start vectors (spectral-radius estimates of the smoothers) from NumPy's
+            # global generator: seed it for the setup so the solve is reproducible, then restore it
+            rng_state = np.random.get_state()
+            np.random.seed(20240601)
+            try:
+                ml = pyamg.smoothed_aggregation_solver(A, B=B, coarse_solver="splu", **opts)
+            finally:
+                np.random.set_state(rng_state)
+            self._vcyc = _VCycle(ml, self.mesh.node_shape)
+            self._fine = self._vcyc.levels[0] if self._vcyc.levels else _Level(A)
+            logger.info("AMG hierarchy: %d levels, operator complexity %.2f", len(ml.levels), ml.operator_complexity())
+            del ml
+        self._ready = True
+        dt = time.perf_counter() - t0
+        self.t_setup += dt
+        logger.info("static solver setup (%s): %.2f s", self.method, dt)
+        return dt
+
+    def solve(self, f_ext: NDArray, x0: NDArray | None = None) -> StaticResult:
+        """Static displacement and reactions under nodal loads.
+
+        Parameters
+        ----------
+        f_ext : ndarray (3, nnz, nny, nnx) or (nny, nnx)
+            External nodal forces [N]; a ``(nny, nnx)`` array is the vertical force on the surface
+            nodes (as written by :func:`pavement.contact.spread`), negative = downward.
+        x0 : ndarray (3, nnz, nny, nnx), optional
+            Start displacement [m] of CG (``amg-cg``), typically the solution of a nearby load;
+            its constrained dofs are taken as zero. Ignored by ``direct``.
+
+        Returns
+        -------
+        StaticResult
+            ``info`` as for :func:`solve_static`; ``t_assemble`` and ``t_setup`` are the assembly
+            and setup time charged to this solve (the first solve carries them, later ones report
+            0), ``t_total`` includes them, and ``reused`` tells whether an earlier solve paid them.
+        """
+        t0 = time.perf_counter()
+        mesh = self.mesh
+        f = _as_force(mesh, f_ext)
+        N = mesh.n_nodes
+        n = 3 * N
+        fixed_nm = self._fixed_nm
+        b = to_node_major(f)
+        b[fixed_nm] = 0.0
+        bnorm = float(np.linalg.norm(b))
+        iterations = 0
+        t_setup = 0.0
+        if bnorm == 0.0:
+            x = np.zeros(n)
+            t2 = t3 = time.perf_counter()
+        else:
+            t_setup = self.setup()
+            t2 = time.perf_counter()
+            if self.method == "direct":
+                x = np.empty(n)
+                x[self._perm] = self._lu.solve(b[self._perm])
+            else:
+                xs = None
+                if x0 is not None:
+                    x0 = np.asarray(x0, dtype=float)
+                    if x0.shape != (3,) + mesh.node_shape:
+                        raise ValueError(f"x0 has shape {x0.shape}; expected {(3,) + mesh.node_shape}")
+                    xs = to_node_major(x0)
+                    xs[fixed_nm] = 0.0
+                x, iterations, ok = _pcg(self._fine.matvec, self._vcyc.apply, b, self.rtol, self.maxiter, xs)
+                if not ok:
+                    raise RuntimeError(f"AMG-CG did not reach rtol={self.rtol:g} in {self.maxiter} iterations")
+            t3 = time.perf_counter()
+        res = float(np.linalg.norm(b - self._A @ x) / bnorm) if bnorm > 0 else 0.0
+        x[fixed_nm] = 0.0
+        u = to_component_major(x, mesh.node_shape)
+
+        # reactions R = K_full u - f at the constrained nodes
+        cnodes = self._cnodes
+        Ku = np.empty((cnodes.size, 3))
+        _row_products_kernel(cnodes, mesh.x, mesh.y, mesh.z, self._slab_layer, self._A6, x.reshape(N, 3), Ku)
+        mask_nm = self._mask.reshape(3, N).T
+        R = np.zeros((N, 3))
+        R[cnodes] = Ku - f.reshape(3, N).T[cnodes]
+        R *= mask_nm
+        reactions = np.ascontiguousarray(R.T).reshape((3,) + mesh.node_shape)
+        t4 = time.perf_counter()
+        t_assemble, self._t_pending = self._t_pending, 0.0
+        reused = self.n_solves > 0
+        self.n_solves += 1
+        info = {
+            "method": self.method, "n_dofs": n, "n_free": int(n - fixed_nm.sum()), "iterations": iterations, "residual": res,
+            "t_assemble": t_assemble, "t_setup": t_setup, "t_solve": t3 - t2, "t_total": t4 - t0 + t_assemble,
+            "mem_estimate": self._est, "peak_rss": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
+            **self._meta, "max_aspect_ratio": self._aspect, "reused": reused, "warm_start": x0 is not None and self.method == "amg-cg",
+        }
+        logger.info(
+            "static solve done: %s, %d iterations, residual %.2e, assemble %.2f s, setup %.2f s, solve %.2f s%s",
+            self.method, iterations, res, t_assemble, t_setup, info["t_solve"], " (reused setup)" if reused else "",
+        )
+        return StaticResult(u=u, reactions=reactions, info=info)
+
+
 def solve_static(
     mesh: LayeredMesh,
     layers: Sequence[Layer] | MaterialArrays,
@@ -897,7 +1171,11 @@ def solve_static(
     maxiter: int = 2000,
     check_memory: bool = True,
 ) -> StaticResult:
-    """Static displacement and reactions of the layered box under nodal loads.
+    """Static displacement and reactions of the layered box under nodal loads (one-shot).
+
+    Sets up a :class:`StaticSolver` and solves once; for several loads on the same mesh and
+    materials use the solver object, which keeps the assembly and the factorization / AMG
+    hierarchy between solves.
 
     Parameters
     ----------
@@ -928,103 +1206,11 @@ def solve_static(
     -------
     StaticResult
     """
-    t0 = time.perf_counter()
     if method not in ("auto", "direct", "amg-cg"):
         raise ValueError(f"method={method!r} must be 'auto', 'direct' or 'amg-cg'")
     if not (0 < rtol < 1):
         raise ValueError(f"rtol={rtol!r} must be in (0, 1)")
-    f = _as_force(mesh, f_ext)
-    mask = boundary_mask(mesh, boundary)
-    if isinstance(boundary, str) and boundary == "none":
-        raise ValueError("boundary='none' leaves the stiffness singular; choose a constraint set")
-    N = mesh.n_nodes
-    n = 3 * N
-    avail = _mem_available()
-    aspect = max_aspect_ratio(mesh)
-    if method == "auto":
-        if n <= DIRECT_MAX_DOFS or aspect > ANISOTROPIC_ASPECT and n <= ANISOTROPIC_DIRECT_MAX_DOFS and estimate_memory(mesh, "direct") < 0.5 * avail:
-            method = "direct"
-        else:
-            method = "amg-cg"
-    est = estimate_memory(mesh, method)
-    if check_memory and est > 0.9 * avail:
-        raise MemoryError(
-            f"static solve of {mesh.n_elements} elements ({n} dofs) with method={method!r} needs about "
-            f"{est / 2**30:.1f} GiB but only {avail / 2**30:.1f} GiB are available (MemAvailable); "
-            "use a coarser mesh or method='amg-cg'"
-        )
-    logger.info("static solve: %d elements, %d dofs, method %s, memory estimate %.2f GiB", mesh.n_elements, n, method, est / 2**30)
-
-    A = assemble_bsr(mesh, layers, analysis, formulation, fixed=mask)
-    t1 = time.perf_counter()
-    fixed_nm = to_node_major(mask) > 0.5
-    b = to_node_major(f)
-    b[fixed_nm] = 0.0
-    bnorm = float(np.linalg.norm(b))
-    iterations = 0
-    if bnorm == 0.0:
-        x = np.zeros(n)
-        t2 = t3 = time.perf_counter()
-    elif method == "direct":
-        perm = (3 * nested_dissection(mesh.node_shape)[:, None] + np.arange(3)).ravel()
-        Kc = A.tocsr()[perm][:, perm].tocsc()
-        lu = spla.splu(Kc, permc_spec="NATURAL", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
-        t2 = time.perf_counter()
-        x = np.empty(n)
-        x[perm] = lu.solve(b[perm])
-        t3 = time.perf_counter()
-        logger.info("SuperLU (nested dissection order): %d factor entries", lu.L.nnz + lu.U.nnz)
-        del lu, Kc
-    else:
-        import pyamg
-
-        B = rigid_body_modes(mesh)
-        B[fixed_nm] = 0.0
-        opts = {"symmetry": "hermitian", "strength": ("symmetric", {"theta": 0.0}), "max_coarse": 1000, "improve_candidates": None}
-        opts.update(_AMG_OPTIONS)
-        # pyamg draws random start vectors (spectral-radius estimates of the smoothers) from NumPy's
-        # global generator: seed it for the setup so the solve is reproducible, then restore it
-        rng_state = np.random.get_state()
-        np.random.seed(20240601)
-        try:
-            ml = pyamg.smoothed_aggregation_solver(A, B=B, coarse_solver="splu", **opts)
-        finally:
-            np.random.set_state(rng_state)
-        vcyc = _VCycle(ml, mesh.node_shape)
-        fine = vcyc.levels[0] if vcyc.levels else _Level(A)
-        t2 = time.perf_counter()
-        logger.info("AMG hierarchy: %d levels, operator complexity %.2f, setup %.1f s", len(ml.levels), ml.operator_complexity(), t2 - t1)
-        del ml
-        x, iterations, ok = _pcg(fine.matvec, vcyc.apply, b, rtol, maxiter)
-        t3 = time.perf_counter()
-        if not ok:
-            raise RuntimeError(f"AMG-CG did not reach rtol={rtol:g} in {maxiter} iterations")
-        del vcyc, fine
-    res = float(np.linalg.norm(b - A @ x) / bnorm) if bnorm > 0 else 0.0
-    x[fixed_nm] = 0.0
-    u = to_component_major(x, mesh.node_shape)
-
-    # reactions R = K_full u - f at the constrained nodes
-    del A
-    cnodes = np.nonzero(mask.reshape(3, N).any(axis=0))[0].astype(np.int64)
-    mat = _materials(mesh, layers, analysis)
-    A6 = axis_matrices(mat.lam, mat.mu, formulation)
-    Ku = np.empty((cnodes.size, 3))
-    _row_products_kernel(cnodes, mesh.x, mesh.y, mesh.z, mesh.slab_layer.astype(np.int64), A6, x.reshape(N, 3), Ku)
-    R = np.zeros((N, 3))
-    R[cnodes] = Ku - f.reshape(3, N).T[cnodes]
-    R *= mask.reshape(3, N).T
-    reactions = np.ascontiguousarray(R.T).reshape((3,) + mesh.node_shape)
-    t4 = time.perf_counter()
-    info = {
-        "method": method, "n_dofs": n, "n_free": int(n - fixed_nm.sum()), "iterations": iterations, "residual": res,
-        "t_assemble": t1 - t0, "t_setup": t2 - t1, "t_solve": t3 - t2, "t_total": t4 - t0,
-        "mem_estimate": est, "peak_rss": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
-        "boundary": boundary if isinstance(boundary, str) else "mask", "analysis": analysis,
-        "formulation": formulation, "max_aspect_ratio": aspect,
-    }
-    logger.info(
-        "static solve done: %s, %d iterations, residual %.2e, assemble %.2f s, setup %.2f s, solve %.2f s",
-        method, iterations, res, info["t_assemble"], info["t_setup"], info["t_solve"],
-    )
-    return StaticResult(u=u, reactions=reactions, info=info)
+    _as_force(mesh, f_ext)  # reject a bad load before assembling
+    solver = StaticSolver(mesh, layers, boundary=boundary, analysis=analysis, formulation=formulation, method=method,
+                          rtol=rtol, maxiter=maxiter, check_memory=check_memory)
+    return solver.solve(f_ext)

@@ -365,6 +365,67 @@ def test_unstable_run_stops_with_diagnosis_and_saved_state(tmp_path, monkeypatch
     xr.open_dataset(tmp_path / "bad" / "results.nc").close()
 
 
+@pytest.mark.integration
+def test_coupled_static_state_reuses_one_solver_setup(tmp_path, monkeypatch):
+    """The coupled static iteration of `cosim run` (cosim.jobs._static_solver: one StaticSolver,
+    warm-started CG) gives the state of a fresh solve_static per call (the former behaviour) to the
+    CG tolerance: contact forces to 1e-9 relative (measured 1e-12), displacement and reactions to
+    1e-7 of their largest values (measured 2e-9 and 9e-9; rtol 1e-8). It assembles the stiffness
+    and builds the AMG hierarchy once for all its solves (23 598 dofs: amg-cg), and the warm starts
+    need fewer iterations than the cold first solve (measured 14, 6, 1)."""
+    import pyamg
+
+    import cosim.jobs as jobs
+    import pavement.static as st
+    from cosim.build import build_simulation
+    from cosim.config import load_scenario
+
+    scn = load_scenario(_write_scenario(tmp_path))
+
+    def fresh_solve(sim):
+        def solve(f):
+            r = st.solve_static(sim.mesh, sim.layers, f, boundary="table2", analysis="dynamic",
+                                formulation=sim.scenario.solver.formulation)
+            return r.u, r.reactions
+        return solve
+
+    sim = build_simulation(scn)
+    ref = sim.coupling.static_equilibrium(fresh_solve(sim), tol=scn.static.tolerance, max_iterations=scn.static.max_iterations)
+
+    calls = {"assemble": 0, "amg": 0, "iterations": []}
+    assemble, sa, solve = st.assemble_bsr, pyamg.smoothed_aggregation_solver, st.StaticSolver.solve
+
+    def counted_assemble(*a, **k):
+        calls["assemble"] += 1
+        return assemble(*a, **k)
+
+    def counted_sa(*a, **k):
+        calls["amg"] += 1
+        return sa(*a, **k)
+
+    def recorded_solve(self, *a, **k):
+        r = solve(self, *a, **k)
+        calls["iterations"].append((r.info["method"], r.info["iterations"]))
+        return r
+
+    monkeypatch.setattr(st, "assemble_bsr", counted_assemble)
+    monkeypatch.setattr(pyamg, "smoothed_aggregation_solver", counted_sa)
+    monkeypatch.setattr(st.StaticSolver, "solve", recorded_solve)
+    sim = build_simulation(scn)
+    res = sim.coupling.static_equilibrium(jobs._static_solver(sim, "dynamic"), tol=scn.static.tolerance,
+                                          max_iterations=scn.static.max_iterations)
+    its = [n for _, n in calls["iterations"]]
+    assert len(its) == res.iterations + 1 >= 3
+    assert {m for m, _ in calls["iterations"]} == {"amg-cg"}
+    assert calls["assemble"] == 1 and calls["amg"] == 1
+    assert max(its[1:]) < its[0]
+    assert res.iterations == ref.iterations
+    assert np.abs(res.forces - ref.forces).max() <= 1e-9 * np.abs(ref.forces).max()
+    assert np.abs(res.u - ref.u).max() <= 1e-7 * np.abs(ref.u).max()
+    assert np.abs(res.reactions - ref.reactions).max() <= 1e-7 * np.abs(ref.reactions).max()
+    assert np.array_equal(sim.pavement.u, res.u)
+
+
 def test_multi_rate_vehicle_error_is_first_order_in_the_macro_step():
     """Multi-rate exchange (the vehicle stepped every k pavement steps, inputs held): against the
     single-rate run, the quarter car's error doubles with k (first order in k dt: measured ratios

@@ -19,6 +19,7 @@ from pavement.materials import Layer, material_arrays, table1_layers
 from pavement.mesh import LayeredMesh, graded_axis, layered_mesh, preset_mesh
 from pavement.response import ProbeSet
 from pavement.static import (
+    StaticSolver,
     assemble_bsr,
     assemble_stiffness,
     boundary_mask,
@@ -164,6 +165,120 @@ def test_static_vs_dynamic_modulus():
     us = solve_static(m, table1_layers(), f).u[2, -1, 2, 5]
     ud = solve_static(m, table1_layers(), f, analysis="dynamic").u[2, -1, 2, 5]
     assert ud > us  # both negative
+
+
+# --------------------------------------------------------------------------------------------------
+# reusable solver: one setup, many loads
+# --------------------------------------------------------------------------------------------------
+def _multilevel_mesh():
+    """Table 1 layers on a 3 m x 2 m box, h = 0.15 m in |y| < 0.5 m: 6804 dofs, a two-level AMG
+    hierarchy and ~19 CG iterations to 1e-8 (the tiny preset is below the coarsest-level size of the
+    hierarchy: one exact solve, one iteration)."""
+    return layered_mesh(length=3.0, width=2.0, thicknesses=(0.15, 0.34, 0.2, 2.0), h_fine=0.15, h_max=0.6,
+                        growth=1.4, fine_y=[(-0.5, 0.5)], layer_names=("asphalt", "base", "subbase", "subgrade"))
+
+
+def _two_loads(m):
+    f1 = np.zeros((3,) + m.node_shape)
+    f1[2, -1, 4, 6] = -2e4
+    f1[0, -1, 8, 12] = 3e3  # horizontal traction
+    f2 = np.zeros(m.node_shape[1:])
+    f2[7:10, 13:18] = -5e3  # a surface patch elsewhere
+    return f1, f2
+
+
+def test_reused_solver_matches_fresh_solves_and_sets_up_once(monkeypatch):
+    """Two different loads through one StaticSolver (amg-cg, rtol 1e-10) against a fresh solve_static
+    each and the direct solution: agree to 1e-7 of the largest displacement, as direct and AMG-CG in
+    test_reactions_balance_point_loads_and_methods_agree; reactions to 1e-7 of the largest. The
+    stiffness is assembled and the AMG hierarchy built once for both solves."""
+    import pyamg
+
+    m = _multilevel_mesh()
+    layers = table1_layers()
+    f1, f2 = _two_loads(m)
+    calls = {"assemble": 0, "amg": 0}
+    assemble, sa = st.assemble_bsr, pyamg.smoothed_aggregation_solver
+
+    def counted_assemble(*a, **k):
+        calls["assemble"] += 1
+        return assemble(*a, **k)
+
+    def counted_sa(*a, **k):
+        calls["amg"] += 1
+        return sa(*a, **k)
+
+    monkeypatch.setattr(st, "assemble_bsr", counted_assemble)
+    monkeypatch.setattr(pyamg, "smoothed_aggregation_solver", counted_sa)
+    solver = StaticSolver(m, layers, method="amg-cg", rtol=1e-10)
+    reused = [solver.solve(f1), solver.solve(f2)]
+    assert calls == {"assemble": 1, "amg": 1}
+    assert solver.n_solves == 2 and solver.t_setup > 0
+    assert not reused[0].info["reused"] and reused[1].info["reused"]
+    assert reused[1].info["t_assemble"] == 0.0 and reused[1].info["t_setup"] == 0.0
+    assert reused[0].info["t_assemble"] > 0 and reused[0].info["t_setup"] > 0
+    for f, r in zip((f1, f2), reused):
+        fresh = solve_static(m, layers, f, method="amg-cg", rtol=1e-10)
+        exact = solve_static(m, layers, f, method="direct")
+        scale = np.abs(exact.u).max()
+        assert r.info["iterations"] > 5 and r.info["residual"] <= 1e-10
+        assert np.abs(r.u - fresh.u).max() <= 1e-7 * scale
+        assert np.abs(r.u - exact.u).max() <= 1e-7 * scale
+        assert np.abs(r.reactions - exact.reactions).max() <= 1e-7 * np.abs(exact.reactions).max()
+    assert calls == {"assemble": 5, "amg": 3}  # the fresh solves set up their own
+
+
+def test_warm_start_needs_fewer_iterations():
+    """Warm start from the solution of a nearby load (2 % larger plus a small extra force, like the
+    contact forces between coupled static iterations): fewer CG iterations than a cold start
+    (measured 12 against 14; with the 1e-4 force changes of a coupled iteration 6 against 14), the
+    same solution to the CG tolerance (1e-7 of the largest
+    displacement); started from the converged solution itself: zero iterations. An unrelated load
+    started from another load's solution still converges to the same tolerance."""
+    m = _multilevel_mesh()
+    f1, f2 = _two_loads(m)
+    solver = StaticSolver(m, table1_layers(), method="amg-cg")
+    r1 = solver.solve(f1)
+    g = 1.02 * f1
+    g[2, -1, 4, 7] = -1e3
+    cold = solver.solve(g)
+    warm = solver.solve(g, x0=r1.u)
+    assert warm.info["warm_start"] and not cold.info["warm_start"]
+    assert 0 < warm.info["iterations"] < cold.info["iterations"]
+    assert warm.info["residual"] <= 1e-8
+    scale = np.abs(cold.u).max()
+    assert np.abs(warm.u - cold.u).max() <= 1e-7 * scale
+    again = solver.solve(g, x0=solve_static(m, table1_layers(), g, method="direct").u)
+    assert again.info["iterations"] == 0 and np.abs(again.u - cold.u).max() <= 1e-7 * scale
+    other = solver.solve(f2, x0=r1.u)
+    exact = solve_static(m, table1_layers(), f2, method="direct")
+    assert other.info["residual"] <= 1e-8
+    assert np.abs(other.u - exact.u).max() <= 1e-7 * np.abs(exact.u).max()
+    with pytest.raises(ValueError, match="x0"):
+        solver.solve(g, x0=np.zeros(m.node_shape))
+
+
+def test_reused_direct_factorization_matches_fresh_solves():
+    """Direct method: one LU factorization for two loads gives the fresh solve_static results to
+    1e-12 relative (same factors, same order); x0 is ignored."""
+    m = preset_mesh("tiny")
+    layers = table1_layers()
+    f1 = np.zeros((3,) + m.node_shape)
+    f1[2, -1, 2, 5] = -2e4
+    f1[0, -1, 3, 9] = 3e3
+    f2 = np.zeros(m.node_shape[1:])
+    f2[1:4, 10:14] = -5e3
+    solver = StaticSolver(m, layers, method="direct")
+    a = solver.solve(f1)
+    b = solver.solve(f2, x0=a.u)
+    assert b.info["reused"] and not b.info["warm_start"] and b.info["iterations"] == 0
+    for f, r in ((f1, a), (f2, b)):
+        fresh = solve_static(m, layers, f, method="direct")
+        assert np.abs(r.u - fresh.u).max() <= 1e-12 * np.abs(fresh.u).max()
+        assert np.abs(r.reactions - fresh.reactions).max() <= 1e-12 * np.abs(fresh.reactions).max()
+    # a zero load needs no solve and returns zeros
+    z = solver.solve(np.zeros(m.node_shape[1:]))
+    assert np.all(z.u == 0.0) and np.all(z.reactions == 0.0)
 
 
 # --------------------------------------------------------------------------------------------------
