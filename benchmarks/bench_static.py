@@ -1,14 +1,27 @@
-"""Time the static solver: assembly and solve of the Model 1 preset, optionally a ~1e6-element mesh.
+"""Time the static solver: assembly, setup and solves of the Model 1 preset, optionally a ~1e6-element mesh.
 
 Usage::
 
-    python benchmarks/bench_static.py            # Model 1 preset (one rear tyre load)
-    python benchmarks/bench_static.py --large    # also the Model 2 preset (~1.02e6 elements)
+    python benchmarks/bench_static.py                    # Model 1 preset (one rear tyre load)
+    python benchmarks/bench_static.py --reuse            # + setup vs per-solve time of a StaticSolver
+                                                         #   and the coupled static start before/after
+    python benchmarks/bench_static.py --preset small --reuse   # the same on a smaller mesh (quicker)
+    python benchmarks/bench_static.py --large            # also the Model 2 preset (~1.02e6 elements)
 
 Prints the mesh size, assembly / AMG setup / solve times, CG iterations, the relative residual
 and the peak resident memory of the process (``resource.getrusage``). The first solve in a
 process also loads the cached numba kernels (a few seconds), so a warm-up solve on a tiny mesh
 runs first.
+
+``--reuse`` adds:
+
+* one :class:`pavement.static.StaticSolver`: assembly, setup, and per-solve times of a cold solve
+  of the tyre load, a cold solve of a second load (the tyre moved 1 m), and a warm-started solve
+  of the tyre load 0.1 % heavier (what a coupled static iteration does);
+* the coupled static start of a run (``Coupling.static_equilibrium``, the EQ1168G1 truck of the
+  demo scenario parked on this mesh, dynamic moduli): "before" with a fresh ``solve_static`` per
+  call (assembly and setup every time), "after" with ``cosim.jobs._static_solver`` (one setup,
+  warm starts), and the largest differences of their results.
 """
 
 from __future__ import annotations
@@ -23,11 +36,13 @@ import numpy as np
 from pavement.contact import Patches, patch_weights, spread
 from pavement.materials import table1_layers
 from pavement.mesh import preset_mesh
-from pavement.static import assemble_stiffness, solve_static
+from pavement.static import StaticSolver, assemble_stiffness, solve_static
+
+WHEELBASE = 5.6  # EQ1168G1, front axle to rear axle [m]
 
 
-def _tyre_load(mesh, x: float, y: float) -> np.ndarray:
-    F = 2.0 / 3.0 * 16000 * 9.81 / 4
+def _tyre_load(mesh, x: float, y: float, scale: float = 1.0) -> np.ndarray:
+    F = 2.0 / 3.0 * 16000 * 9.81 / 4 * scale
     a = math.sqrt(F / (math.pi * 0.7e6))
     f = np.zeros(mesh.node_shape[1:])
     spread(patch_weights(mesh, Patches(x, y, 2 * a, 2 * a, "ellipse")), [-F], f)
@@ -38,12 +53,15 @@ def _peak_gib() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
 
 
+def _load_x(mesh) -> float:
+    (x0, x1), _, _ = mesh.bounds
+    return 0.0 if x0 < -0.5 < 0.5 < x1 else 0.5 * (x0 + x1)  # Model 1: under the rear axle
+
+
 def bench(name: str, method: str = "auto") -> dict:
     mesh = preset_mesh(name)
     layers = table1_layers()
-    (x0, x1), _, _ = mesh.bounds
-    x_load = 0.0 if x0 < -0.5 < 0.5 < x1 else 0.5 * (x0 + x1)  # Model 1: under the rear axle
-    f = _tyre_load(mesh, x_load, 0.95)
+    f = _tyre_load(mesh, _load_x(mesh), 0.95)
     t = time.perf_counter()
     K = assemble_stiffness(mesh, layers)
     t_csr = time.perf_counter() - t
@@ -66,16 +84,96 @@ def bench(name: str, method: str = "auto") -> dict:
     return info
 
 
+def bench_reuse(name: str, method: str = "auto") -> dict:
+    """Setup vs per-solve time of one StaticSolver on preset ``name``."""
+    mesh = preset_mesh(name)
+    x = _load_x(mesh)
+    t = time.perf_counter()
+    solver = StaticSolver(mesh, table1_layers(), method=method)
+    solver.setup()
+    t_ready = time.perf_counter() - t
+    rows = []
+
+    def timed(label, f, x0=None):
+        t = time.perf_counter()
+        r = solver.solve(f, x0=x0)
+        rows.append((label, time.perf_counter() - t, r.info["iterations"]))
+        return r
+
+    first = timed("tyre load, cold", _tyre_load(mesh, x, 0.95))
+    timed("tyre moved 1 m, cold", _tyre_load(mesh, x + 1.0, 0.95))
+    timed("tyre load +0.1 %, warm start", _tyre_load(mesh, x, 0.95, 1.001), x0=first.u)
+    print(f"{name} StaticSolver ({solver.method}): assembly {solver.t_assemble:.2f} s, setup {solver.t_setup:.2f} s "
+          f"(ready after {t_ready:.2f} s); per solve: "
+          + "; ".join(f"{lab} {dt:.2f} s ({it} iterations)" for lab, dt, it in rows), flush=True)
+    return {"t_assemble": solver.t_assemble, "t_setup": solver.t_setup, "solves": rows}
+
+
+def bench_coupled_start(name: str) -> dict:
+    """The coupled static start of a run on preset ``name``: fresh solve_static per call vs one StaticSolver."""
+    from cosim.build import build_simulation
+    from cosim.config import load_builtin, override
+    from cosim.jobs import _static_solver
+
+    mesh = preset_mesh(name)
+    (x0, x1), _, _ = mesh.bounds
+    # Model 1 is graded fine under the parked truck: front axle at x = 5.6 m, rear axle at 0
+    x_start = 5.6 if name == "model1" else 0.5 * (x0 + x1) + 0.5 * WHEELBASE
+    scn = override(load_builtin("demo"), {"pavement.mesh": {"preset": name}, "run.x_start": x_start, "run.duration": 1e-3,
+                                          "output.snapshot_times": []})
+
+    def fresh(sim, log):
+        def solve(f):
+            r = solve_static(sim.mesh, sim.layers, f, boundary="table2", analysis="dynamic",
+                             formulation=sim.scenario.solver.formulation)
+            log.append(r.info["iterations"])
+            return r.u, r.reactions
+        return solve
+
+    def reused(sim, log):
+        inner = _static_solver(sim, "dynamic")
+        solver_solve = inner.solver.solve
+
+        def logged(f, x0=None):
+            r = solver_solve(f, x0=x0)
+            log.append(r.info["iterations"])
+            return r
+        inner.solver.solve = logged  # record the iterations of each solve
+        return inner
+
+    out = {}
+    for label, make in (("before (solve_static per call)", fresh), ("after (one StaticSolver, warm start)", reused)):
+        sim = build_simulation(scn)
+        log: list = []
+        t = time.perf_counter()
+        res = sim.coupling.static_equilibrium(make(sim, log), tol=scn.static.tolerance, max_iterations=scn.static.max_iterations)
+        out[label] = (time.perf_counter() - t, log, res)
+        del sim
+    (tb, nb, rb), (ta, na, ra) = out.values()
+    du = np.abs(ra.u - rb.u).max() / np.abs(rb.u).max()
+    df = np.abs(ra.forces - rb.forces).max() / np.abs(rb.forces).max()
+    print(f"{name} coupled static start ({mesh.n_elements} elements, {len(nb)} solves, {rb.iterations} coupling iterations): "
+          f"before {tb:.1f} s (CG iterations {nb}), after {ta:.1f} s (CG iterations {na}; {tb / ta:.2f}x faster) | "
+          f"max |u_after - u_before| / max|u| {du:.1e}, contact forces {df:.1e} relative", flush=True)
+    return {"before_s": tb, "after_s": ta, "iterations_before": nb, "iterations_after": na, "du": du, "df": df}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--preset", default="model1", help="mesh preset of the main benchmark (default model1)")
     ap.add_argument("--large", action="store_true", help="also solve the ~1e6-element Model 2 preset")
     ap.add_argument("--method", default="auto", choices=["auto", "direct", "amg-cg"])
+    ap.add_argument("--reuse", action="store_true",
+                    help="also time a reusable StaticSolver (setup vs per solve) and the coupled static start before/after")
     args = ap.parse_args()
     # warm-up: load the numba caches
     tiny = preset_mesh("tiny")
     solve_static(tiny, table1_layers(), _tyre_load(tiny, 1.0, 0.5), method="amg-cg")
     solve_static(tiny, table1_layers(), _tyre_load(tiny, 1.0, 0.5), method="direct")
-    bench("model1", args.method)
+    bench(args.preset, args.method)
+    if args.reuse:
+        bench_reuse(args.preset, args.method)
+        bench_coupled_start(args.preset)
     if args.large:
         bench("model2", "amg-cg")
 

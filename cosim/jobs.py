@@ -40,7 +40,7 @@ def _static_solver(sim: Simulation, analysis: str):
     One :class:`pavement.static.StaticSolver` serves every call: the stiffness and the AMG
     hierarchy (or LU factors) are set up on the first call only, and each CG solve starts from
     the previous solution (the contact forces change little between iterations). The solver is
-    freed with the returned function.
+    the returned function's attribute ``solver`` and is freed with it.
     """
     from pavement.static import StaticSolver
 
@@ -54,6 +54,7 @@ def _static_solver(sim: Simulation, analysis: str):
         logger.info("static solve: %s", {k: v for k, v in res.info.items() if isinstance(v, (int, float, str))})
         return res.u, res.reactions
 
+    solve.solver = solver
     return solve
 
 
