@@ -8,6 +8,12 @@ Usage::
     python benchmarks/bench_static.py --preset small --reuse   # the same on a smaller mesh (quicker)
     python benchmarks/bench_static.py --large            # also the Model 2 preset (~1.02e6 elements)
 
+Timings on a shared machine vary with its load, and with ``--smoother auto`` (the default, as in
+production) each setup times the colour and the lexicographic fine-level sweep and keeps the faster
+at that moment (they differ 2-3x per iteration and slightly in iterations); ``--smoother
+lexicographic`` (or ``colour``) fixes it for like-for-like comparisons, ``--repeat`` alternates the
+coupled-start variants.
+
 Prints the mesh size, assembly / AMG setup / solve times, CG iterations, the relative residual
 and the peak resident memory of the process (``resource.getrusage``). The first solve in a
 process also loads the cached numba kernels (a few seconds), so a warm-up solve on a tiny mesh
@@ -35,6 +41,7 @@ import numpy as np
 
 from pavement.contact import Patches, patch_weights, spread
 from pavement.materials import table1_layers
+from pavement import static as st
 from pavement.mesh import preset_mesh
 from pavement.static import StaticSolver, assemble_stiffness, solve_static
 
@@ -109,8 +116,11 @@ def bench_reuse(name: str, method: str = "auto") -> dict:
     return {"t_assemble": solver.t_assemble, "t_setup": solver.t_setup, "solves": rows}
 
 
-def bench_coupled_start(name: str) -> dict:
-    """The coupled static start of a run on preset ``name``: fresh solve_static per call vs one StaticSolver."""
+def bench_coupled_start(name: str, repeat: int = 1) -> dict:
+    """The coupled static start of a run on preset ``name``: fresh solve_static per call vs one StaticSolver.
+
+    The two variants alternate ``repeat`` times; the fastest of each is reported.
+    """
     from cosim.build import build_simulation
     from cosim.config import load_builtin, override
     from cosim.jobs import _static_solver
@@ -141,19 +151,23 @@ def bench_coupled_start(name: str) -> dict:
         inner.solver.solve = logged  # record the iterations of each solve
         return inner
 
-    out = {}
-    for label, make in (("before (solve_static per call)", fresh), ("after (one StaticSolver, warm start)", reused)):
-        sim = build_simulation(scn)
-        log: list = []
-        t = time.perf_counter()
-        res = sim.coupling.static_equilibrium(make(sim, log), tol=scn.static.tolerance, max_iterations=scn.static.max_iterations)
-        out[label] = (time.perf_counter() - t, log, res)
-        del sim
-    (tb, nb, rb), (ta, na, ra) = out.values()
+    out: dict = {}
+    for _ in range(repeat):
+        for label, make in (("before", fresh), ("after", reused)):
+            sim = build_simulation(scn)
+            log: list = []
+            t = time.perf_counter()
+            res = sim.coupling.static_equilibrium(make(sim, log), tol=scn.static.tolerance, max_iterations=scn.static.max_iterations)
+            dt = time.perf_counter() - t
+            if label not in out or dt < out[label][0]:
+                out[label] = (dt, log, res)
+            del sim
+    (tb, nb, rb), (ta, na, ra) = out["before"], out["after"]
     du = np.abs(ra.u - rb.u).max() / np.abs(rb.u).max()
     df = np.abs(ra.forces - rb.forces).max() / np.abs(rb.forces).max()
     print(f"{name} coupled static start ({mesh.n_elements} elements, {len(nb)} solves, {rb.iterations} coupling iterations): "
-          f"before {tb:.1f} s (CG iterations {nb}), after {ta:.1f} s (CG iterations {na}; {tb / ta:.2f}x faster) | "
+          f"best of {repeat}: before (solve_static per call) {tb:.1f} s (CG iterations {nb}), "
+          f"after (one StaticSolver, warm starts) {ta:.1f} s (CG iterations {na}; {tb / ta:.2f}x faster) | "
           f"max |u_after - u_before| / max|u| {du:.1e}, contact forces {df:.1e} relative", flush=True)
     return {"before_s": tb, "after_s": ta, "iterations_before": nb, "iterations_after": na, "du": du, "df": df}
 
@@ -165,7 +179,11 @@ def main() -> None:
     ap.add_argument("--method", default="auto", choices=["auto", "direct", "amg-cg"])
     ap.add_argument("--reuse", action="store_true",
                     help="also time a reusable StaticSolver (setup vs per solve) and the coupled static start before/after")
+    ap.add_argument("--smoother", default="auto", choices=["auto", "colour", "lexicographic"],
+                    help="fine-level Gauss-Seidel order (auto: timed at each setup; fix it for like-for-like timings)")
+    ap.add_argument("--repeat", type=int, default=1, help="alternate the coupled-start variants this many times (best reported)")
     args = ap.parse_args()
+    st._FINE_SMOOTHER = args.smoother
     # warm-up: load the numba caches
     tiny = preset_mesh("tiny")
     solve_static(tiny, table1_layers(), _tyre_load(tiny, 1.0, 0.5), method="amg-cg")
@@ -173,7 +191,7 @@ def main() -> None:
     bench(args.preset, args.method)
     if args.reuse:
         bench_reuse(args.preset, args.method)
-        bench_coupled_start(args.preset)
+        bench_coupled_start(args.preset, args.repeat)
     if args.large:
         bench("model2", "amg-cg")
 

@@ -133,6 +133,9 @@ ANISOTROPIC_DIRECT_MAX_DOFS = 200_000
 
 #: extra keyword arguments for pyamg.smoothed_aggregation_solver (tuning experiments)
 _AMG_OPTIONS: dict = {}
+#: fine-level Gauss-Seidel order: "auto" (time both at setup, keep the faster), "colour" or
+#: "lexicographic" (fixed: like-for-like timings, e.g. benchmarks/bench_static.py --smoother)
+_FINE_SMOOTHER = "auto"
 
 _PAIRS = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))  # order of the six axis matrices
 
@@ -778,7 +781,12 @@ class _VCycle:
             _Level(lv[i].A, lv[i].P, lv[i].R, _colour_classes(node_shape) if i == 0 else None) for i in range(len(lv) - 1)
         ]
         if self.levels:
-            self._pick_fine_smoother(self.levels[0])
+            if _FINE_SMOOTHER == "auto":
+                self._pick_fine_smoother(self.levels[0])
+            elif _FINE_SMOOTHER == "lexicographic":
+                self.levels[0].colours = None
+            elif _FINE_SMOOTHER != "colour":
+                raise ValueError(f"_FINE_SMOOTHER={_FINE_SMOOTHER!r} must be 'auto', 'colour' or 'lexicographic'")
         Ac = lv[-1].A.tocsc()
         try:
             lu = spla.splu(Ac)

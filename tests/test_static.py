@@ -228,6 +228,28 @@ def test_reused_solver_matches_fresh_solves_and_sets_up_once(monkeypatch):
     assert calls == {"assemble": 5, "amg": 3}  # the fresh solves set up their own
 
 
+@pytest.mark.parametrize("smoother", ["colour", "lexicographic"])
+def test_reused_setup_is_the_fresh_setup(monkeypatch, smoother):
+    """With the fine-level sweep order fixed (instead of timed at each setup), a load solved through a
+    StaticSolver after another load is bit-for-bit the fresh solve_static result: the kept hierarchy
+    is the one a fresh setup builds (seeded pyamg setup, deterministic kernels), and a solve leaves
+    no state behind. An unknown order is refused."""
+    monkeypatch.setattr(st, "_FINE_SMOOTHER", smoother)
+    m = _multilevel_mesh()
+    layers = table1_layers()
+    f1, f2 = _two_loads(m)
+    solver = StaticSolver(m, layers, method="amg-cg")
+    solver.solve(f1)
+    r = solver.solve(f2)
+    fresh = solve_static(m, layers, f2, method="amg-cg")
+    assert r.info["iterations"] == fresh.info["iterations"] > 5
+    assert np.array_equal(r.u, fresh.u) and np.array_equal(r.reactions, fresh.reactions)
+    assert (solver._fine.colours is None) == (smoother == "lexicographic")
+    monkeypatch.setattr(st, "_FINE_SMOOTHER", "jacobi")
+    with pytest.raises(ValueError, match="_FINE_SMOOTHER"):
+        StaticSolver(m, layers, method="amg-cg").solve(f2)
+
+
 def test_warm_start_needs_fewer_iterations():
     """Warm start from the solution of a nearby load (2 % larger plus a small extra force, like the
     contact forces between coupled static iterations): fewer CG iterations than a cold start
