@@ -39,9 +39,9 @@ import time
 
 import numpy as np
 
+from pavement import static as st
 from pavement.contact import Patches, patch_weights, spread
 from pavement.materials import table1_layers
-from pavement import static as st
 from pavement.mesh import preset_mesh
 from pavement.static import StaticSolver, assemble_stiffness, solve_static
 

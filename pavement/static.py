@@ -80,6 +80,16 @@ Iterations grow with the element aspect ratio of the tensor-product grading
 41, graded deep validation boxes with aspect ratios up to ~60: ~500).
 ``method="auto"`` picks ``direct`` up to :data:`DIRECT_MAX_DOFS` dofs, and for
 strongly anisotropic meshes of moderate size (see :func:`solve_static`).
+
+Setup reuse
+-----------
+:class:`StaticSolver` keeps the assembled stiffness and the LU factors or the
+AMG hierarchy (with the fine-level sweep order picked at its setup) for any
+number of loads, and starts CG from a given ``x0``; :func:`solve_static` is a
+one-shot wrapper around it. In the coupled static start of a run (three
+solves whose contact forces change by ~1e-4) this saves two setups and, with
+the previous solution as ``x0``, most iterations of the last two solves
+(Model 1: 67, 27 and 2 iterations instead of 3 x 67).
 """
 
 from __future__ import annotations
@@ -917,9 +927,10 @@ class StaticSolver:
     The constructor checks the memory estimate and assembles the constrained stiffness once; the
     first :meth:`solve` with a non-zero load (or :meth:`setup`) builds the AMG hierarchy or the
     sparse LU factors, which later solves reuse. The coupled static iteration of
-    :meth:`cosim.master.Coupling.static_equilibrium` solves the same pavement for ~3 surface loads:
-    setup is about half of a Model 1 solve, and a warm start from the previous solution saves
-    about half of the remaining CG iterations (see ``benchmarks/bench_static.py``).
+    :meth:`cosim.master.Coupling.static_equilibrium` solves the same pavement for ~3 surface loads
+    that differ by ~1e-4: on Model 1 the reused setup and the warm starts (67, 27 and 2 CG
+    iterations instead of 3 x 67) make that start 2.2-2.4x faster, e.g. 41 s -> 17 s
+    (``benchmarks/bench_static.py --reuse``).
 
     Parameters
     ----------

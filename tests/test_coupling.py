@@ -375,10 +375,10 @@ def test_coupled_static_state_reuses_one_solver_setup(tmp_path, monkeypatch):
     need fewer iterations than the cold first solve (measured 14, 6, 1)."""
     import pyamg
 
-    import cosim.jobs as jobs
-    import pavement.static as st
+    from cosim import jobs
     from cosim.build import build_simulation
     from cosim.config import load_scenario
+    from pavement import static as st
 
     scn = load_scenario(_write_scenario(tmp_path))
 
