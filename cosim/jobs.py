@@ -35,22 +35,31 @@ SUMMARY = "summary.json"
 
 
 def _static_solver(sim: Simulation, analysis: str):
-    """``f_surface -> (u, reactions)`` for the coupled static iteration (reuses nothing between calls).
+    """``f_surface -> (u, reactions)`` for the coupled static iteration.
+
+    One :class:`pavement.static.StaticSolver` serves every call: the stiffness and the AMG
+    hierarchy (or LU factors) are set up on the first call only, and each CG solve starts from
+    the previous solution (the contact forces change little between iterations). The solver is
+    the returned function's attribute ``solver`` and is freed with it.
 
     With ``analysis="dynamic"`` (the initial state of a dynamic run) viscoelastic
     layers take their long-term modulus: the truck has stood long enough for
     the branches to relax, which is the state the dynamic run starts from.
     """
-    from pavement.static import solve_static
+    from pavement.static import StaticSolver
 
     layers = tuple(ly.long_term() for ly in sim.layers) if analysis == "dynamic" else sim.layers
+    solver = StaticSolver(sim.mesh, layers, boundary="table2", analysis=analysis,
+                          formulation=sim.scenario.solver.formulation)
+    last: list = [None]
 
     def solve(f_surface):
-        res = solve_static(sim.mesh, layers, f_surface, boundary="table2", analysis=analysis,
-                           formulation=sim.scenario.solver.formulation)
+        res = solver.solve(f_surface, x0=last[0])
+        last[0] = res.u
         logger.info("static solve: %s", {k: v for k, v in res.info.items() if isinstance(v, (int, float, str))})
         return res.u, res.reactions
 
+    solve.solver = solver
     return solve
 
 
