@@ -105,8 +105,12 @@ def report(name: str, m: dict) -> None:
     print(f"  coupled steps/s            {m['steps_per_s']:10.1f}   ({1e3 / m['steps_per_s']:.3f} ms/step)")
     print(f"  pavement element-steps/s   {m['element_steps_per_s'] / 1e6:10.2f} M")
     print("  time split                 " + ", ".join(f"{k} {v:.3f} s ({100 * v / tot:.1f} %)" for k, v in tm.items()))
+    n, pav = m["steps"], tm["pavement"]
+    print(f"  coupling (exchange)        {1e6 * tm['coupling'] / n:10.1f} us/step = "
+          f"{100 * tm['coupling'] / pav:.1f} % of the pavement step (target < 5 %)")
+    print(f"  vehicle (its own step)     {1e6 * tm['vehicle'] / n:10.1f} us/step = {100 * tm['vehicle'] / pav:.1f} %")
     print(f"  vehicle + coupling         {1e6 * m['overhead_per_step_s']:10.1f} us/step = "
-          f"{100 * m['overhead_fraction']:.1f} % of the pavement step (target < 5 %)")
+          f"{100 * m['overhead_fraction']:.1f} % of the pavement step")
     print(f"  outside the timers         {1e6 * m['other_per_step_s']:10.1f} us/step (Python loop)")
 
 
