@@ -100,3 +100,30 @@ def test_strain_overlaps_less_than_deflection(sweep):
             assert m["deflection"]["overlap"] > 0
     so = absorbing["static_overlap"]
     assert so["ezz_base_top"] < so["deflection"] and so["ezz_surface"] < so["deflection"]
+
+
+def test_viscoelastic_asphalt_stiffens_with_speed(sweep, tmp_path):
+    """Viscoelastic asphalt (``table1_viscoelastic``): a faster truck loads it for a shorter time, so it
+    responds with a higher modulus ``E(t)``.
+
+    Reference: the elastic sweep of the same mesh. From 10 to 90 km/h the
+    surface vertical strain under the rear tyre falls by more than 15 % with
+    the viscoelastic asphalt (measured -24 %; the relaxation modulus at the
+    tyre's loading times, ~0.1 s and ~0.01 s, differs by ~30 %), while the
+    elastic one changes by less than 5 % (measured -0.2 %; inertia only, Mach <= 0.22). The
+    deflection falls too, less (measured -2.9 %, elastic +1.2 %: the asphalt carries a small part of it):
+    its 90/10 ratio is below the elastic one.
+    """
+    from examples import speed_sweep
+
+    absorbing, _ = sweep
+    ve = speed_sweep.run(quick=True, out_dir=tmp_path, threads=1, static=False, layers="table1_viscoelastic")
+    el = [r["metrics"] for r in absorbing["runs"]]
+    vm = [r["metrics"] for r in ve["runs"]]
+    strain_ve = vm[1]["ezz_surface"]["rear_peak"] / vm[0]["ezz_surface"]["rear_peak"]
+    strain_el = el[1]["ezz_surface"]["rear_peak"] / el[0]["ezz_surface"]["rear_peak"]
+    assert strain_ve < 0.85, strain_ve
+    assert abs(strain_el - 1.0) < 0.05, strain_el
+    defl_ve = vm[1]["deflection"]["rear_peak"] / vm[0]["deflection"]["rear_peak"]
+    defl_el = el[1]["deflection"]["rear_peak"] / el[0]["deflection"]["rear_peak"]
+    assert defl_ve < defl_el
