@@ -306,3 +306,27 @@ def test_coupled_run_starts_relaxed_without_transient(tmp_path):
         ref = np.abs(ds["energy_external_work"].values).max()
         assert ref > 0 and np.abs(bal).max() < 1e-6 * ref
     assert s is not None
+
+
+@pytest.mark.integration
+def test_interrupted_viscoelastic_run_resumes_bit_identical(tmp_path):
+    """Checkpoints carry the branch histories: stop + ``resume_run`` equals the uninterrupted run bit for bit
+    (including stresses on the viscoelastic surface, which depend on the histories)."""
+    import xarray as xr
+
+    from cosim.config import load_builtin, override
+    from cosim.jobs import resume_run, run_scenario
+
+    changes = {"pavement.layers_preset": "table1_viscoelastic", "pavement.damping_ratio": 0.0,
+               "pavement.mesh": {"length": 9.0, "width": 4.0, "h_fine": 0.2, "h_max": 0.6, "growth": 1.4,
+                                 "fine_y": [[-1.4, 1.4]]},
+               "run.duration": 0.01, "run.x_start": 6.5, "output.snapshot_times": [0.008], "checkpoint.every": 100,
+               "probes": [{"name": "s", "x": 6.0, "y": -1.095, "z": 0.0, "quantity": "sxz", "layer": "asphalt"}]}
+    scn = override(load_builtin("demo"), changes)
+    run_scenario(scn, tmp_path / "a", progress=False)
+    run_scenario(scn, tmp_path / "b", progress=False, stop_after_steps=250)
+    resume_run(tmp_path / "b", progress=False)
+    with xr.open_dataset(tmp_path / "a" / "results.nc") as a, xr.open_dataset(tmp_path / "b" / "results.nc") as b:
+        for v in ("probe_s", "cg_z", "contact_force", "snap_surface_sxz"):
+            assert a[v].shape == b[v].shape and np.array_equal(a[v].values, b[v].values), v
+        assert np.abs(a["probe_s"].values).max() > 0
