@@ -368,8 +368,25 @@ class ExplicitSolver:
         self._fc = np.zeros((3, 1, 1, 1))
         self._has_fc = False
         self._fc0 = None  # the user's constant forces when branch forces share _fc (viscoelastic)
+        # viscoelastic branches: fused into the element pass when the slabs share (beta, c), else separate
+        self._use_w = np.zeros(nz, dtype=np.bool_)
+        self._beta_k = self._beta
+        self._wfield = self.v
+        self._ve_sep = False
         if self._ve is not None:
-            self.f_ext = None
+            ka, kb = self._ve_region
+            coef = self._ve.fused_coefficients(self._beta[ka:kb])
+            if coef is not None:
+                self._wfield = np.zeros_like(self.u)
+                self._ve.enable_fused(self._wfield, *coef)
+                ve_slab = np.zeros(nz, dtype=np.bool_)
+                ve_slab[ka:kb] = self._ve.g.sum(axis=1) > 0
+                self._use_w = ve_slab
+                self._beta_k = np.where(ve_slab, 1.0, self._beta)
+            else:
+                self._ve_sep = True
+                self.f_ext = None
+            logger.info("viscoelastic branches: %s", self._ve.describe())
         # thread blocks and buffers
         self._kblock = _blocks(nz, self.threads if mesh.n_elements >= MIN_PARALLEL_ELEMENTS else 1)
         self._chunk_rows = max(1, int(round(CHUNK_ELEMENTS / nnx)))
@@ -588,7 +605,7 @@ class ExplicitSolver:
         static boundary reactions of :meth:`set_initial_state` are not stored
         here but per boundary node (``f_b`` of the boundary data).
         """
-        if self._ve is not None:
+        if self._ve_sep:
             return self._fc0
         return self._fc if self._has_fc else None
 
@@ -598,7 +615,7 @@ class ExplicitSolver:
             value = np.asarray(value, dtype=float)
             if value.shape != self.u.shape:
                 raise ValueError(f"f_ext must have shape {self.u.shape}, got {value.shape}")
-        if self._ve is not None:
+        if self._ve_sep:
             # the kernel's constant-force array also carries minus the branch forces
             self._fc0 = None if value is None else np.ascontiguousarray(value.copy())
             self._fc = np.zeros(self.u.shape) if value is None else value.copy()
@@ -657,10 +674,14 @@ class ExplicitSolver:
         prev = numba.get_num_threads()
         numba.set_num_threads(min(self.threads, self._kblock.size - 1))
         try:
-            if self._ve is None:
+            ve = self._ve
+            if ve is None:
                 self._steps(n)
+            elif ve.fused:
+                for _ in range(n):
+                    self._steps(1)
+                    ve.update(self.v, self._dt)  # also writes the next step's W
             else:
-                ve = self._ve
                 for _ in range(n):
                     ve.begin_step(self.v)
                     self._steps(1)
@@ -673,11 +694,11 @@ class ExplicitSolver:
 
     def _steps(self, n: int) -> None:
         _k.explicit_steps(
-                n, self.u, self.v, self._beta, self._ex_r, self._ex_h, self._ey_r, self._ey_h, self._rz, self._hz,
+                n, self.u, self.v, self._beta_k, self._ex_r, self._ex_h, self._ey_r, self._ey_h, self._rz, self._hz,
                 self._lam, self._mu, self._c1, self._c2, self._muf, self._qa, self._qb, self._mz, self._cz, self._dt,
                 self._fzs, self._fc, self._has_fc, self._inv_mxy, self._mxy, self._emxy, self._emask,
                 self._bot_coef, self._yrow_coef, self._xend_coef, self._kblock, self._chunk_rows, self._bufs,
-                self._zero_plane, self._scratch, self.track_energy, self._eacc,
+                self._zero_plane, self._scratch, self.track_energy, self._eacc, self._wfield, self._use_w,
             )
 
     # ------------------------------------------------------------------ state
@@ -701,6 +722,7 @@ class ExplicitSolver:
         self.v[...] = 0.0
         if self._ve is not None:
             self._ve.reset()
+            self._ve.refresh_field(self.v)
         self.f_ext = f_const
         if self.boundary == "absorbing":
             r = self.internal_forces(self.u)
@@ -754,6 +776,7 @@ class ExplicitSolver:
             if "ve_Q" not in state:
                 raise ValueError("state has no viscoelastic histories ('ve_Q') but this model has viscoelastic layers")
             self._ve.set_state(state)
+            self._ve.refresh_field(self.v)
         self.f_ext = state["f_ext"] if state["f_ext"].size else None
         flat = state["boundary_coef"]
         pos = 0
@@ -824,7 +847,10 @@ class ExplicitSolver:
         the work done on the branches less what they store; part of
         ``damping``); the branch work is part of ``internal_work``, not of
         ``external_work``. Like ``damping_beta`` the dissipation comes from
-        that identity, so the balance checks the rest of the bookkeeping.
+        that identity, so the balance checks the rest of the bookkeeping. In
+        the fused form (:mod:`pavement.viscoelastic`) with Rayleigh ``beta > 0``
+        the two dissipations are not separable: ``damping_beta`` holds both
+        and ``damping_viscoelastic`` is NaN.
         """
         ke = self._kinetic()
         se = self._strain_shadow()
@@ -834,14 +860,25 @@ class ExplicitSolver:
             wint = wext = dal = dab = float("nan")
         dbeta = (wint - (se - self._se_ref)) if np.any(self._beta > 0) else 0.0
         ve_stored = dve = 0.0
-        if self._ve is not None:
+        if self._ve is not None and self._ve.fused:
+            # the branch forces are internal forces of the kernel: its internal work holds their work
+            ve_stored = self._ve.stored_energy()
+            mixed = wint - (se - self._se_ref) - ve_stored
+            if np.any(self._beta > 0):
+                dbeta, dve = mixed, float("nan")  # not separable: all in damping_beta, see the docstring
+            else:
+                dbeta, dve = 0.0, mixed
+            total = ke + se + dal + dab + ve_stored + mixed
+        elif self._ve is not None:
             # the kernel saw minus the branch forces as external forces: move their work to the internal side
             wve = float(self._ve.work[0]) if self.track_energy else float("nan")
             wext += wve
             wint += wve
             ve_stored = self._ve.stored_energy()
             dve = wve - ve_stored
-        total = ke + se + dal + dbeta + dab + ve_stored + dve
+            total = ke + se + dal + dbeta + dab + ve_stored + dve
+        else:
+            total = ke + se + dal + dbeta + dab
         bal = total - wext - self._e0
         if math.isfinite(total):
             self._emax = max(self._emax, abs(total), abs(wext + self._e0), ke + abs(se))
@@ -850,7 +887,7 @@ class ExplicitSolver:
             "kinetic": ke,
             "strain": se,
             "external_work": wext,
-            "damping": dal + dbeta + dve,
+            "damping": dal + dbeta + (0.0 if math.isnan(dve) else dve),
             "damping_alpha": dal,
             "damping_beta": dbeta,
             "damping_viscoelastic": dve,
@@ -893,8 +930,10 @@ class ExplicitSolver:
     def memory_bytes(self) -> int:
         """Bytes held by this solver's arrays."""
         total = 0
+        seen: set[int] = set()
         for val in self.__dict__.values():
-            if isinstance(val, np.ndarray):
+            if isinstance(val, np.ndarray) and id(val) not in seen:  # some attributes alias others
+                seen.add(id(val))
                 total += val.nbytes
         if self._ve is not None:
             total += self._ve.memory_bytes()

@@ -865,7 +865,8 @@ def _finish_plane(u, v, kp, chunk_rows, nnz_top, qa, qb, mz, cz, dt, t0, t1, b0,
 @njit(cache=True, parallel=True)
 def explicit_steps(nsteps, u, v, beta, ex_r, ex_h, ey_r, ey_h, rz, hz, lam, mu, c1, c2, muf,
                    qa, qb, mz, cz, dt, fzs, fc, has_fc, inv_mxy, mxy, emxy, emask,
-                   bot_coef, yrow_coef, xend_coef, kblock, chunk_rows, bufs, zero_plane, scratch, track, eacc):
+                   bot_coef, yrow_coef, xend_coef, kblock, chunk_rows, bufs, zero_plane, scratch, track, eacc,
+                   w, use_w):
     """``nsteps`` fused central-difference steps (internal forces + update + boundaries + damping).
 
     Each thread block runs through its slabs; a slab is done in chunks of
@@ -906,6 +907,11 @@ def explicit_steps(nsteps, u, v, beta, ex_r, ex_h, ey_r, ey_h, rz, hz, lam, mu, 
     scratch : ndarray (nblocks, nny, 2, 6)
     track : bool
         Accumulate energy increments into ``eacc`` (nnz, 4).
+    w : ndarray (3, nnz, nny, nnx)
+        Second field of the slabs with ``use_w[k]``: their forces are ``K_k (u + beta[k] w)``
+        instead of ``K_k (u + beta[k] v)`` (viscoelastic slabs, :mod:`pavement.viscoelastic`:
+        ``w`` holds Rayleigh and branch terms, ``beta[k] = 1``). Pass ``v`` when unused.
+    use_w : ndarray of bool (nz,)
     """
     nz = rz.size
     nnx = u.shape[3]
@@ -944,7 +950,8 @@ def explicit_steps(nsteps, u, v, beta, ex_r, ex_h, ey_r, ey_h, rz, hz, lam, mu, 
                         jb = ny + 1  # the last chunk also completes node row ny
                     e0 = ja * nnx
                     e1 = min(jb * nnx, ne)
-                    element_plane_forces(u, v, k, e0, e1, beta[k], ex_r, ex_h, ey_r, ey_h, rz[k], hz[k], lam[k], mu[k],
+                    vk = w if use_w[k] else v
+                    element_plane_forces(u, vk, k, e0, e1, beta[k], ex_r, ex_h, ey_r, ey_h, rz[k], hz[k], lam[k], mu[k],
                                          c1[k], c2[k], muf[k], o0[0], o0[1], o0[2], o1[0], o1[1], o1[2],
                                          o2[0], o2[1], o2[2], o3[0], o3[1], o3[2])
                     if not interface:

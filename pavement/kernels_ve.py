@@ -11,7 +11,7 @@ __all__ = ["branch_update"]
 
 
 @njit(cache=True)
-def branch_update(Q, a, b, gamma, v, vold, ka, dt, f, H, acc):
+def branch_update(Q, a, b, gamma, v, vold, ka, dt, f, H, acc, fused, W, beta_w, c_w):
     """Advance the branch histories over one step and accumulate the branch work.
 
     For every node of the viscoelastic region and every relaxation time ``j``::
@@ -43,7 +43,15 @@ def branch_update(Q, a, b, gamma, v, vold, ka, dt, f, H, acc):
     H : ndarray (P, 3, npr, nny, nnx)
         Output: the combined histories at ``t_{n+1}``.
     acc : ndarray (1,)
-        Running sum of the branch work [J].
+        Running sum of the branch work [J] (not accumulated when ``fused``).
+    fused : int
+        1: the branch forces are part of the main kernel's element pass
+        (``K_inf (u + W)``); write ``W = beta_w v_{n+1/2} + c_w H_0`` on the
+        region's planes for the next step instead of accumulating ``f`` work.
+    W : ndarray (3, nnz, nny, nnx)
+        Output field of the fused form (planes ``ka .. ka + npr - 1``).
+    beta_w, c_w : float
+        Rayleigh ``beta`` of the viscoelastic slabs [s] and ``g / g_inf`` of their branch field.
     """
     m = Q.shape[0]
     npass = H.shape[0]
@@ -54,10 +62,11 @@ def branch_update(Q, a, b, gamma, v, vold, ka, dt, f, H, acc):
         vn = v[c, ka:ka + Q.shape[2]].ravel()
         vo = vold[c].ravel()
         fc = f[c].ravel()
-        wc = 0.0
-        for p in range(n):
-            wc += fc[p] * (vo[p] + vn[p])
-        w += 0.5 * dt * wc
+        if fused == 0:
+            wc = 0.0
+            for p in range(n):
+                wc += fc[p] * (vo[p] + vn[p])
+            w += 0.5 * dt * wc
         for j in range(m):
             qj = Q[j, c].ravel()
             aj = a[j]
@@ -75,4 +84,11 @@ def branch_update(Q, a, b, gamma, v, vold, ka, dt, f, H, acc):
                 qj = Q[j, c].ravel()
                 for p in range(n):
                     hk[p] += gj * qj[p]
+        if fused == 1:
+            # explicit indices: a ravel() of this slice could be a copy
+            h0 = H[0, c]
+            for k in range(Q.shape[2]):
+                for jy in range(Q.shape[3]):
+                    for ix in range(Q.shape[4]):
+                        W[c, ka + k, jy, ix] = beta_w * v[c, ka + k, jy, ix] + c_w * h0[k, jy, ix]
     acc[0] += w

@@ -32,6 +32,14 @@ external nodal forces. When all viscoelastic layers share the same
 *normalised* series (one asphalt mix, or several with proportional weights),
 one force pass on ``H = sum_j gamma_j q_j`` serves all terms.
 
+Fused form: when moreover every viscoelastic slab has the same ratio
+``c = (sum_j g_j) / g_inf`` and the same Rayleigh ``beta``, the branch force
+is folded into the main element pass, ``K(E g_inf) (u + beta v) + K(E sum g) H
+= K(E g_inf) (u + W)`` with the nodal field ``W = beta v + c H`` on the
+region's planes (:func:`pavement.kernels.explicit_steps` reads ``W`` instead of
+``v`` in those slabs): no separate force pass. Otherwise the separate pass is
+used.
+
 The state at the start of a run (``q_j = 0``) is the fully relaxed one: the
 static initial state must then be solved with the long-term moduli
 (:meth:`pavement.materials.Layer.long_term`).
@@ -145,8 +153,41 @@ class MaxwellBranches:
         self._vold = np.zeros((3, npr, nny, nnx))
         self.work = np.zeros(1)
         self._dt = float("nan")
+        self.fused = False
+        self._W = np.zeros((3, 1, 1, 1))
+        self._beta_w = 0.0
+        self._c_w = 0.0
+        self._scale0 = scale[0] if self.n_passes == 1 else None
         logger.info("viscoelastic slabs %d..%d (%d node planes), %d relaxation time(s) %s s, %d force pass(es) per step",
                     ka, kb - 1, npr, m, np.array2string(tau, precision=3), self.n_passes)
+
+    def fused_coefficients(self, beta_slabs: NDArray) -> tuple[float, float] | None:
+        """``(beta, c)`` of the fused form if every viscoelastic slab shares them, else None.
+
+        ``beta_slabs``: Rayleigh ``beta`` of the region's slabs (nslab,) [s].
+        """
+        if self.n_passes != 1:
+            return None
+        ve = self.g.sum(axis=1) > 0
+        c = self._scale0[ve] / self.g_inf[ve]
+        b = np.asarray(beta_slabs, dtype=float)[ve]
+        if np.all(c == c[0]) and np.all(b == b[0]):
+            return float(b[0]), float(c[0])
+        return None
+
+    def enable_fused(self, W: NDArray, beta: float, c: float) -> None:
+        """Write the fused field into ``W`` (3, nnz, nny, nnx) from now on (see the module docstring)."""
+        self.fused = True
+        self._W = W
+        self._beta_w = float(beta)
+        self._c_w = float(c)
+
+    def refresh_field(self, v: NDArray) -> None:
+        """``W = beta v + c H`` on the region's planes from the current state (fused form)."""
+        if self.fused:
+            planes = slice(self.ka, self.kb + 1)
+            np.multiply(v[:, planes], self._beta_w, out=self._W[:, planes])
+            self._W[:, planes] += self._c_w * self.H[0]
 
     # ------------------------------------------------------------------ stepping
     def set_dt(self, dt: float) -> None:
@@ -180,7 +221,7 @@ class MaxwellBranches:
         if dt != self._dt:
             self.set_dt(dt)
         _kve.branch_update(self.Q, self._a, self._b, self.gamma, v, self._vold, self.ka, self._dt, self.f, self.H,
-                           self.work)
+                           self.work, 1 if self.fused else 0, self._W, self._beta_w, self._c_w)
 
     def reset(self) -> None:
         """Relaxed state: zero histories and branch work."""
@@ -209,12 +250,13 @@ class MaxwellBranches:
         self.Q[...] = state["ve_Q"]
         self.work[:] = state["ve_work"]
         self._refresh()
-        self.compute_forces()
+        if not self.fused:
+            self.compute_forces()
 
     def memory_bytes(self) -> int:
         return int(self.Q.nbytes + self.H.nbytes + self.f.nbytes + self._fp.nbytes)
 
     def describe(self) -> str:
-        return (f"{self.tau.size} relaxation time(s) in slabs {self.ka}..{self.kb - 1}, "
-                f"{self.n_passes} force pass(es) per step")
+        how = "fused into the element pass" if self.fused else f"{self.n_passes} force pass(es) per step"
+        return f"{self.tau.size} relaxation time(s) in slabs {self.ka}..{self.kb - 1}, {how}"
 

@@ -11,6 +11,8 @@ here exactly by a matrix exponential (scipy), independently of the solver.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 import scipy.linalg as sla
@@ -107,10 +109,13 @@ LAYER_A = Layer("a", 0.3, E=2e7, E_static=2e7, nu=0.3, rho=2000.0, prony=((0.3, 
 LAYER_B_PROP = Layer("b", None, E=1e7, E_static=1e7, nu=0.25, rho=1800.0, prony=((0.2, 0.003), (0.2, 0.03)))
 #: different shape: one force pass per relaxation time
 LAYER_B_OWN = Layer("b", None, E=1e7, E_static=1e7, nu=0.25, rho=1800.0, prony=((0.4, 0.01),))
+#: LAYER_A's normalised series and g_inf: the branches fold into the element pass (fused form)
+LAYER_B_SAME = Layer("b", None, E=1e7, E_static=1e7, nu=0.25, rho=1800.0, prony=((0.3, 0.003), (0.3, 0.03)))
 
 
-@pytest.mark.parametrize("lower, passes", [(LAYER_B_PROP, 1), (LAYER_B_OWN, 3)])
-def test_column_matches_exact_chain_second_order(lower, passes):
+@pytest.mark.parametrize("lower, passes, fused", [(LAYER_B_PROP, 1, False), (LAYER_B_OWN, 3, False),
+                                                  (LAYER_B_SAME, 1, True)])
+def test_column_matches_exact_chain_second_order(lower, passes, fused):
     """Creep of a two-material viscoelastic column under a step load vs the exact ODE solution.
 
     Central differences count a load switched on at ``t_0`` over
@@ -123,7 +128,7 @@ def test_column_matches_exact_chain_second_order(lower, passes):
     errs = []
     for div in (4, 8):
         s, ts, us = _run_column(mesh, layers, div, 0.1)
-        assert s.viscoelastic.n_passes == passes
+        assert s.viscoelastic.n_passes == passes and s.viscoelastic.fused == fused
         ref = _chain_reference(mesh, layers, F, ts + 0.5 * s.dt)
         errs.append(float(np.abs(us - ref).max() / np.abs(ref).max()))
     assert errs[0] < 2e-3, errs
@@ -330,3 +335,39 @@ def test_interrupted_viscoelastic_run_resumes_bit_identical(tmp_path):
         for v in ("probe_s", "cg_z", "contact_force", "snap_surface_sxz"):
             assert a[v].shape == b[v].shape and np.array_equal(a[v].values, b[v].values), v
         assert np.abs(a["probe_s"].values).max() > 0
+
+
+@pytest.mark.parametrize("damping", [0.0, 0.05])
+def test_fused_form_equals_separate_pass(monkeypatch, damping):
+    """The fused form (branch field read by the element pass) and the separate force pass are the same model.
+
+    Same mesh, loads and steps; the separate path is forced by refusing the
+    fused coefficients. Agreement to round-off (1e-11 of the largest
+    displacement), with and without Rayleigh damping in the viscoelastic slabs.
+    """
+    from pavement.viscoelastic import MaxwellBranches
+
+    mesh = preset_mesh("tiny")
+    layers = tuple(ly.with_damping_ratio(damping) if damping else ly for ly in table1_viscoelastic_layers()[:4])
+
+    def run():
+        s = ExplicitSolver(mesh, layers, boundary="absorbing")
+        s.f_surface[3, 4] = -1e4
+        s.step(300)
+        return s
+
+    fused = run()
+    monkeypatch.setattr(MaxwellBranches, "fused_coefficients", lambda self, beta: None)
+    separate = run()
+    assert fused.viscoelastic.fused and not separate.viscoelastic.fused
+    assert fused.dt == separate.dt
+    scale = np.abs(separate.u).max()
+    assert np.abs(fused.u - separate.u).max() < 1e-11 * scale
+    np.testing.assert_allclose(fused.viscoelastic.Q, separate.viscoelastic.Q, rtol=0, atol=1e-11 * scale)
+    ef, es = fused.energies(), separate.energies()
+    assert abs(ef["balance_error_rel"]) < 1e-9 and abs(es["balance_error_rel"]) < 1e-9
+    assert ef["damping"] == pytest.approx(es["damping"], rel=1e-6)
+    if damping:
+        assert math.isnan(ef["damping_viscoelastic"])  # not separable from beta damping in the fused form
+    else:
+        assert ef["damping_viscoelastic"] == pytest.approx(es["damping_viscoelastic"], rel=1e-6)
