@@ -216,7 +216,7 @@ def build_simulation(scn: Scenario, *, check_memory: bool = True, static_analysi
 
     mesh = scn.pavement.build_mesh()
     layers = scn.pavement.build_layers()
-    need = ExplicitSolver.estimate_memory(mesh)
+    need = ExplicitSolver.estimate_memory(mesh, layers=layers)
     have = available_memory()
     logger.info("mesh: %s; explicit solver memory estimate %.1f MiB", mesh.summary_dict(), need / 2**20)
     if check_memory and need > 0.8 * have:

@@ -940,8 +940,12 @@ class ExplicitSolver:
         return int(total)
 
     @staticmethod
-    def estimate_memory(mesh: LayeredMesh, threads: int | None = None) -> int:
-        """Bytes :class:`ExplicitSolver` will allocate for ``mesh`` (without ``f_ext``)."""
+    def estimate_memory(mesh: LayeredMesh, threads: int | None = None, layers: Sequence[Layer] | None = None) -> int:
+        """Bytes :class:`ExplicitSolver` will allocate for ``mesh`` (without ``f_ext``).
+
+        With ``layers`` given, viscoelastic layers add their branch arrays and one
+        full nodal field (the fused branch field or the branch-force array).
+        """
         nz, ny, nx = mesh.shape
         nnz, nny, nnx = mesh.node_shape
         npl = nny * nnx
@@ -958,4 +962,9 @@ class ExplicitSolver:
             + 15 * (npl + nnz * 2 * nnx + nnz * nny * 2)  # boundary coefficients
             + 16 * nz + 6 * nnz + nnx + nny + 4 * nnz + 3  # slab/plane constants, tributary lengths, energies
         )
+        region = None if layers is None else viscoelastic_slabs(mesh, layers)
+        if region is not None:
+            m = len({t for ly in layers for _, t in ly.prony})
+            npr = region[1] - region[0] + 1
+            b += 8 * (3 * nn + (m + 4) * 3 * npr * npl)  # W or f_c; Q (m), H, f, a work plane, v_old
         return int(b)

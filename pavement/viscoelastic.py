@@ -254,7 +254,7 @@ class MaxwellBranches:
             self.compute_forces()
 
     def memory_bytes(self) -> int:
-        return int(self.Q.nbytes + self.H.nbytes + self.f.nbytes + self._fp.nbytes)
+        return int(self.Q.nbytes + self.H.nbytes + self.f.nbytes + self._fp.nbytes + self._vold.nbytes)
 
     def describe(self) -> str:
         how = "fused into the element pass" if self.fused else f"{self.n_passes} force pass(es) per step"

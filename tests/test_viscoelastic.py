@@ -371,3 +371,15 @@ def test_fused_form_equals_separate_pass(monkeypatch, damping):
         assert math.isnan(ef["damping_viscoelastic"])  # not separable from beta damping in the fused form
     else:
         assert ef["damping_viscoelastic"] == pytest.approx(es["damping_viscoelastic"], rel=1e-6)
+
+
+def test_memory_estimate_counts_the_branches():
+    """The pre-run memory estimate includes the viscoelastic arrays (within 2 %, as for elastic meshes)."""
+    from pavement.mesh import layered_mesh
+
+    mesh = layered_mesh(4.0, 2.0, (0.15, 0.34, 0.2, 2.0), h_fine=0.05, h_max=0.2, growth=1.2, fine_y=[(-0.3, 0.3)])
+    layers = table1_viscoelastic_layers()[:4]
+    s = ExplicitSolver(mesh, layers, boundary="absorbing")
+    est = ExplicitSolver.estimate_memory(mesh, layers=layers)
+    assert abs(s.memory_bytes() - est) <= 0.02 * est
+    assert est > ExplicitSolver.estimate_memory(mesh)
