@@ -5,12 +5,13 @@ Kept apart from the driver: arrays and scalars in, preallocated arrays out.
 
 from __future__ import annotations
 
-from numba import njit
+import numpy as np
+from numba import njit, prange
 
 __all__ = ["branch_update"]
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def branch_update(Q, a, b, gamma, v, vold, ka, dt, f, H, acc, fused, W, beta_w, c_w):
     """Advance the branch histories over one step and accumulate the branch work.
 
@@ -56,8 +57,8 @@ def branch_update(Q, a, b, gamma, v, vold, ka, dt, f, H, acc, fused, W, beta_w, 
     m = Q.shape[0]
     npass = H.shape[0]
     n = Q.shape[2] * Q.shape[3] * Q.shape[4]
-    w = 0.0
-    for c in range(3):
+    wpart = np.zeros(3)
+    for c in prange(3):  # components in parallel; the work sum is combined in a fixed order below
         # contiguous flat views: the region's planes are consecutive in each component block
         vn = v[c, ka:ka + Q.shape[2]].ravel()
         vo = vold[c].ravel()
@@ -66,7 +67,7 @@ def branch_update(Q, a, b, gamma, v, vold, ka, dt, f, H, acc, fused, W, beta_w, 
             wc = 0.0
             for p in range(n):
                 wc += fc[p] * (vo[p] + vn[p])
-            w += 0.5 * dt * wc
+            wpart[c] = 0.5 * dt * wc
         for j in range(m):
             qj = Q[j, c].ravel()
             aj = a[j]
@@ -91,4 +92,4 @@ def branch_update(Q, a, b, gamma, v, vold, ka, dt, f, H, acc, fused, W, beta_w, 
                 for jy in range(Q.shape[3]):
                     for ix in range(Q.shape[4]):
                         W[c, ka + k, jy, ix] = beta_w * v[c, ka + k, jy, ix] + c_w * h0[k, jy, ix]
-    acc[0] += w
+    acc[0] += (wpart[0] + wpart[1]) + wpart[2]
