@@ -28,7 +28,7 @@ from numba import njit
 
 from pavement.contact import _weights_fill, _weights_layout
 
-__all__ = ["RULES", "patch_dimensions", "patch_layout", "sample_motion", "forces_and_spread"]
+__all__ = ["RULES", "patch_dimensions", "patch_layout", "sample_motion", "forces_and_spread", "exchange_linear"]
 
 #: codes of :attr:`cosim.tyre.PatchModel.length_rule` (index in this tuple)
 RULES = ("ratio", "width", "paper", "paper_sqrt")
@@ -336,4 +336,58 @@ def forces_and_spread(tyre_law, zs, vzs, zt, vzt, k, c, f_in, shift, f_now, f_pr
         for i in range(n):
             v = 1.5 * f_now[i] - 0.5 * f_prev[i]
             f_vehicle[i] = 0.0 if v < 0.0 else v
+    return m
+
+
+@njit(cache=True)
+def exchange_linear(t, predict, shift, mode, on_step, w, offsets, x0, y0, speed, xy, xn, yn, f_now, f_prev, fe_lo, fe_hi,
+                    pressure, tread, rule, aspect, shape_factor, paper_width, sqrt_ratio, shape, prof, bowl, ngauss,
+                    nsub_ell, nsub_bowl, clip, glx, glw, f_size, geom, on_fe, idx, cpat, ipat, lay, coverage, scratch,
+                    uz, hist, state, dt, zs, vzs, zt, vzt, B, q, v, k, c, f_surface, f_vehicle, clr, Bt, fvec, fz):
+    """One whole exchange for a vehicle with a :class:`cosim.interfaces.LinearContactView`.
+
+    The steps of :meth:`cosim.master.Coupling.exchange` in one call: contact
+    points ``offsets + (x0 + speed t, y0)`` into ``xy``, :func:`patch_layout`,
+    :func:`sample_motion`, the tyre's height and rate ``B q``, ``B v`` into
+    ``zt``, ``vzt``, :func:`forces_and_spread`, and (``on_step``) the
+    vehicle's input ``fz = f_vehicle``, ``fvec = B^T fz``.
+
+    ``state`` (int64, 3): ``[n_hist, n_clr, m]`` in and out (``m``: patches
+    on the pavement). Returns ``m``, or minus the weight storage needed when
+    ``w`` is too small (nothing after the layout is done then; grow ``w`` and
+    call again). The per-step scalars and ``w`` come first, so that a caller
+    can pass the other arguments as one prebuilt tuple. Other arguments as in
+    the kernels named above.
+    """
+    nc = offsets.shape[0]
+    sx = x0 + speed * t
+    for i in range(nc):
+        xy[i, 0] = offsets[i, 0] + sx
+        xy[i, 1] = offsets[i, 1] + y0
+    m = patch_layout(xn, yn, xy, f_now, f_prev, predict, fe_lo, fe_hi, pressure, tread, rule, aspect, shape_factor,
+                     paper_width, sqrt_ratio, shape, prof, bowl, ngauss, nsub_ell, nsub_bowl, clip, glx, glw,
+                     f_size, geom, on_fe, idx, cpat, ipat, lay, w, coverage, scratch)
+    if m < 0:
+        return m
+    state[2] = m
+    state[0] = sample_motion(m, idx, lay, w, uz, hist, state[0], dt, 1, zs, vzs)
+    n = q.size
+    for i in range(nc):
+        a = 0.0
+        b = 0.0
+        for j in range(n):
+            a += B[i, j] * q[j]
+            b += B[i, j] * v[j]
+        zt[i] = a
+        vzt[i] = b
+    state[1] = forces_and_spread(1, zs, vzs, zt, vzt, k, c, zs, shift, f_now, f_prev, m, idx, lay, w, f_surface,
+                                 mode, f_vehicle, clr, state[1])
+    if on_step == 1:
+        for i in range(nc):
+            fz[i] = f_vehicle[i]
+        for j in range(n):
+            s = 0.0
+            for i in range(nc):
+                s += Bt[j, i] * fz[i]
+            fvec[j] = s
     return m

@@ -121,6 +121,12 @@ class Coupling:
     clears only the nodes its previous exchange loaded, then spreads the new
     forces. Code that writes ``f_surface`` between steps must call
     :meth:`reset_surface_load` (``set_state`` and the static iteration do).
+
+    A force-causality vehicle offering ``linear_contact_view()``
+    (:class:`cosim.interfaces.LinearContactView`, our Exudyn truck models) on
+    a smooth road is exchanged in one compiled call; ``xy``, ``surface_z``
+    and ``surface_vz`` are then buffers overwritten by each exchange (copy
+    them to keep them).
     """
 
     def __init__(self, pavement, contact, vehicle: VehicleModel, patch_model, road=None, options: CouplingOptions | None = None):
@@ -155,6 +161,7 @@ class Coupling:
         # operators and patch model; any other load/sample operator or patch model takes the NumPy path
         self._fast = (isinstance(contact, _contact.SurfaceContact) and type(patch_model) is PatchModel
                       and hasattr(mesh, "y") and hasattr(pavement, "surface_uz"))
+        self._lin = None
         if self._fast:
             self._init_fast()
 
@@ -199,6 +206,17 @@ class Coupling:
         # surface boxes written by the last spread (-1: unknown, clear everything)
         self._clr = np.zeros((4, n + 1), dtype=np.int64)
         self._n_clr = -1
+        # one-call exchange for force-causality vehicles with linear contacts on a smooth road
+        self._lin = None
+        view = getattr(self.vehicle, "linear_contact_view", None)
+        if self._force_causality and self.road is None and callable(view):
+            self._lin = view()
+        if self._lin is not None:
+            self._f_surface_view = self.pavement.f_surface  # a view of the solver's own array (kept)
+            self._xy = np.zeros((n, 2))
+            self._zs, self._vzs, self._zt, self._vzt = (np.zeros(n) for _ in range(4))
+            self._ints = np.zeros(3, dtype=np.int64)
+        self._lin_args = None  # built on first use; rebuilt when an array it holds is replaced (set_state)
 
     # -- geometry and exchange ---------------------------------------------
     @property
@@ -421,8 +439,57 @@ class Coupling:
         self._exchanged = self.n
         self.timers["coupling"] += _time.perf_counter() - tc
 
+    def _linear_args(self) -> tuple:
+        """The arguments of :func:`cosim._exchange_kernels.exchange_linear` after ``w`` (arrays kept by reference)."""
+        L = self._lin
+        return (L.offsets, L.x0, L.y0, L.speed, self._xy, self._xn, self._yn, self.f_now, self.f_prev,
+                self.fe_x_range[0], self.fe_x_range[1], self._pressure, self._tread, self._rule, self.patch_model.aspect,
+                self._shape_factor, PAPER_PATCH_WIDTH, PAPER_SQRT_RATIO, self._shape, self._prof, self._bowl,
+                self._ngauss, _contact.ELLIPSE_CELLS, _contact.BOWL_CELLS, self._clip, _contact._GL_X, _contact._GL_W,
+                self._f_size, self._geom, self.on_fe, self._idx, self._cpat, self._ipat, self._lay, self._cov,
+                self._scratch, self.pavement.surface_uz(), self.w_hist, self._ints, self.dt, self._zs, self._vzs,
+                self._zt, self._vzt, L.B, L.q, L.v, self._kt, self._ct, self._f_surface_view, self.f_vehicle,
+                self._clr, L.Bt, L.fvec, L.fz)
+
+    def _exchange_linear(self) -> None:
+        """:meth:`exchange` in one compiled call (:func:`cosim._exchange_kernels.exchange_linear`)."""
+        tc = _time.perf_counter()
+        n, k, L = self.n, self.k, self._lin
+        on_step = n % k == 0
+        if not on_step:
+            mode = 0
+        elif self.options.extrapolate and n > 0 and k == 1:
+            mode = 2
+        else:
+            mode = 1
+        shift = 1 if (n > 0 or self._exchanged is not None) else 0
+        st = self._ints
+        st[0], st[1] = self.n_hist, self._n_clr
+        if self._lin_args is None:
+            self._lin_args = self._linear_args()
+        while True:
+            m = _k.exchange_linear(self.t0 + n * self.dt, 1 if n > 1 else 0, shift, mode, 1 if on_step else 0, self._w,
+                                   *self._lin_args)
+            if m >= 0:
+                break
+            self._w = np.zeros(2 * -m)  # more weights than room: grow and redo
+        self._m = m
+        self.n_hist, self._n_clr = int(st[0]), int(st[1])
+        if not self._clip and m > 0 and self._lay[4, :m].any():
+            c = self._cpat  # let the validating path raise its clear error
+            self.contact.weights(_contact.Patches(c[0, :m], c[1, :m], c[2, :m], c[3, :m], shape=self.patch_model.shape,
+                                                  profile=self.patch_model.profile))
+        self.xy, self.surface_z, self.surface_vz = self._xy, self._zs, self._vzs
+        if on_step:
+            L.push()
+        self._exchanged = n
+        self.timers["coupling"] += _time.perf_counter() - tc
+
     def _exchange_fast(self) -> None:
         """:meth:`exchange` through the kernels of :mod:`cosim._exchange_kernels` (same arithmetic)."""
+        if self._lin is not None:
+            self._exchange_linear()
+            return
         tc = _time.perf_counter()
         n, k, veh = self.n, self.k, self.vehicle
         t = self.t0 + n * self.dt
@@ -510,6 +577,9 @@ class Coupling:
         self.n = int(state["n"])
         self.t0 = float(state["t0"])
         self._n_clr = -1  # the restored surface load was not written by this object
+        if self._lin is not None:
+            self._lin = self.vehicle.linear_contact_view()  # fresh views of the restored vehicle
+            self._lin_args = None
         self.f_now = np.array(state["f_now"], float)
         self.f_prev = np.array(state["f_prev"], float)
         self.f_vehicle = np.array(state["f_vehicle"], float)

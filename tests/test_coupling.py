@@ -529,3 +529,38 @@ def test_kernel_exchange_is_the_numpy_exchange_bit_for_bit(shape, profile, causa
     np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(ua, ub)
     np.testing.assert_array_equal(fa, fb)
+
+
+@pytest.mark.integration
+def test_one_call_exchange_of_the_exudyn_truck_equals_the_kernel_path():
+    """The Exudyn truck's linear contact view lets the coupling do the whole exchange in one compiled call
+    (contact points, B q, B v, B^T f inside the kernel). Reference: the same run through the vehicle's
+    Python methods (``contact_xy``, ``contact_motion``, ``set_contact_forces``). Over 200 coupled steps
+    forces, surface motion, vehicle state and pavement field agree to 1e-14 relative: the only
+    difference is the summation order of the small matrix products (measured 4e-25)."""
+    from cosim.build import build_simulation
+    from cosim.config import load_builtin, override
+
+    mesh = {"length": 9.0, "width": 4.0, "h_fine": 0.2, "h_max": 0.6, "growth": 1.4, "fine_y": [[-1.4, 1.4]]}
+    scn = override(load_builtin("demo"), {"pavement.mesh": mesh, "run.x_start": 6.5, "run.duration": 0.01,
+                                          "static.enabled": False, "probes": [], "output.snapshot_times": []})
+    runs = []
+    for one_call in (True, False):
+        sim = build_simulation(scn)
+        c = sim.coupling
+        assert (c._lin is not None) is True
+        if not one_call:
+            c._lin = None
+        f = np.asarray(sim.vehicle.static_equilibrium(np.zeros(len(sim.vehicle.contact_names))), float)
+        c.f_now[:] = f
+        c.f_prev[:] = f
+        rows = []
+        for _ in range(200):
+            c.step()
+            rows.append(np.concatenate([c.f_now, c.f_vehicle, c.surface_z, c.surface_vz, np.ravel(c.xy),
+                                        sim.vehicle.get_state()["q"], sim.vehicle.contact_forces()]))
+        runs.append((np.array(rows), sim.pavement.u.copy()))
+    (a, ua), (b, ub) = runs
+    assert np.ptp(a[:, 0]) > 0
+    assert np.abs(a - b).max() <= 1e-14 * np.abs(b).max()
+    assert np.abs(ua - ub).max() <= 1e-14 * np.abs(ub).max()
