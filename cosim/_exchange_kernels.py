@@ -343,12 +343,16 @@ def forces_and_spread(tyre_law, zs, vzs, zt, vzt, k, c, f_in, shift, f_now, f_pr
 def exchange_linear(t, predict, shift, mode, on_step, w, offsets, x0, y0, speed, xy, xn, yn, f_now, f_prev, fe_lo, fe_hi,
                     pressure, tread, rule, aspect, shape_factor, paper_width, sqrt_ratio, shape, prof, bowl, ngauss,
                     nsub_ell, nsub_bowl, clip, glx, glw, f_size, geom, on_fe, idx, cpat, ipat, lay, coverage, scratch,
-                    uz, hist, state, dt, zs, vzs, zt, vzt, B, q, v, k, c, f_surface, f_vehicle, clr, Bt, fvec, fz):
+                    uz, hist, state, dt, zs, vzs, zt, vzt, B, q, v, k, c, f_surface, f_vehicle, clr, Bt, fvec, fz,
+                    road, r_x0, r_dx, r_h, r_s, r_speed):
     """One whole exchange for a vehicle with a :class:`cosim.interfaces.LinearContactView`.
 
     The steps of :meth:`cosim.master.Coupling.exchange` in one call: contact
     points ``offsets + (x0 + speed t, y0)`` into ``xy``, :func:`patch_layout`,
-    :func:`sample_motion`, the tyre's height and rate ``B q``, ``B v`` into
+    :func:`sample_motion`, the road roughness (``road``: a
+    :class:`cosim.road.TabulatedRoad` as ``r_x0, r_dx, r_h, r_s``, cubic
+    Hermite, the same arithmetic; ``r_speed`` [m/s] turns its slope into a
+    rate), the tyre's height and rate ``B q``, ``B v`` into
     ``zt``, ``vzt``, :func:`forces_and_spread`, and (``on_step``) the
     vehicle's input ``fz = f_vehicle``, ``fvec = B^T fz``.
 
@@ -371,6 +375,24 @@ def exchange_linear(t, predict, shift, mode, on_step, w, offsets, x0, y0, speed,
         return m
     state[2] = m
     state[0] = sample_motion(m, idx, lay, w, uz, hist, state[0], dt, 1, zs, vzs)
+    if road == 1:
+        top = r_h.size - 2
+        for i in range(nc):
+            u = (xy[i, 0] - r_x0) / r_dx
+            inside = u >= 0.0 and u <= r_h.size - 1
+            fl = math.floor(u)
+            j = 0 if fl < 0.0 else (top if fl > top else int(fl))
+            t = u - j
+            t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
+            h0 = r_h[j]
+            h1 = r_h[j + 1]
+            m0 = r_s[j] * r_dx
+            m1 = r_s[j + 1] * r_dx
+            t2 = t * t
+            t3 = t * t * t
+            zs[i] += (2 * t3 - 3 * t2 + 1) * h0 + (t3 - 2 * t2 + t) * m0 + (-2 * t3 + 3 * t2) * h1 + (t3 - t2) * m1
+            d = (6 * t2 - 6 * t) * h0 + (3 * t2 - 4 * t + 1) * m0 + (-6 * t2 + 6 * t) * h1 + (3 * t2 - 2 * t) * m1
+            vzs[i] += r_speed * (d / r_dx if inside else 0.0)
     n = q.size
     for i in range(nc):
         a = 0.0

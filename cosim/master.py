@@ -124,7 +124,7 @@ class Coupling:
 
     A force-causality vehicle offering ``linear_contact_view()``
     (:class:`cosim.interfaces.LinearContactView`, our Exudyn truck models) on
-    a smooth road is exchanged in one compiled call; ``xy``, ``surface_z``
+    a smooth road or a :class:`cosim.road.TabulatedRoad` is exchanged in one compiled call; ``xy``, ``surface_z``
     and ``surface_vz`` are then buffers overwritten by each exchange (copy
     them to keep them).
     """
@@ -206,10 +206,12 @@ class Coupling:
         # surface boxes written by the last spread (-1: unknown, clear everything)
         self._clr = np.zeros((4, n + 1), dtype=np.int64)
         self._n_clr = -1
-        # one-call exchange for force-causality vehicles with linear contacts on a smooth road
+        # one-call exchange for force-causality vehicles with linear contacts (smooth or tabulated road)
+        from cosim.road import TabulatedRoad
+
         self._lin = None
         view = getattr(self.vehicle, "linear_contact_view", None)
-        if self._force_causality and self.road is None and callable(view):
+        if self._force_causality and (self.road is None or type(self.road) is TabulatedRoad) and callable(view):
             self._lin = view()
         if self._lin is not None:
             self._f_surface_view = self.pavement.f_surface  # a view of the solver's own array (kept)
@@ -449,7 +451,14 @@ class Coupling:
                 self._f_size, self._geom, self.on_fe, self._idx, self._cpat, self._ipat, self._lay, self._cov,
                 self._scratch, self.pavement.surface_uz(), self.w_hist, self._ints, self.dt, self._zs, self._vzs,
                 self._zt, self._vzt, L.B, L.q, L.v, self._kt, self._ct, self._f_surface_view, self.f_vehicle,
-                self._clr, L.Bt, L.fvec, L.fz)
+                self._clr, L.Bt, L.fvec, L.fz) + self._road_args()
+
+    def _road_args(self) -> tuple:
+        r = self.road
+        if r is None:
+            return (0, 0.0, 1.0, np.zeros(2), np.zeros(2), 0.0)
+        return (1, float(r.x_min), float(r.dx), np.ascontiguousarray(r.h, dtype=float),
+                np.ascontiguousarray(r.s, dtype=float), float(self.options.speed))
 
     def _exchange_linear(self) -> None:
         """:meth:`exchange` in one compiled call (:func:`cosim._exchange_kernels.exchange_linear`)."""

@@ -532,18 +532,21 @@ def test_kernel_exchange_is_the_numpy_exchange_bit_for_bit(shape, profile, causa
 
 
 @pytest.mark.integration
-def test_one_call_exchange_of_the_exudyn_truck_equals_the_kernel_path():
+@pytest.mark.parametrize("roughness", ["none", "D"])
+def test_one_call_exchange_of_the_exudyn_truck_equals_the_kernel_path(roughness):
     """The Exudyn truck's linear contact view lets the coupling do the whole exchange in one compiled call
     (contact points, B q, B v, B^T f inside the kernel). Reference: the same run through the vehicle's
     Python methods (``contact_xy``, ``contact_motion``, ``set_contact_forces``). Over 200 coupled steps
     forces, surface motion, vehicle state and pavement field agree to 1e-14 relative: the only
-    difference is the summation order of the small matrix products (measured 4e-25)."""
+    difference is the summation order of the small matrix products (measured 4e-25), on a smooth
+    road and on a class D road (its cubic-Hermite lookup is done inside the kernel)."""
     from cosim.build import build_simulation
     from cosim.config import load_builtin, override
 
     mesh = {"length": 9.0, "width": 4.0, "h_fine": 0.2, "h_max": 0.6, "growth": 1.4, "fine_y": [[-1.4, 1.4]]}
     scn = override(load_builtin("demo"), {"pavement.mesh": mesh, "run.x_start": 6.5, "run.duration": 0.01,
-                                          "static.enabled": False, "probes": [], "output.snapshot_times": []})
+                                          "static.enabled": False, "probes": [], "output.snapshot_times": [],
+                                          "road.roughness": roughness, "road.seed": 3})
     runs = []
     for one_call in (True, False):
         sim = build_simulation(scn)
