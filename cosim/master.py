@@ -460,17 +460,20 @@ class Coupling:
         return (1, float(r.x_min), float(r.dx), np.ascontiguousarray(r.h, dtype=float),
                 np.ascontiguousarray(r.s, dtype=float), float(self.options.speed))
 
+    def _vehicle_mode(self, n: int, on_step: bool) -> int:
+        """Force handed to a force-causality vehicle: 0 keep, 1 ``F_n``, 2 the midpoint extrapolation."""
+        if not on_step:
+            return 0
+        if self.options.extrapolate and n > 0 and self.k == 1:
+            return 2
+        return 1
+
     def _exchange_linear(self) -> None:
         """:meth:`exchange` in one compiled call (:func:`cosim._exchange_kernels.exchange_linear`)."""
         tc = _time.perf_counter()
         n, k, L = self.n, self.k, self._lin
         on_step = n % k == 0
-        if not on_step:
-            mode = 0
-        elif self.options.extrapolate and n > 0 and k == 1:
-            mode = 2
-        else:
-            mode = 1
+        mode = self._vehicle_mode(n, on_step)
         shift = 1 if (n > 0 or self._exchanged is not None) else 0
         st = self._ints
         st[0], st[1] = self.n_hist, self._n_clr
@@ -519,12 +522,7 @@ class Coupling:
             zt = np.ascontiguousarray(z, dtype=float)
             vzt = np.ascontiguousarray(vz, dtype=float)
             f_in, tyre_law = zs, 1
-            if not on_step:
-                mode = 0
-            elif self.options.extrapolate and n > 0 and k == 1:
-                mode = 2
-            else:
-                mode = 1
+            mode = self._vehicle_mode(n, on_step)
         else:
             if on_step:
                 veh.set_surface_motion(zs.copy(), vzs.copy())
