@@ -38,9 +38,11 @@ Viscoelastic layers
 -------------------
 Layers with Prony terms (:class:`pavement.materials.Layer` ``prony``) get
 generalised Maxwell branches (:mod:`pavement.viscoelastic`): the main kernel
-runs with their long-term moduli, the branch forces of the nodal histories
-are added each step as (minus) external forces, and the histories are
-advanced after it. ``E`` of such a layer is the instantaneous modulus, which
+runs with their long-term moduli and, in those slabs, on ``u + W`` with the
+branch field ``W = beta v + c H`` of the nodal histories (fused form; when
+the viscoelastic slabs differ in ``beta`` or ``g / g_inf`` the branch forces
+are added as minus external forces from a separate pass instead), and the
+histories are advanced after each step. ``E`` of such a layer is the instantaneous modulus, which
 sets the stable step. A run starts fully relaxed (zero histories), so its
 initial static state is the one of the long-term moduli.
 

@@ -26,9 +26,9 @@ exact for a displacement linear over the step and unconditionally stable; the
 stable step is the one of the instantaneous modulus ``E`` (the explicit
 solver computes it with ``E``). The main kernel of :mod:`pavement.kernels`
 runs with the long-term moduli ``E g_inf`` in the viscoelastic slabs; the
-branch forces ``sum_j K(E g_j) q_j`` are computed here by the same
-internal-force kernel on the region's planes and enter the step as (minus)
-external nodal forces. When all viscoelastic layers share the same
+branch forces ``sum_j K(E g_j) q_j`` are either folded into it (fused form,
+below) or computed here by the same internal-force kernel on the region's
+planes and applied as (minus) external nodal forces (separate form). When all viscoelastic layers share the same
 *normalised* series (one asphalt mix, or several with proportional weights),
 one force pass on ``H = sum_j gamma_j q_j`` serves all terms.
 
