@@ -121,8 +121,8 @@ def _callbacks(sim: Simulation, writer, out_dir: Path):
     samplers = _plane_samplers(sim) if sim.scenario.output.snapshot_times else {}
 
     def snapshot(coupling, n):
+        ve = coupling.pavement.viscoelastic
         for plane, ps in samplers.items():
-            ve = coupling.pavement.viscoelastic
             for f, arr in ps.fields(coupling.pavement.u, coupling.pavement.v, sim.scenario.output.snapshot_fields,
                                     None if ve is None else ve.Q).items():
                 writer.write_snapshot(plane, coupling.time, f, arr)
@@ -134,15 +134,32 @@ def _callbacks(sim: Simulation, writer, out_dir: Path):
     def checkpoint(coupling, n):
         from cosim.checkpoint import save_checkpoint
 
-        state = {
-            "pavement": coupling.pavement.get_state(),
-            "vehicle": coupling.vehicle.get_state(),
-            "coupling": coupling.get_state(),
-            "meta": {"fingerprint": scenario_fingerprint(sim.scenario), "time": coupling.time, "step": n},
-        }
+        state = _run_state(sim, coupling, n)
+        state["vehicle"] = coupling.vehicle.get_state()
         save_checkpoint(out_dir / CHECKPOINTS, n, state, keep=sim.scenario.checkpoint.keep)
 
     return snapshot, checkpoint
+
+
+def _run_state(sim: Simulation, coupling, n: int) -> dict:
+    """Pavement and coupling state with the checkpoint metadata (the vehicle's state is added by the caller)."""
+    return {
+        "pavement": coupling.pavement.get_state(),
+        "coupling": coupling.get_state(),
+        "meta": {"fingerprint": scenario_fingerprint(sim.scenario), "time": coupling.time, "step": n},
+    }
+
+
+def _simulate_into(sim: Simulation, out: Path, writer, n_end: int, progress: bool) -> RunSummary:
+    """Step the coupled model to step ``n_end`` recording into ``writer`` (closed afterwards), guarded."""
+    snapshot, checkpoint = _callbacks(sim, writer, out)
+    try:
+        return _guarded(sim, out, lambda: simulate(sim.coupling, n_end, writer=writer, probes=sim.probes,
+                                                   plan=_plan(sim), snapshot=snapshot,
+                                                   checkpoint=checkpoint if sim.scenario.checkpoint.every else None,
+                                                   progress=progress))
+    finally:
+        writer.close()
 
 
 def _finish(sim: Simulation, summary: RunSummary, out_dir: Path, static_info: dict | None) -> RunSummary:
@@ -198,15 +215,8 @@ def run_scenario(scn: Scenario | str | os.PathLike, out_dir: str | os.PathLike, 
         sim.coupling.f_now[:] = forces
         sim.coupling.f_prev[:] = forces
     writer = _open_writer(sim, out / RESULTS)
-    snapshot, checkpoint = _callbacks(sim, writer, out)
     n_end = sim.n_steps if stop_after_steps is None else min(sim.n_steps, int(stop_after_steps))
-    try:
-        summary = _guarded(sim, out, lambda: simulate(sim.coupling, n_end, writer=writer, probes=sim.probes,
-                                                      plan=_plan(sim), snapshot=snapshot,
-                                                      checkpoint=checkpoint if scn.checkpoint.every else None,
-                                                      progress=progress))
-    finally:
-        writer.close()
+    summary = _simulate_into(sim, out, writer, n_end, progress)
     return _finish(sim, summary, out, static_info)
 
 
@@ -220,8 +230,7 @@ def _guarded(sim: Simulation, out: Path, fn):
         from cosim.checkpoint import save_checkpoint
 
         c = sim.coupling
-        state = {"pavement": c.pavement.get_state(), "coupling": c.get_state(),
-                 "meta": {"time": c.time, "step": c.n, "fingerprint": scenario_fingerprint(sim.scenario)}}
+        state = _run_state(sim, c, c.n)
         try:
             state["vehicle"] = c.vehicle.get_state()
         except Exception:  # noqa: BLE001 - an FMU that cannot be checkpointed must not hide the instability
@@ -256,14 +265,7 @@ def resume_run(out_dir: str | os.PathLike, *, progress: bool = True) -> RunSumma
     logger.info("resuming %s from step %d (t = %.6f s)", out, step, t_ckpt)
     # keep what was recorded strictly before the checkpoint; the resumed run records step `step` again
     writer = ResultsWriter.reopen(out / RESULTS, truncate_after=t_ckpt - 0.5 * sim.dt, flush_seconds=scn.output.flush_seconds)
-    snapshot, checkpoint = _callbacks(sim, writer, out)
-    try:
-        summary = _guarded(sim, out, lambda: simulate(sim.coupling, sim.n_steps, writer=writer, probes=sim.probes,
-                                                      plan=_plan(sim), snapshot=snapshot,
-                                                      checkpoint=checkpoint if scn.checkpoint.every else None,
-                                                      progress=progress))
-    finally:
-        writer.close()
+    summary = _simulate_into(sim, out, writer, sim.n_steps, progress)
     return _finish(sim, summary, out, None)
 
 

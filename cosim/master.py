@@ -257,12 +257,15 @@ class Coupling:
             if m >= 0:
                 break
             self._w = np.zeros(2 * -m)  # more weights than room: grow and redo
+        self._check_unclipped(m)
+        self._m = m
+
+    def _check_unclipped(self, m: int) -> None:
+        """With ``outside="raise"``, a patch the kernel found off the mesh: let the validating path raise its error."""
         if not self._clip and m > 0 and self._lay[4, :m].any():
-            # let the validating path raise its clear error
             c = self._cpat
             self.contact.weights(_contact.Patches(c[0, :m], c[1, :m], c[2, :m], c[3, :m], shape=self.patch_model.shape,
                                                   profile=self.patch_model.profile))
-        self._m = m
 
     def fast_weights(self) -> _contact.PatchWeights | None:
         """The weights of the last exchange as :class:`pavement.contact.PatchWeights` (copies; kernel path)."""
@@ -487,10 +490,7 @@ class Coupling:
             self._w = np.zeros(2 * -m)  # more weights than room: grow and redo
         self._m = m
         self.n_hist, self._n_clr = int(st[0]), int(st[1])
-        if not self._clip and m > 0 and self._lay[4, :m].any():
-            c = self._cpat  # let the validating path raise its clear error
-            self.contact.weights(_contact.Patches(c[0, :m], c[1, :m], c[2, :m], c[3, :m], shape=self.patch_model.shape,
-                                                  profile=self.patch_model.profile))
+        self._check_unclipped(m)
         self.xy, self.surface_z, self.surface_vz = self._xy, self._zs, self._vzs
         if on_step:
             L.push()

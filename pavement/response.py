@@ -228,12 +228,9 @@ class ProbeSet:
             if sel.size:
                 npr = kb - ka + 1
                 nreg = npr * nny * nnx
-                ridx = np.empty((sel.size, 24), dtype=np.int64)
-                for a in range(8):
-                    bx, by, bz = a & 1, (a >> 1) & 1, (a >> 2) & 1
-                    rn = ((ek[sel] + bz - ka) * nny + (ej[sel] + by)) * nnx + (ei[sel] + bx)
-                    for c in range(3):
-                        ridx[:, 3 * a + c] = c * nreg + rn
+                # the element's nodes counted from the region's first plane, in the layout of _idx
+                rn = nodes[sel] - ka * nny * nnx
+                ridx = (np.arange(3)[None, None, :] * nreg + rn[:, :, None]).reshape(sel.size, 24)
                 self._ve = (sel, g_inf[L[sel]], g[L[sel]], ridx, (g.shape[1], 3, npr, nny, nnx))
 
     def __len__(self) -> int:

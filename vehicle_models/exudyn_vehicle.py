@@ -199,7 +199,7 @@ class _ExudynVehicle:
 
     def _apply_forces(self, fz: NDArray[np.float64]) -> None:
         np.dot(self._Bt, fz, out=self._fvec)
-        self._mbs.SetObjectParameter(self._obj, "forceVector", self._fvec)
+        self._push_forces()
 
     def linear_contact_view(self):
         """The arrays behind the contact interface, for a compiled exchange (``cosim.master``); or None.
