@@ -345,7 +345,7 @@ def exchange_linear(t, predict, shift, mode, on_step, w, offsets, x0, y0, speed,
                     nsub_ell, nsub_bowl, clip, glx, glw, f_size, geom, on_fe, idx, cpat, ipat, lay, coverage, scratch,
                     uz, hist, state, dt, zs, vzs, zt, vzt, B, q, v, k, c, f_surface, f_vehicle, clr, Bt, fvec, fz,
                     road, r_x0, r_dx, r_h, r_s, r_speed):
-    """One whole exchange for a vehicle with a :class:`cosim.interfaces.LinearContactView`.
+    """One whole exchange for a vehicle with a :class:`vehicle_models.interfaces.LinearContactView`.
 
     The steps of :meth:`cosim.master.Coupling.exchange` in one call: contact
     points ``offsets + (x0 + speed t, y0)`` into ``xy``, :func:`patch_layout`,

@@ -43,7 +43,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from cosim import _exchange_kernels as _k
-from cosim.interfaces import VehicleModel
+from vehicle_models.interfaces import VehicleModel
 from cosim.tyre import PAPER_PATCH_WIDTH, PAPER_SQRT_RATIO, PatchModel, tyre_force
 from pavement import contact as _contact
 
@@ -123,7 +123,7 @@ class Coupling:
     :meth:`reset_surface_load` (``set_state`` and the static iteration do).
 
     A force-causality vehicle offering ``linear_contact_view()``
-    (:class:`cosim.interfaces.LinearContactView`, our Exudyn truck models) on
+    (:class:`vehicle_models.interfaces.LinearContactView`, our Exudyn truck models) on
     a smooth road or a :class:`cosim.road.TabulatedRoad` is exchanged in one compiled call; ``xy``, ``surface_z``
     and ``surface_vz`` are then buffers overwritten by each exchange (copy
     them to keep them).

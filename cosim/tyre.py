@@ -7,7 +7,9 @@ A point-contact penalty spring-dashpot that cannot pull::
     delta = z_surface - z_tyre          (compression of the undeformed tyre, > 0 in contact)
     fz    = max(0, k delta + c delta')  if delta > 0, else 0
 
-:func:`tyre_force` evaluates it for all contacts at once.
+:func:`tyre_force` evaluates it for all contacts at once; the one definition is the numba
+function :func:`vehicle_models.tyre_law.tyre_law` (re-exported here as :func:`tyre_law`), which the
+compiled exchange calls too.
 
 Contact patch
 -------------
@@ -69,9 +71,11 @@ from numpy.typing import ArrayLike, NDArray
 
 from cosim._exchange_kernels import RULES, patch_dimensions
 from pavement.contact import bowl_profile
+from vehicle_models.tyre_law import tyre_force, tyre_law
 
 __all__ = [
     "tyre_force",
+    "tyre_law",
     "contact_area",
     "PCA_ASPECT",
     "PAPER_PATCH_WIDTH",
@@ -87,38 +91,6 @@ PAPER_PATCH_WIDTH = 0.216
 
 PAPER_SQRT_RATIO = 2.16
 """Width/length of the patch under the alternative reading ``L_x^2 = W g / (2.16 P)`` [-]."""
-
-
-def tyre_force(delta: ArrayLike, delta_dot: ArrayLike, k: ArrayLike, c: ArrayLike,
-               out: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
-    """Vertical contact force of penalty spring-dashpot tyres that cannot pull.
-
-    Parameters
-    ----------
-    delta : array_like (n,)
-        Tyre compression ``z_surface - z_tyre`` [m] (> 0 in contact).
-    delta_dot : array_like (n,)
-        Its rate [m/s].
-    k, c : array_like (n,) or scalar
-        Tyre stiffness [N/m] and damping [N s/m].
-    out : ndarray (n,), optional
-        Preallocated result.
-
-    Returns
-    -------
-    ndarray (n,)
-        ``fz`` [N], positive up on the tyre, never negative; zero where
-        ``delta <= 0`` (no contact) and where the dashpot would pull the
-        tyre down (``k delta + c delta_dot < 0``).
-    """
-    d = np.asarray(delta, dtype=float)
-    f = np.multiply(k, d, out=out)
-    if not isinstance(f, np.ndarray):    # scalar inputs
-        f = np.array(f)
-    f += np.multiply(c, np.asarray(delta_dot, dtype=float))
-    np.maximum(f, 0.0, out=f)
-    np.multiply(f, d > 0.0, out=f)
-    return f
 
 
 def contact_area(fz: ArrayLike, pressure: ArrayLike) -> NDArray[np.float64]:

@@ -1,6 +1,6 @@
 """Exudyn vehicles for the coupling (the only module that speaks Exudyn).
 
-All classes implement :class:`cosim.interfaces.VehicleModel` with causality
+All classes implement :class:`vehicle_models.interfaces.VehicleModel` with causality
 ``"force"``: the coupling master computes the tyre forces from
 :meth:`contact_motion` and hands them back with :meth:`set_contact_forces`;
 the vehicle applies them as loads at the contact points and advances one
@@ -81,7 +81,7 @@ from exudyn.itemInterface import (
 )
 from numpy.typing import NDArray
 
-from cosim.interfaces import CausalityError, TyreSet
+from .interfaces import CausalityError, TyreSet
 
 from .params import (
     HalfTruckParams,
@@ -204,7 +204,7 @@ class _ExudynVehicle:
     def linear_contact_view(self):
         """The arrays behind the contact interface, for a compiled exchange (``cosim.master``); or None.
 
-        Returns a :class:`cosim.interfaces.LinearContactView`: contact points
+        Returns a :class:`vehicle_models.interfaces.LinearContactView`: contact points
         ``offsets + (x0 + speed t, y0)``, undeformed-tyre height ``B q`` and
         rate ``B v`` (``q``, ``v``: views of Exudyn's current state), and the
         force input: the exchange writes the tyre forces into ``fz`` and
@@ -213,7 +213,7 @@ class _ExudynVehicle:
         """
         if type(self)._apply_forces is not _ExudynVehicle._apply_forces:
             return None
-        from cosim.interfaces import LinearContactView
+        from .interfaces import LinearContactView
 
         return LinearContactView(self._offsets, self.x0, self.y0, self.speed, self._B, self._q, self._v, self._Bt,
                                  self._fvec, self._fz, self._push_forces)

@@ -2,7 +2,7 @@
 
 This is the only module on the import side that speaks FMI: value
 references, ``doStep``, ``getFMUstate`` and the model-description names stay
-here. Everything else in vpcosim sees a :class:`~cosim.interfaces.VehicleModel`.
+here. Everything else in vpcosim sees a :class:`~vehicle_models.interfaces.VehicleModel`.
 
 Workflow
 --------
@@ -15,7 +15,7 @@ Workflow
 >>> car.initialize(0.0)                                  # doctest: +SKIP
 >>> fz = car.static_equilibrium(np.zeros(1))             # doctest: +SKIP
 
-Causalities (see :mod:`cosim.interfaces`)
+Causalities (see :mod:`vehicle_models.interfaces`)
 -----------------------------------------
 ``"motion"`` (FMU causality a: the FMU contains its tyres)
     Per contact: input ``input_z`` (surface height under the contact [m]),
@@ -109,7 +109,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from cosim.interfaces import Causality, TyreSet
+from .interfaces import Causality, TyreSet
 
 __all__ = ["FmuError", "ContactMap", "FmuVehicle", "inspect_fmu", "fmu_vehicle_from_config"]
 
@@ -318,7 +318,7 @@ class _RealIO:
 
 # --------------------------------------------------------------------------- the vehicle
 class FmuVehicle:
-    """A co-simulation FMU as a :class:`~cosim.interfaces.VehicleModel`.
+    """A co-simulation FMU as a :class:`~vehicle_models.interfaces.VehicleModel`.
 
     Parameters
     ----------
@@ -855,7 +855,7 @@ class FmuVehicle:
     def _forces_on(self, s: NDArray[np.float64]) -> NDArray[np.float64]:
         if self.causality == "motion":
             return self._io_out.get()
-        from cosim.tyre import tyre_force
+        from .tyre_law import tyre_force
 
         t = self._tyres
         return np.asarray(tyre_force(s - self._z, -self._vz, t.stiffness, t.damping), dtype=float)

@@ -49,7 +49,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from cosim.interfaces import TyreSet
+from .interfaces import TyreSet
 
 __all__ = [
     "GRAVITY",

@@ -27,7 +27,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from cosim.interfaces import CausalityError, TyreSet
+from .interfaces import CausalityError, TyreSet
 
 from .params import QuarterCarParams, quarter_car_default
 
