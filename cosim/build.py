@@ -23,7 +23,7 @@ from cosim.config import Scenario, ScenarioError
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["Simulation", "build_simulation", "build_vehicle", "apply_param_overrides", "available_memory"]
+__all__ = ["Simulation", "build_simulation", "build_vehicle", "apply_param_overrides", "available_memory", "static_solver"]
 
 #: lateral clearance between a tyre's edge and the mesh side [m]
 SIDE_MARGIN = 0.3
@@ -251,12 +251,40 @@ def build_simulation(scn: Scenario, *, check_memory: bool = True, static_analysi
         road = RoadProfile(scn.road.roughness, seed=scn.road.seed).tabulated(x_lo - scn.run.approach - 10.0, x_hi + 10.0)
     every = scn.vehicle.fmu.step_multiple if scn.vehicle.kind == "fmu" else 1
     coupling = Coupling(pavement, contact, vehicle, patch_model, road,
-                        CouplingOptions(speed=scn.speed_ms, fe_x_range=(float(mesh.x[0]), float(mesh.x[-1])),
-                                        vehicle_every=every))
+                        CouplingOptions(fe_x_range=(float(mesh.x[0]), float(mesh.x[-1])), vehicle_every=every))
     probes = ProbeRecorder(mesh, layers, scn.probes, scn.solver.formulation) if scn.probes else None
     n_steps = int(math.ceil(scn.duration_s / pavement.dt - 1e-9))
     logger.info("dt = %.4g s (stable %.4g s), %d steps, %d elements", pavement.dt, stable, n_steps, mesh.n_elements)
     return Simulation(scn, mesh, tuple(layers), pavement, contact, vehicle, patch_model, road, coupling, probes, n_steps)
+
+
+def static_solver(sim: Simulation, analysis: str):
+    """``f_surface -> (u, reactions)`` for the coupled static iteration.
+
+    One :class:`pavement.static.StaticSolver` serves every call: the stiffness and the AMG
+    hierarchy (or LU factors) are set up on the first call only, and each CG solve starts from
+    the previous solution (the contact forces change little between iterations). The solver is
+    the returned function's attribute ``solver`` and is freed with it.
+
+    With ``analysis="dynamic"`` (the initial state of a dynamic run) viscoelastic
+    layers take their long-term modulus: the truck has stood long enough for
+    the branches to relax, which is the state the dynamic run starts from.
+    """
+    from pavement.static import StaticSolver
+
+    layers = tuple(ly.long_term() for ly in sim.layers) if analysis == "dynamic" else sim.layers
+    solver = StaticSolver(sim.mesh, layers, boundary="table2", analysis=analysis,
+                          formulation=sim.scenario.solver.formulation)
+    last: list = [None]
+
+    def solve(f_surface):
+        res = solver.solve(f_surface, x0=last[0])
+        last[0] = res.u
+        logger.info("static solve: %s", {k: v for k, v in res.info.items() if isinstance(v, (int, float, str))})
+        return res.u, res.reactions
+
+    solve.solver = solver
+    return solve
 
 
 _COMPONENT = {"xx": 0, "yy": 1, "zz": 2, "yz": 3, "xz": 4, "xy": 5}

@@ -122,7 +122,7 @@ def _unflatten(arrays: Mapping[str, np.ndarray], kinds: Mapping[str, Any]) -> di
 
 
 # --------------------------------------------------------------------------- files
-from cosim.results import _fsync_dir  # noqa: E402  (one helper for both durable writers)
+from cosim.results import fsync_dir  # noqa: E402  (one helper for both durable writers)
 
 
 def _sha256_file(path: Path) -> str:
@@ -206,7 +206,7 @@ def save_checkpoint(directory: str | os.PathLike, step: int, state: Mapping[str,
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
-    _fsync_dir(d)
+    fsync_dir(d)
     logger.info("checkpoint at step %d written to %s", step, final)
     _prune(d, final, keep)
     return final

@@ -7,7 +7,6 @@ Existing code that imports ``cosim.interfaces`` keeps working; new code imports
 from vehicle_models.interfaces import (  # noqa: F401
     Causality,
     CausalityError,
-    LinearContactView,
     PavementModel,
     TyreSet,
     VehicleModel,

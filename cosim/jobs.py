@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.build import Simulation, build_simulation
+from cosim.build import Simulation, build_simulation, static_solver
 from cosim.config import Scenario, ScenarioError, load_scenario, save_resolved, scenario_fingerprint
 from cosim.runner import RecordPlan, RunSummary, simulate, steps_for_times
 
@@ -32,35 +32,6 @@ RESULTS = "results.nc"
 SCENARIO = "scenario.toml"
 CHECKPOINTS = "checkpoints"
 SUMMARY = "summary.json"
-
-
-def _static_solver(sim: Simulation, analysis: str):
-    """``f_surface -> (u, reactions)`` for the coupled static iteration.
-
-    One :class:`pavement.static.StaticSolver` serves every call: the stiffness and the AMG
-    hierarchy (or LU factors) are set up on the first call only, and each CG solve starts from
-    the previous solution (the contact forces change little between iterations). The solver is
-    the returned function's attribute ``solver`` and is freed with it.
-
-    With ``analysis="dynamic"`` (the initial state of a dynamic run) viscoelastic
-    layers take their long-term modulus: the truck has stood long enough for
-    the branches to relax, which is the state the dynamic run starts from.
-    """
-    from pavement.static import StaticSolver
-
-    layers = tuple(ly.long_term() for ly in sim.layers) if analysis == "dynamic" else sim.layers
-    solver = StaticSolver(sim.mesh, layers, boundary="table2", analysis=analysis,
-                          formulation=sim.scenario.solver.formulation)
-    last: list = [None]
-
-    def solve(f_surface):
-        res = solver.solve(f_surface, x0=last[0])
-        last[0] = res.u
-        logger.info("static solve: %s", {k: v for k, v in res.info.items() if isinstance(v, (int, float, str))})
-        return res.u, res.reactions
-
-    solve.solver = solver
-    return solve
 
 
 def _plane_grid(sim: Simulation, plane: str):
@@ -205,7 +176,7 @@ def run_scenario(scn: Scenario | str | os.PathLike, out_dir: str | os.PathLike, 
     static_info = None
     if scn.static.enabled:
         t0 = _time.perf_counter()
-        res = sim.coupling.static_equilibrium(_static_solver(sim, "dynamic"), tol=scn.static.tolerance,
+        res = sim.coupling.static_equilibrium(static_solver(sim, "dynamic"), tol=scn.static.tolerance,
                                               max_iterations=scn.static.max_iterations)
         static_info = {"iterations": res.iterations, "change": res.change, "forces": res.forces.tolist(),
                        "wall_s": _time.perf_counter() - t0}
@@ -315,7 +286,7 @@ def static_analysis(scn: Scenario | str | os.PathLike, out_dir: str | os.PathLik
     out.mkdir(parents=True, exist_ok=True)
     save_resolved(scn, out / SCENARIO)
     sim = build_simulation(scn)
-    res = sim.coupling.static_equilibrium(_static_solver(sim, "static"), tol=scn.static.tolerance,
+    res = sim.coupling.static_equilibrium(static_solver(sim, "static"), tol=scn.static.tolerance,
                                           max_iterations=scn.static.max_iterations)
     u = sim.pavement.u
     xy = np.asarray(sim.vehicle.contact_xy(0.0), float)

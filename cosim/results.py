@@ -256,7 +256,7 @@ def _fsync_path(path: Path) -> None:
         os.close(fd)
 
 
-def _fsync_dir(path: Path) -> None:
+def fsync_dir(path: Path) -> None:
     try:
         fd = os.open(path, os.O_RDONLY)
     except OSError:
@@ -470,7 +470,7 @@ class ResultsWriter:
         os.replace(tmp, self.path)
         if self.fsync:
             _fsync_path(self.path)
-            _fsync_dir(self.path.parent)
+            fsync_dir(self.path.parent)
 
     @staticmethod
     def _var(ds: Any, name: str, dtype: str, dims: tuple, units: str, long_name: str, *,
@@ -828,7 +828,7 @@ def truncate_results(path: str | os.PathLike, t: float) -> None:
                     nv[sl] = v[sl]
     _fsync_path(tmp)
     os.replace(tmp, path)
-    _fsync_dir(path.parent)
+    fsync_dir(path.parent)
 
 
 def read_results(path: str | os.PathLike, *, lazy: bool = False):

@@ -44,9 +44,11 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["ISO8608_CLASSES", "iso8608_gd0", "iso8608_psd", "RoadProfile", "TabulatedRoad"]
+__all__ = ["ISO8608_CLASSES", "iso8608_gd0", "iso8608_psd", "RoadProfile", "TabulatedRoad", "hermite_lookup",
+           "hermite_table"]
 
 ISO8608_CLASSES = "ABCDEFGH"
 N0 = 0.1
@@ -212,9 +214,54 @@ class RoadProfile:
         return h, s
 
 
+@njit(cache=True)
+def hermite_lookup(x, x_min, dx, h, s):
+    """Cubic-Hermite height and slope of a tabulated road at one point (the one definition).
+
+    Parameters
+    ----------
+    x : float
+        Longitudinal position [m].
+    x_min, dx : float
+        First grid point and spacing [m].
+    h, s : ndarray (m,)
+        Heights [m] and slopes [-] at ``x_min + j dx``, ``m >= 2``.
+
+    Returns
+    -------
+    height : float
+        [m]; beyond the grid the end value is held.
+    slope : float
+        ``dh/dx`` [-]; 0 beyond the grid.
+    """
+    u = (x - x_min) / dx
+    inside = u >= 0.0 and u <= h.size - 1
+    fl = math.floor(u)
+    top = h.size - 2
+    j = 0 if fl < 0.0 else (top if fl > top else int(fl))
+    t = u - j
+    t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
+    h0 = h[j]
+    h1 = h[j + 1]
+    m0 = s[j] * dx
+    m1 = s[j + 1] * dx
+    t2 = t * t
+    t3 = t * t * t
+    z = (2 * t3 - 3 * t2 + 1) * h0 + (t3 - 2 * t2 + t) * m0 + (-2 * t3 + 3 * t2) * h1 + (t3 - t2) * m1
+    d = (6 * t2 - 6 * t) * h0 + (3 * t2 - 4 * t + 1) * m0 + (-6 * t2 + 6 * t) * h1 + (3 * t2 - 2 * t) * m1
+    return z, (d / dx if inside else 0.0)
+
+
+@njit(cache=True)
+def hermite_table(x, x_min, dx, h, s, height, slope):
+    """:func:`hermite_lookup` at every point of ``x`` (n,) into ``height``, ``slope`` (n,) [m], [-]."""
+    for i in range(x.size):
+        height[i], slope[i] = hermite_lookup(x[i], x_min, dx, h, s)
+
+
 @dataclass(frozen=True, eq=False)
 class TabulatedRoad:
-    """A :class:`RoadProfile` sampled on a uniform grid, cubic-Hermite interpolated.
+    """A :class:`RoadProfile` sampled on a uniform grid, cubic-Hermite interpolated (:func:`hermite_lookup`).
 
     Outside the grid the end values are held (height) and the slope is 0.
     """
@@ -224,25 +271,20 @@ class TabulatedRoad:
     h: NDArray[np.float64]
     s: NDArray[np.float64]
 
-    def _locate(self, x: ArrayLike) -> tuple[NDArray[np.intp], NDArray[np.float64], NDArray[np.bool_]]:
+    def lookup(self, x: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Height [m] and slope [-] at positions ``x`` [m] (any shape)."""
         x = np.asarray(x, dtype=float)
-        u = (x - self.x_min) / self.dx
-        inside = (u >= 0.0) & (u <= self.h.size - 1)
-        i = np.clip(np.floor(u).astype(np.intp), 0, self.h.size - 2)
-        t = np.clip(u - i, 0.0, 1.0)
-        return i, t, inside
+        flat = np.ascontiguousarray(x).reshape(-1)
+        height = np.empty(flat.size)
+        slope = np.empty(flat.size)
+        hermite_table(flat, float(self.x_min), float(self.dx), np.ascontiguousarray(self.h, dtype=float),
+                      np.ascontiguousarray(self.s, dtype=float), height, slope)
+        return height.reshape(x.shape), slope.reshape(x.shape)
 
     def height(self, x: ArrayLike) -> NDArray[np.float64]:
-        i, t, _ = self._locate(x)
-        h0, h1 = self.h[i], self.h[i + 1]
-        m0, m1 = self.s[i] * self.dx, self.s[i + 1] * self.dx
-        t2, t3 = t * t, t * t * t
-        return (2 * t3 - 3 * t2 + 1) * h0 + (t3 - 2 * t2 + t) * m0 + (-2 * t3 + 3 * t2) * h1 + (t3 - t2) * m1
+        """Height [m] at ``x`` [m] (any shape)."""
+        return self.lookup(x)[0]
 
     def slope(self, x: ArrayLike) -> NDArray[np.float64]:
-        i, t, inside = self._locate(x)
-        h0, h1 = self.h[i], self.h[i + 1]
-        m0, m1 = self.s[i] * self.dx, self.s[i + 1] * self.dx
-        t2 = t * t
-        d = (6 * t2 - 6 * t) * h0 + (3 * t2 - 4 * t + 1) * m0 + (-6 * t2 + 6 * t) * h1 + (3 * t2 - 2 * t) * m1
-        return np.where(inside, d / self.dx, 0.0)
+        """``dh/dx`` [-] at ``x`` [m] (any shape); 0 beyond the grid."""
+        return self.lookup(x)[1]

@@ -67,15 +67,17 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
-from cosim._exchange_kernels import RULES, patch_dimensions
 from pavement.contact import bowl_profile
 from vehicle_models.tyre_law import tyre_force, tyre_law
 
 __all__ = [
     "tyre_force",
     "tyre_law",
+    "RULES",
+    "patch_dimensions",
     "contact_area",
     "PCA_ASPECT",
     "PAPER_PATCH_WIDTH",
@@ -91,6 +93,49 @@ PAPER_PATCH_WIDTH = 0.216
 
 PAPER_SQRT_RATIO = 2.16
 """Width/length of the patch under the alternative reading ``L_x^2 = W g / (2.16 P)`` [-]."""
+
+
+#: codes of :attr:`PatchModel.length_rule` (index in this tuple)
+RULES = ("ratio", "width", "paper", "paper_sqrt")
+
+
+@njit(cache=True)
+def patch_dimensions(fz, pressure, tread, rule, aspect, shape_factor, paper_width, sqrt_ratio, length, width):
+    """Patch length and width of contact forces ``fz`` (the numba kernel behind :meth:`PatchModel.dimensions`).
+
+    Parameters
+    ----------
+    fz, pressure, tread : ndarray (n,)
+        Contact force [N] (negative counts as 0), inflation pressure [Pa], tread width [m].
+    rule : int
+        Index of the length rule in :data:`RULES`.
+    aspect : float
+        Length/width of rule ``"ratio"`` [-].
+    shape_factor : float
+        Area / (length * width): 1 (rectangle) or pi/4 (ellipse) [-].
+    paper_width, sqrt_ratio : float
+        Width of rule ``"paper"`` [m]; width/length of rule ``"paper_sqrt"`` [-].
+    length, width : ndarray (n,)
+        Output: extents along x and along y [m]; ``shape_factor * length * width = fz / pressure``.
+    """
+    for i in range(fz.size):
+        f = fz[i]
+        if f < 0.0:
+            f = 0.0
+        a = f / pressure[i] / shape_factor
+        if rule == 0:
+            w = math.sqrt(a / aspect)
+            length[i] = aspect * w
+            width[i] = w
+        elif rule == 3:
+            ln = math.sqrt(a / sqrt_ratio)
+            length[i] = ln
+            width[i] = sqrt_ratio * ln
+        else:
+            w = paper_width if rule == 2 else tread[i]
+            length[i] = a / w
+            width[i] = w
+
 
 
 def contact_area(fz: ArrayLike, pressure: ArrayLike) -> NDArray[np.float64]:
@@ -148,7 +193,7 @@ class PatchModel:
             raise ValueError(f"PatchModel.bowl_radius = {self.bowl_radius!r} is outside the allowed range (0, 1]")
 
     @property
-    def _shape_factor(self) -> float:
+    def shape_factor(self) -> float:
         """Area / (length * width): 1 for the rectangle, pi/4 for the ellipse."""
         return 1.0 if self.shape == "rectangle" else math.pi / 4.0
 
@@ -176,10 +221,10 @@ class PatchModel:
         shape = fz_arr.shape
         length = np.empty(shape)
         w = np.empty(shape)
-        # the coupling's kernel exchange uses the same kernel
+        # the coupling's compiled exchange calls the same kernel
         patch_dimensions(np.ascontiguousarray(fz_arr).ravel(), np.ascontiguousarray(p_arr).ravel(),
                          np.ascontiguousarray(w_arr).ravel(), RULES.index(self.length_rule), float(self.aspect),
-                         self._shape_factor, PAPER_PATCH_WIDTH, PAPER_SQRT_RATIO, length.reshape(-1), w.reshape(-1))
+                         self.shape_factor, PAPER_PATCH_WIDTH, PAPER_SQRT_RATIO, length.reshape(-1), w.reshape(-1))
         return length, w
 
     def area(self, fz: ArrayLike, pressure: ArrayLike) -> NDArray[np.float64]:

@@ -94,9 +94,17 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 from numpy.typing import NDArray
 
+from pavement.kernels_contact import (
+    BOWL_CELLS,
+    ELLIPSE_CELLS,
+    GL_W,
+    GL_X,
+    sample_kernel,
+    spread_kernel,
+    weights_kernel,
+)
 from pavement.mesh import LayeredMesh
 
 __all__ = [
@@ -121,9 +129,6 @@ PROFILES = ("uniform", "bowl")
 BOWL_PEAK_RATIO = 2.0 / 0.7
 #: radius of the bowl's central dome, in units of the patch half axes
 BOWL_RADIUS = 0.25
-#: ellipses: the outer (phi) quadrature is split into at least this many equal cells (uniform / bowl)
-ELLIPSE_CELLS = 4
-BOWL_CELLS = 8
 
 
 # --------------------------------------------------------------------------------------------------
@@ -290,298 +295,6 @@ def pressure_profile(u: NDArray, v: NDArray, shape: str = "ellipse", profile: st
 
 
 # --------------------------------------------------------------------------------------------------
-# numba kernels (per step)
-# --------------------------------------------------------------------------------------------------
-def _gauss_table(nmax: int = 16) -> tuple[NDArray, NDArray]:
-    """Gauss-Legendre nodes/weights on [-1, 1]: row ``n`` holds the ``n``-point rule."""
-    X = np.zeros((nmax + 1, nmax))
-    W = np.zeros((nmax + 1, nmax))
-    for n in range(1, nmax + 1):
-        x, w = np.polynomial.legendre.leggauss(n)
-        X[n, :n] = x
-        W[n, :n] = w
-    return X, W
-
-
-_GL_X, _GL_W = _gauss_table()
-
-
-@njit(cache=True)
-def _locate(grid, v):
-    """Index ``e`` of the interval ``[grid[e], grid[e+1]]`` containing ``v`` (clipped)."""
-    e = np.searchsorted(grid, v) - 1
-    e = max(e, 0)
-    e = min(e, grid.size - 2)
-    return e
-
-
-@njit(cache=True)
-def _moments(x0, x1, c, sig, mode, h2):
-    """``I0 = int f dx``, ``I1 = int f (x - c) dx`` over [x0, x1] for ``f = 1`` (``mode`` 0) or
-    ``f = (h2 - ((x - c)/sig)^2)^2`` (``mode`` 2: the dome along a chord, ``h2`` its squared half
-    length in units of ``sig``), in closed form."""
-    if mode == 0:
-        return x1 - x0, 0.5 * ((x1 - c) ** 2 - (x0 - c) ** 2)
-    t0 = (x0 - c) / sig
-    t1 = (x1 - c) / sig
-    h4 = h2 * h2
-    P1 = t1 * (h4 - t1 * t1 * (2.0 * h2 / 3.0 - t1 * t1 / 5.0))
-    P0 = t0 * (h4 - t0 * t0 * (2.0 * h2 / 3.0 - t0 * t0 / 5.0))
-    s1 = t1 * t1
-    s0 = t0 * t0
-    Q1 = s1 * (0.5 * h4 - s1 * (0.5 * h2 - s1 / 6.0))
-    Q0 = s0 * (0.5 * h4 - s0 * (0.5 * h2 - s0 / 6.0))
-    return sig * (P1 - P0), sig * sig * (Q1 - Q0)
-
-
-@njit(cache=True)
-def _line_weights(grid, lo, hi, c, sig, mode, h2, i0, out):
-    """Exact ``out[i - i0] = int_{[lo, hi] on the mesh} f N_i dx`` for the 1-D hat functions ``N_i``
-    of ``grid`` (``f`` as in :func:`_moments`); ``out`` is zeroed first. Returns ``int_lo^hi f dx``
-    (the whole interval, also the part beyond the mesh)."""
-    for q in range(out.size):
-        out[q] = 0.0
-    full, _ = _moments(lo, hi, c, sig, mode, h2)
-    l2 = max(lo, grid[0])
-    h2_ = min(hi, grid[-1])
-    if h2_ <= l2:
-        return full
-    e0 = _locate(grid, l2)
-    e1 = _locate(grid, h2_)
-    for e in range(e0, e1 + 1):
-        x0 = max(l2, grid[e])
-        x1 = min(h2_, grid[e + 1])
-        if x1 <= x0:
-            continue
-        I0, I1 = _moments(x0, x1, c, sig, mode, h2)
-        right = (I1 + (c - grid[e]) * I0) / (grid[e + 1] - grid[e])
-        out[e - i0] += I0 - right
-        out[e + 1 - i0] += right
-    return full
-
-
-@njit(cache=True)
-def _ellipse_add(xn, yn, cx, cy, a, b, mode, scale, ng, gx, gw, nsub, ix0, iy0, nxp, w, o, lu, tmp):
-    """Add ``scale * int_E f N dA`` over the ellipse ``E`` (centre ``cx, cy``, semi-axes ``a, b``)
-    to the block ``w[o:]`` (rows of ``nxp`` nodes from ``(iy0, ix0)``) and return ``scale * int_E f dA``
-    (also the part beyond the mesh). ``f = 1`` (``mode`` 0) or the dome ``(1 - rho^2)^2`` (``mode``
-    2, ``rho`` the normalised radius). Gauss-Legendre (``ng`` points) in ``phi``,
-    ``y = cy + b sin(phi)``, on cells split at the y mesh lines, their mirrors, the crossings of the
-    boundary with the x mesh lines and ``nsub`` equal parts; chords integrated exactly."""
-    Y0 = yn[0]
-    Y1 = yn[-1]
-    tol = 1e-13
-    nb = 0
-    tmp[nb] = -0.5 * math.pi
-    tmp[nb + 1] = 0.5 * math.pi
-    nb += 2
-    for yk in yn:
-        t = (yk - cy) / b
-        if -1.0 < t < 1.0:
-            f = math.asin(t)
-            tmp[nb] = f
-            tmp[nb + 1] = -f
-            nb += 2
-    for xk in xn:
-        t = abs(xk - cx) / a
-        if t < 1.0:
-            f = math.acos(t)
-            tmp[nb] = f
-            tmp[nb + 1] = -f
-            nb += 2
-    for k in range(1, nsub):
-        tmp[nb] = math.pi * (k / nsub - 0.5)
-        nb += 1
-    ph = tmp[:nb]
-    ph.sort()
-    m_ = 0  # unique breakpoints, in place
-    for k in range(nb):
-        if m_ == 0 or ph[k] - ph[m_ - 1] > tol:
-            ph[m_] = ph[k]
-            m_ += 1
-    ph[m_ - 1] = 0.5 * math.pi
-    total = 0.0
-    for jc in range(m_ - 1):
-        f0 = ph[jc]
-        f1 = ph[jc + 1]
-        for jg in range(ng):
-            fq = 0.5 * (f0 + f1) + 0.5 * (f1 - f0) * gx[jg]
-            cphi = math.cos(fq)
-            yq = cy + b * math.sin(fq)
-            wy = 0.5 * (f1 - f0) * gw[jg] * b * cphi
-            half = a * cphi
-            if half <= 0.0:
-                continue
-            T = _line_weights(xn, cx - half, cx + half, cx, a, mode, cphi * cphi, ix0, lu)
-            total += scale * wy * T
-            if Y0 <= yq <= Y1:
-                ey = _locate(yn, yq)
-                ty = (yq - yn[ey]) / (yn[ey + 1] - yn[ey])
-                r0 = o + (ey - iy0) * nxp
-                r1 = r0 + nxp
-                for ii in range(nxp):
-                    val = scale * wy * lu[ii]
-                    w[r0 + ii] += (1.0 - ty) * val
-                    w[r1 + ii] += ty * val
-    return total
-
-
-def weights_scratch_size(nnx: int, nny: int) -> tuple[int, int]:
-    """Shape ``(5, m)`` of the float scratch :func:`_weights_fill` needs on a surface of ``nny x nnx`` nodes."""
-    return 5, 2 * nnx + 2 * nny + max(ELLIPSE_CELLS, BOWL_CELLS) + 2
-
-
-@njit(cache=True)
-def _weights_layout(xn, yn, px, py, pl, pw, ix0, iy0, nxs, nys, offset, status):
-    """Node blocks of the patches ``(px, py, pl, pw)`` (n,) on the surface grid ``xn`` x ``yn``.
-
-    Writes ``ix0, iy0, nxs, nys, status`` (n,) and ``offset`` (n + 1,) in place (``status[p] = 1``
-    if patch p reaches beyond the mesh, 0 otherwise) and returns ``offset[n]``, the number of weights.
-    """
-    n = px.size
-    offset[0] = 0
-    X0 = xn[0]
-    X1 = xn[-1]
-    Y0 = yn[0]
-    Y1 = yn[-1]
-    for p in range(n):
-        status[p] = 0
-        a = 0.5 * pl[p]
-        b = 0.5 * pw[p]
-        lo_x = max(px[p] - a, X0)
-        hi_x = min(px[p] + a, X1)
-        lo_y = max(py[p] - b, Y0)
-        hi_y = min(py[p] + b, Y1)
-        tolx = 1e-12 * max(1.0, abs(X0), abs(X1))
-        toly = 1e-12 * max(1.0, abs(Y0), abs(Y1))
-        if px[p] - a < X0 - tolx or px[p] + a > X1 + tolx or py[p] - b < Y0 - toly or py[p] + b > Y1 + toly:
-            status[p] = 1
-        if hi_x <= lo_x or hi_y <= lo_y:
-            ix0[p] = 0
-            iy0[p] = 0
-            nxs[p] = 0
-            nys[p] = 0
-        else:
-            ex0 = _locate(xn, lo_x)
-            ex1 = _locate(xn, hi_x)
-            ey0 = _locate(yn, lo_y)
-            ey1 = _locate(yn, hi_y)
-            ix0[p] = ex0
-            iy0[p] = ey0
-            nxs[p] = ex1 - ex0 + 2
-            nys[p] = ey1 - ey0 + 2
-        offset[p + 1] = offset[p] + nxs[p] * nys[p]
-    return offset[n]
-
-
-@njit(cache=True)
-def _weights_fill(xn, yn, px, py, pl, pw, shape, prof, bowl_c0, bowl_c1, bowl_r0, ngauss, nsub_ell, nsub_bowl, glx, glw,
-                  ix0, iy0, nxs, nys, offset, w, coverage, scratch):
-    """Weights ``w[offset[p]:offset[p+1]]`` and ``coverage`` (n,) of the patches laid out by
-    :func:`_weights_layout`, in place (``w`` needs at least ``offset[n]`` entries; ``scratch``: float
-    ``(5, m)`` of :func:`weights_scratch_size`).
-
-    Pressure ``q = c0 + c1 (1 - rho^2/r0^2)^2`` inside the central dome ``rho < r0``, ``c0``
-    elsewhere (``bowl_c0, bowl_c1, bowl_r0`` of :func:`bowl_parameters`; uniform: ``c0 = 1,
-    c1 = 0``). The plateau term: rectangles exactly (outer products of 1-D hat integrals), ellipses
-    by :func:`_ellipse_add`; the dome (an ellipse of semi-axes ``r0 L/2, r0 W/2``) by
-    :func:`_ellipse_add`. The same integrals normalise (partition of unity to rounding).
-    """
-    n = px.size
-    for p in range(n):
-        nxp = nxs[p]
-        nyp = nys[p]
-        if nxp == 0 or nyp == 0:
-            # entirely off the mesh: no weights
-            coverage[p] = 0.0
-            continue
-        a = 0.5 * pl[p]
-        b = 0.5 * pw[p]
-        cx = px[p]
-        cy = py[p]
-        c1 = bowl_c1[p] if prof[p] == 1 else 0.0
-        c0 = bowl_c0[p] if prof[p] == 1 else 1.0
-        o = offset[p]
-        for q in range(o, o + nxp * nyp):
-            w[q] = 0.0
-        lu = scratch[0, :nxp]
-        ng = ngauss[p]
-        if shape[p] == 0:
-            ru = scratch[2, :nyp]
-            Tux = _line_weights(xn, cx - a, cx + a, cx, a, 0, 0.0, ix0[p], lu)
-            Tuy = _line_weights(yn, cy - b, cy + b, cy, b, 0, 0.0, iy0[p], ru)
-            total = c0 * Tux * Tuy
-            for jj in range(nyp):
-                for ii in range(nxp):
-                    w[o + jj * nxp + ii] = c0 * ru[jj] * lu[ii]
-        else:
-            total = _ellipse_add(xn, yn, cx, cy, a, b, 0, c0, ng, glx[ng], glw[ng], nsub_ell, ix0[p], iy0[p], nxp,
-                                 w, o, lu, scratch[4])
-        if c1 != 0.0:
-            r0 = bowl_r0[p]
-            total += _ellipse_add(xn, yn, cx, cy, r0 * a, r0 * b, 2, c1, ng, glx[ng], glw[ng], nsub_bowl, ix0[p],
-                                  iy0[p], nxp, w, o, lu, scratch[4])
-        cov = 0.0
-        for q in range(o, o + nxp * nyp):
-            val = w[q] / total
-            w[q] = val
-            cov += val
-        coverage[p] = cov
-
-
-@njit(cache=True)
-def _weights_kernel(xn, yn, px, py, pl, pw, shape, prof, bowl_c0, bowl_c1, bowl_r0, ngauss, nsub_ell, nsub_bowl, clip, glx,
-                    glw):
-    """Weights of all patches (allocating driver of :func:`_weights_layout` and :func:`_weights_fill`;
-    see :func:`patch_weights`). Returns ``(status, ix0, iy0, nx, ny, offset, w, coverage)``;
-    ``status[p] = 1`` if patch p leaves the mesh (then, unless ``clip``, no weights are computed).
-    """
-    n = px.size
-    ix0 = np.empty(n, dtype=np.int64)
-    iy0 = np.empty(n, dtype=np.int64)
-    nxs = np.empty(n, dtype=np.int64)
-    nys = np.empty(n, dtype=np.int64)
-    status = np.zeros(n, dtype=np.int64)
-    offset = np.zeros(n + 1, dtype=np.int64)
-    size = _weights_layout(xn, yn, px, py, pl, pw, ix0, iy0, nxs, nys, offset, status)
-    w = np.zeros(size)
-    coverage = np.zeros(n)
-    if clip == 0:
-        for p in range(n):
-            if status[p] != 0:
-                return status, ix0, iy0, nxs, nys, offset, w, coverage
-    scratch = np.empty((5, 2 * xn.size + 2 * yn.size + max(nsub_ell, nsub_bowl) + 2))
-    _weights_fill(xn, yn, px, py, pl, pw, shape, prof, bowl_c0, bowl_c1, bowl_r0, ngauss, nsub_ell, nsub_bowl, glx,
-                  glw, ix0, iy0, nxs, nys, offset, w, coverage, scratch)
-    return status, ix0, iy0, nxs, nys, offset, w, coverage
-
-
-@njit(cache=True)
-def _spread_kernel(ix0, iy0, nxs, nys, offset, w, forces, out):
-    """``out[iy0+j, ix0+i] += forces[p] * w[offset[p] + j*nx + i]`` for every patch."""
-    for p in range(ix0.size):
-        F = forces[p]
-        o = offset[p]
-        nx = nxs[p]
-        for j in range(nys[p]):
-            for i in range(nx):
-                out[iy0[p] + j, ix0[p] + i] += F * w[o + j * nx + i]
-
-
-@njit(cache=True)
-def _sample_kernel(ix0, iy0, nxs, nys, offset, w, field, out):
-    """``out[p] = sum w * field`` under every patch (transpose of :func:`_spread_kernel`)."""
-    for p in range(ix0.size):
-        o = offset[p]
-        nx = nxs[p]
-        s = 0.0
-        for j in range(nys[p]):
-            for i in range(nx):
-                s += w[o + j * nx + i] * field[iy0[p] + j, ix0[p] + i]
-        out[p] = s
-
-
-# --------------------------------------------------------------------------------------------------
 # drivers
 # --------------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
@@ -677,9 +390,9 @@ def patch_weights(
         sel = (patches.profile == 1) & (patches.shape == code)
         if sel.any():
             b0[sel], b1[sel], br[sel] = bowl_parameters(name, peak_ratio, radius)
-    status, ix0, iy0, nxs, nys, offset, w, cov = _weights_kernel(
+    status, ix0, iy0, nxs, nys, offset, w, cov = weights_kernel(
         mesh.x, mesh.y, patches.x, patches.y, patches.length, patches.width, patches.shape, patches.profile,
-        b0, b1, br, ng, ELLIPSE_CELLS, BOWL_CELLS, 1 if outside == "clip" else 0, _GL_X, _GL_W,
+        b0, b1, br, ng, ELLIPSE_CELLS, BOWL_CELLS, 1 if outside == "clip" else 0, GL_X, GL_W,
     )
     if outside == "error" and status.any():
         p = int(np.argmax(status))
@@ -708,7 +421,7 @@ def spread(weights: PatchWeights, forces: NDArray, out: NDArray) -> None:
         raise ValueError(f"forces has shape {F.shape}, expected ({len(weights)},)")
     if out.shape != tuple(weights.surface_shape):
         raise ValueError(f"out has shape {out.shape}, expected surface shape {weights.surface_shape}")
-    _spread_kernel(weights.ix0, weights.iy0, weights.nx, weights.ny, weights.offset, weights.w, F, out)
+    spread_kernel(weights.ix0, weights.iy0, weights.nx, weights.ny, weights.offset, weights.w, F, out)
 
 
 def sample(weights: PatchWeights, field: NDArray, out: NDArray | None = None) -> NDArray[np.float64]:
@@ -730,7 +443,7 @@ def sample(weights: PatchWeights, field: NDArray, out: NDArray | None = None) ->
         raise ValueError(f"field has shape {field.shape}, expected surface shape {weights.surface_shape}")
     if out is None:
         out = np.empty(len(weights))
-    _sample_kernel(weights.ix0, weights.iy0, weights.nx, weights.ny, weights.offset, weights.w, field, out)
+    sample_kernel(weights.ix0, weights.iy0, weights.nx, weights.ny, weights.offset, weights.w, field, out)
     return out
 
 

@@ -68,7 +68,7 @@ MONOMIALS = ((0, 0, 0), (1, 0, 0), (0, 1, 0), (0, 0, 1), (0, 1, 1), (1, 0, 1), (
 #: element mean of each monomial squared
 MONOMIAL_WEIGHTS = np.array([1.0, 1 / 3, 1 / 3, 1 / 3, 1 / 9, 1 / 9, 1 / 9])
 # Voigt order: xx, yy, zz, yz, xz, xy (engineering shear strains)
-_RELAXED = {1: (0, 4, 5), 2: (1, 3, 5), 3: (2, 3, 4)}  # monomial -> components freed by bubbles
+RELAXED = {1: (0, 4, 5), 2: (1, 3, 5), 3: (2, 3, 4)}  # monomial -> components freed by bubbles
 
 
 def constitutive_matrix(lam: float, mu: float) -> NDArray[np.float64]:
@@ -119,7 +119,7 @@ def monomial_constitutive(lam: float, mu: float, formulation: str = "incompatibl
     D = constitutive_matrix(lam, mu)
     Dm = np.repeat(D[None], 7, axis=0)
     if formulation == "incompatible":
-        for m, rel in _RELAXED.items():
+        for m, rel in RELAXED.items():
             keep = [i for i in range(6) if i not in rel]
             rel = list(rel)
             Dc = np.zeros((6, 6))
@@ -157,8 +157,8 @@ def brick_strain(
     eps = np.zeros(6)
     for m, mono in enumerate(MONOMIALS):
         em = S[m] @ ue
-        if formulation == "incompatible" and m in _RELAXED:
-            rel = list(_RELAXED[m])
+        if formulation == "incompatible" and m in RELAXED:
+            rel = list(RELAXED[m])
             keep = [i for i in range(6) if i not in rel]
             em = em.copy()
             em[rel] = -np.linalg.solve(D[np.ix_(rel, rel)], D[np.ix_(rel, keep)] @ em[keep])

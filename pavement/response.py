@@ -45,10 +45,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from pavement.element import _RELAXED, MONOMIALS, constitutive_matrix
+from pavement.element import RELAXED, MONOMIALS, constitutive_matrix
 from pavement.materials import Layer, MaterialArrays, material_arrays, prony_table
 from pavement.mesh import LayeredMesh
-from pavement.static import _axis_operators
+from pavement.static import axis_operators
 from pavement.viscoelastic import viscoelastic_slabs
 
 __all__ = ["QUANTITIES", "PlaneField", "ProbeSet", "plane_field", "plane_probes"]
@@ -74,7 +74,7 @@ def _condensers(lam: float, mu: float, formulation: str) -> NDArray[np.float64]:
     R = np.repeat(np.eye(6)[None], 7, axis=0)
     if formulation == "incompatible":
         D = constitutive_matrix(lam, mu)
-        for m, rel in _RELAXED.items():
+        for m, rel in RELAXED.items():
             rel = list(rel)
             keep = [i for i in range(6) if i not in rel]
             Rm = np.zeros((6, 6))
@@ -186,7 +186,7 @@ class ProbeSet:
         self.mu = mat.mu[L]
 
         # strain operator B (n, 6, 24) = sum_{m,d} val_m / h_d  R_m^L G[d, m]
-        G = _axis_operators()  # (3, 7, 6, 24)
+        G = axis_operators()  # (3, 7, 6, 24)
         vals = np.empty((n, 7))
         for m, (pa, pb, pc) in enumerate(MONOMIALS):
             vals[:, m] = xi**pa * eta**pb * zeta**pc

@@ -156,7 +156,7 @@ _PAIRS = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))  # order of the six ax
 # --------------------------------------------------------------------------------------------------
 # element matrices split by axis
 # --------------------------------------------------------------------------------------------------
-def _axis_operators() -> NDArray[np.float64]:
+def axis_operators() -> NDArray[np.float64]:
     """``G`` (3, 7, 6, 24): per-axis parts of the strain operator, ``S_m = sum_d G[d, m] / h_d``."""
     G = np.zeros((3, 7, 6, 24))
     with np.errstate(divide="ignore"):
@@ -185,7 +185,7 @@ def axis_matrices(lam: NDArray, mu: NDArray, formulation: str = "incompatible") 
     """
     lam = np.atleast_1d(np.asarray(lam, dtype=float))
     mu = np.atleast_1d(np.asarray(mu, dtype=float))
-    G = _axis_operators()
+    G = axis_operators()
     out = np.zeros((lam.size, 6, 24, 24))
     for L in range(lam.size):
         Dm = monomial_constitutive(float(lam[L]), float(mu[L]), formulation)

@@ -44,3 +44,90 @@ def test_cosim_interfaces_reexports_the_same_objects():
 
     for name in new.__all__:
         assert getattr(old, name) is getattr(new, name), name
+
+
+#: module-level private names used across modules on purpose, with the reason (each one is a debt to pay)
+ALLOWED_PRIVATE = {
+    # pavement/static.py is being reworked by its owner this session (infinite elements); its smoother switch
+    # stays private until that lands: the test and the benchmark set it to compare the smoothers
+    ("tests/test_static.py", "pavement.static._FINE_SMOOTHER"),
+    ("benchmarks/bench_static.py", "pavement.static._FINE_SMOOTHER"),
+    # the same file's MemAvailable probe, monkeypatched by its memory-limit test
+    ("tests/test_static.py", "pavement.static._mem_available"),
+    # pavement/kernels.py (another engineer's, this session): its import-time LLVM options, printed by the benchmark
+    ("benchmarks/bench_explicit.py", "pavement.kernels._LLVM_OPTIONS"),
+}
+
+
+def _private_uses(path: Path) -> list[tuple[int, str]]:
+    """``(line, "module._name")`` for every private module-level name ``path`` takes from another module:
+    ``from m import _x``, ``import m._x``, ``m._x`` on an imported module ``m`` (also via ``from p import m``
+    and ``import m as a``), and ``monkeypatch.setattr(m, "_x", ...)``. Dunder names are not private."""
+    import ast
+
+    def private(name: str) -> bool:
+        return name.startswith("_") and not (name.startswith("__") and name.endswith("__"))
+
+    def is_module(dotted: str) -> bool:
+        base = ROOT.joinpath(*dotted.split("."))
+        return base.with_suffix(".py").exists() or (base / "__init__.py").exists()
+
+    tree = ast.parse(path.read_text(), str(path))
+    here = ".".join(path.relative_to(ROOT).with_suffix("").parts)
+    pkg = here.rsplit(".", 1)[0]
+    modules: dict[str, str] = {}  # local name -> dotted module
+    found = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for a in node.names:
+                if any(private(p) for p in a.name.split(".")):
+                    found.append((node.lineno, a.name))
+                modules[a.asname or a.name.split(".")[0]] = a.name if a.asname else a.name.split(".")[0]
+        elif isinstance(node, ast.ImportFrom):
+            src = node.module or ""
+            if node.level:
+                src = ".".join(pkg.split(".")[: len(pkg.split(".")) - node.level + 1] + ([src] if src else []))
+            if any(private(p) for p in src.split(".")):
+                found.append((node.lineno, src))
+            for a in node.names:
+                if private(a.name):
+                    found.append((node.lineno, f"{src}.{a.name}"))
+                elif is_module(f"{src}.{a.name}" if src else a.name):
+                    modules[a.asname or a.name] = f"{src}.{a.name}" if src else a.name
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id in modules \
+                and private(node.attr):
+            found.append((node.lineno, f"{modules[node.value.id]}.{node.attr}"))
+        if isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.func.attr == "setattr" \
+                and len(node.args) >= 2 and isinstance(node.args[0], ast.Name) and node.args[0].id in modules \
+                and isinstance(node.args[1], ast.Constant) and isinstance(node.args[1].value, str) \
+                and private(node.args[1].value):
+            found.append((node.lineno, f"{modules[node.args[0].id]}.{node.args[1].value}"))
+    return sorted(set(found))
+
+
+def test_no_private_name_imported_across_modules():
+    """No module of cosim/, pavement/, vehicle_models/, tests/ or benchmarks/ uses another module's
+    ``_private`` name (what another module needs is public where it belongs); exceptions are listed
+    with their reason in ``ALLOWED_PRIVATE``."""
+    bad = []
+    for top in ("cosim", "pavement", "vehicle_models", "tests", "benchmarks"):
+        for path in sorted((ROOT / top).rglob("*.py")):
+            rel = path.relative_to(ROOT).as_posix()
+            for line, name in _private_uses(path):
+                if (rel, name) not in ALLOWED_PRIVATE:
+                    bad.append(f"{rel}:{line}: {name}")
+    assert not bad, "private names used across modules:\n" + "\n".join(bad)
+
+
+def test_private_name_check_catches_each_form(tmp_path, monkeypatch):
+    """The checker itself: each import form of a private name is reported (else the test above proves nothing)."""
+    src = ("import pavement.kernels as K\nfrom pavement import static\nfrom pavement.element import _X\n"
+           "a = K._LLVM\nb = static._y\nmonkeypatch.setattr(static, '_Z', 1)\nc = K.public\n")
+    path = ROOT / "tests" / "_probe_private_check.py"
+    try:
+        path.write_text(src)
+        names = [n for _, n in _private_uses(path)]
+    finally:
+        path.unlink()
+    assert names == ["pavement.element._X", "pavement.kernels._LLVM", "pavement.static._y", "pavement.static._Z"]

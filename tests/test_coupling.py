@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from cosim.master import Coupling, CouplingOptions
+from exchange_oracle import NumpyCoupling
 from cosim.road import RoadProfile
 from cosim.tyre import PatchModel
 from pavement.contact import SurfaceContact
@@ -96,17 +97,21 @@ def test_exchange_order_on_the_fe_pavement():
 
 class _WinklerStub:
     """A one-DOF pavement (mass m_p on a spring k_p and dashpot c_p) stepped by central differences,
-    exposing just what the coupling master uses; second order on its own."""
+    exposing just what the coupling master uses; second order on its own. Its surface is one element
+    200 m x 200 m (2 x 2 nodes moving together), so the coupling's patch weights sample its height
+    exactly and spread the whole force onto it."""
 
     class _Mesh:
         x = np.array([-100.0, 100.0])
+        y = np.array([-100.0, 100.0])
+        bounds = ((-100.0, 100.0), (-100.0, 100.0), (-1.0, 0.0))
 
     def __init__(self, dt, m=500.0, k=5e7, c=2e4):
         self.mesh = self._Mesh()
         self.dt, self.m, self.k, self.c = dt, m, k, c
-        self.u = np.zeros((1, 1))
+        self.u = np.zeros((2, 2))
         self.vh = 0.0  # velocity at t - dt/2
-        self.f_surface = np.zeros((1, 1))
+        self.f_surface = np.zeros((2, 2))
 
     def surface_uz(self):
         return self.u
@@ -114,34 +119,25 @@ class _WinklerStub:
     def step(self, n=1):
         for _ in range(n):
             # velocity at t_n for the dashpot from the half steps (second order: average with a predictor)
-            a_pred = (self.f_surface[0, 0] - self.k * self.u[0, 0] - self.c * self.vh) / self.m
+            f = self.f_surface.sum()
+            z = self.u[0, 0]
+            a_pred = (f - self.k * z - self.c * self.vh) / self.m
             v_n = self.vh + 0.5 * self.dt * a_pred
-            a = (self.f_surface[0, 0] - self.k * self.u[0, 0] - self.c * v_n) / self.m
+            a = (f - self.k * z - self.c * v_n) / self.m
             self.vh += self.dt * a
-            self.u[0, 0] += self.dt * self.vh
-
-
-class _OnePoint:
-    def weights(self, patches):
-        return None if len(patches) == 0 else 1
-
-    def sample(self, w, field):
-        return np.array([field[0, 0]])
-
-    def spread(self, w, forces, out):
-        out[0, 0] += forces[0]
+            self.u[...] = z + self.dt * self.vh
 
 
 def _stub_run(dt, extrapolate, T=0.2):
     car = QuarterCar(quarter_car_default(), speed=0.0, x0=0.0)
     pav = _WinklerStub(dt)
-    c = Coupling(pav, _OnePoint(), car, PatchModel(), None, CouplingOptions(extrapolate=extrapolate))
-    c._weights = 1
+    c = Coupling(pav, SurfaceContact(pav.mesh, outside="clip"), car, PatchModel(), None,
+                 CouplingOptions(extrapolate=extrapolate))
     # start off equilibrium: the car dropped from 5 mm above its static position
     f = car.static_equilibrium(np.zeros(1))
     x = car.get_state()["x"]
     car.set_initial_state((x[0] + 0.005, x[1]))
-    pav.u[0, 0] = -f[0] / pav.k  # the pavement in its static state
+    pav.u[...] = -f[0] / pav.k  # the pavement in its static state
     c.f_now[:] = f
     c.f_prev[:] = f
     for _ in range(int(round(T / dt))):
@@ -204,7 +200,7 @@ quantity = "ezz"
 """
 
 
-def _write_scenario(tmp_path, duration=0.008, ckpt=0):
+def write_scenario(tmp_path, duration=0.008, ckpt=0):
     p = tmp_path / "small.toml"
     p.write_text(SMALL_SCENARIO.format(duration=duration, ckpt=ckpt))
     return p
@@ -218,7 +214,7 @@ def test_cli_run_results_and_plot(tmp_path):
     roll (recorded from that state) are exactly 0 at t = 0."""
     import xarray as xr
 
-    scn = _write_scenario(tmp_path)
+    scn = write_scenario(tmp_path)
     out = tmp_path / "run"
     r = subprocess.run([sys.executable, "-m", "cosim", "run", str(scn), "--out", str(out), "-q"],
                        capture_output=True, text=True, timeout=600)
@@ -265,7 +261,7 @@ def test_vehicle_leaving_the_mesh_is_refused(tmp_path):
     from cosim.build import build_simulation
     from cosim.config import ScenarioError, load_scenario
 
-    scn = load_scenario(_write_scenario(tmp_path, duration=0.5))
+    scn = load_scenario(write_scenario(tmp_path, duration=0.5))
     with pytest.raises(ScenarioError, match=r"run\.duration.*at most"):
         build_simulation(scn)
 
@@ -281,13 +277,13 @@ def test_sigkill_then_resume_is_bit_identical(tmp_path):
 
     import xarray as xr
 
-    scn = _write_scenario(tmp_path, duration=0.05, ckpt=150)
+    scn = write_scenario(tmp_path, duration=0.05, ckpt=150)
     full, killed = tmp_path / "full", tmp_path / "killed"
     env = dict(os.environ, NUMBA_NUM_THREADS="2")
     # warm numba's on-disk cache first, so every compared process runs the same cached machine code
     # (a process that JIT-compiles the kernels itself was seen to differ at 1e-9 after a few hundred
     # steps; see the issue note)
-    warm = _write_scenario(tmp_path / "warm", duration=0.01, ckpt=150) if (tmp_path / "warm").mkdir() is None else None
+    warm = write_scenario(tmp_path / "warm", duration=0.01, ckpt=150) if (tmp_path / "warm").mkdir() is None else None
     r = subprocess.run([sys.executable, "-m", "cosim", "run", str(warm), "--out", str(tmp_path / "warm_out"), "-q"],
                        capture_output=True, text=True, timeout=600, env=env)
     assert r.returncode == 0, r.stderr
@@ -360,7 +356,7 @@ def test_unstable_run_stops_with_diagnosis_and_saved_state(tmp_path, monkeypatch
         return sim
 
     monkeypatch.setattr(jobs, "build_simulation", unstable_build)
-    scn = override(load_scenario(_write_scenario(tmp_path, duration=0.02)), {"solver.health_every": 20})
+    scn = override(load_scenario(write_scenario(tmp_path, duration=0.02)), {"solver.health_every": 20})
     with pytest.raises(InstabilityError) as info:
         jobs.run_scenario(scn, tmp_path / "bad", progress=False)
     e = info.value
@@ -372,7 +368,7 @@ def test_unstable_run_stops_with_diagnosis_and_saved_state(tmp_path, monkeypatch
 
 @pytest.mark.integration
 def test_coupled_static_state_reuses_one_solver_setup(tmp_path, monkeypatch):
-    """The coupled static iteration of `cosim run` (cosim.jobs._static_solver: one StaticSolver,
+    """The coupled static iteration of `cosim run` (cosim.build.static_solver: one StaticSolver,
     warm-started CG) gives the state of a fresh solve_static per call (the former behaviour) to the
     CG tolerance: contact forces to 1e-9 relative (measured 1e-12), displacement and reactions to
     1e-7 of their largest values (measured 2e-9 and 9e-9; rtol 1e-8). It assembles the stiffness
@@ -385,7 +381,7 @@ def test_coupled_static_state_reuses_one_solver_setup(tmp_path, monkeypatch):
     from cosim.config import load_scenario
     from pavement import static as st
 
-    scn = load_scenario(_write_scenario(tmp_path))
+    scn = load_scenario(write_scenario(tmp_path))
 
     def fresh_solve(sim):
         def solve(f):
@@ -417,7 +413,7 @@ def test_coupled_static_state_reuses_one_solver_setup(tmp_path, monkeypatch):
     monkeypatch.setattr(pyamg, "smoothed_aggregation_solver", counted_sa)
     monkeypatch.setattr(st.StaticSolver, "solve", recorded_solve)
     sim = build_simulation(scn)
-    res = sim.coupling.static_equilibrium(jobs._static_solver(sim, "dynamic"), tol=scn.static.tolerance,
+    res = sim.coupling.static_equilibrium(jobs.static_solver(sim, "dynamic"), tol=scn.static.tolerance,
                                           max_iterations=scn.static.max_iterations)
     its = [n for _, n in calls["iterations"]]
     assert len(its) == res.iterations + 1 >= 3
@@ -497,23 +493,22 @@ class _MotionQuarterCar:
                                                        ("rectangle", "bowl", "force", 3),
                                                        ("ellipse", "uniform", "motion", 1)])
 def test_kernel_exchange_is_the_numpy_exchange_bit_for_bit(shape, profile, causality, k):
-    """The numba exchange (cosim._exchange_kernels: patch geometry, weights, sampling, BDF2 rate, tyre
-    law, spreading, extrapolation) does the NumPy path's arithmetic operation by operation: over 250
+    """The compiled exchange (cosim.exchange: patch geometry, weights, sampling, BDF2 rate, tyre
+    law, spreading, extrapolation) does the NumPy oracle's arithmetic (tests/exchange_oracle.py)
+    operation by operation: over 250
     coupled steps on a rough road (patch sizes change every step; both causalities, multi-rate) every
     contact force, vehicle force, surface height/rate, patch size, the vehicle state and the
     pavement's displacement field are identical (exact equality)."""
     mesh = small_mesh()
     road = RoadProfile("D", seed=1).tabulated(-1.0, 6.0)
     runs = []
-    for fast in (True, False):
+    for cls in (Coupling, NumpyCoupling):
         layers = table1_layers()[:4]
         pav = ExplicitSolver(mesh, layers, boundary="absorbing")
         car = QuarterCar(quarter_car_default(), speed=10.0, x0=1.0, y0=0.0)
         veh = car if causality == "force" else _MotionQuarterCar(car)
-        c = Coupling(pav, SurfaceContact(mesh, outside="clip"), veh, PatchModel(shape=shape, profile=profile), road,
-                     CouplingOptions(speed=10.0, vehicle_every=k))
-        assert c._fast
-        c._fast = fast
+        c = cls(pav, SurfaceContact(mesh, outside="clip"), veh, PatchModel(shape=shape, profile=profile), road,
+                CouplingOptions(speed=10.0, vehicle_every=k))
         f = car.static_equilibrium(np.zeros(1))
         c.f_now[:] = f
         c.f_prev[:] = f
@@ -533,13 +528,13 @@ def test_kernel_exchange_is_the_numpy_exchange_bit_for_bit(shape, profile, causa
 
 @pytest.mark.integration
 @pytest.mark.parametrize("roughness", ["none", "D"])
-def test_one_call_exchange_of_the_exudyn_truck_equals_the_kernel_path(roughness):
-    """The Exudyn truck's linear contact view lets the coupling do the whole exchange in one compiled call
-    (contact points, B q, B v, B^T f inside the kernel). Reference: the same run through the vehicle's
-    Python methods (``contact_xy``, ``contact_motion``, ``set_contact_forces``). Over 200 coupled steps
-    forces, surface motion, vehicle state and pavement field agree to 1e-14 relative: the only
-    difference is the summation order of the small matrix products (measured 4e-25), on a smooth
-    road and on a class D road (its cubic-Hermite lookup is done inside the kernel)."""
+def test_compiled_exchange_of_the_exudyn_truck_equals_the_numpy_oracle(roughness):
+    """The Exudyn truck (six contacts, through its public methods ``contact_xy``, ``contact_motion``,
+    ``set_contact_forces``) exchanged by the compiled call against the NumPy oracle
+    (tests/exchange_oracle.py). Over 200 coupled steps forces, surface motion, vehicle state and
+    pavement field agree to 1e-14 relative (the bound of the former one-call path, whose matrix
+    products summed in another order; both now use the vehicle's own ``B q``, so they agree exactly),
+    on a smooth road and on a class D road (its cubic-Hermite lookup is done inside the kernel)."""
     from cosim.build import build_simulation
     from cosim.config import load_builtin, override
 
@@ -548,12 +543,11 @@ def test_one_call_exchange_of_the_exudyn_truck_equals_the_kernel_path(roughness)
                                           "static.enabled": False, "probes": [], "output.snapshot_times": [],
                                           "road.roughness": roughness, "road.seed": 3})
     runs = []
-    for one_call in (True, False):
+    for oracle in (False, True):
         sim = build_simulation(scn)
         c = sim.coupling
-        assert (c._lin is not None) is True
-        if not one_call:
-            c._lin = None
+        if oracle:
+            c = NumpyCoupling(sim.pavement, sim.contact, sim.vehicle, sim.patch_model, sim.road, c.options)
         f = np.asarray(sim.vehicle.static_equilibrium(np.zeros(len(sim.vehicle.contact_names))), float)
         c.f_now[:] = f
         c.f_prev[:] = f

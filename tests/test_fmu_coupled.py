@@ -22,9 +22,9 @@ def test_exported_truck_fmu_matches_in_process_truck_on_the_fe_pavement(tmp_path
     from cosim.fmu_export import export_vehicle_fmu, exported_fmu_vehicle
     from cosim.master import Coupling
     from pavement.static import solve_static
-    from test_coupling import _write_scenario
+    from test_coupling import write_scenario
 
-    scn = load_scenario(_write_scenario(tmp_path, duration=0.05))
+    scn = load_scenario(write_scenario(tmp_path, duration=0.05))
     fmu = export_vehicle_fmu(vehicle="eq1168g1", out=tmp_path / "truck.fmu", load="standard")
 
     def run(swap):

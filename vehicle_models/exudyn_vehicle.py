@@ -201,23 +201,6 @@ class _ExudynVehicle:
         np.dot(self._Bt, fz, out=self._fvec)
         self._push_forces()
 
-    def linear_contact_view(self):
-        """The arrays behind the contact interface, for a compiled exchange (``cosim.master``); or None.
-
-        Returns a :class:`vehicle_models.interfaces.LinearContactView`: contact points
-        ``offsets + (x0 + speed t, y0)``, undeformed-tyre height ``B q`` and
-        rate ``B v`` (``q``, ``v``: views of Exudyn's current state), and the
-        force input: the exchange writes the tyre forces into ``fz`` and
-        ``B^T fz`` into ``fvec``, then calls ``push()``. ``None`` for models
-        whose forces enter Exudyn otherwise (the quarter car's load).
-        """
-        if type(self)._apply_forces is not _ExudynVehicle._apply_forces:
-            return None
-        from .interfaces import LinearContactView
-
-        return LinearContactView(self._offsets, self.x0, self.y0, self.speed, self._B, self._q, self._v, self._Bt,
-                                 self._fvec, self._fz, self._push_forces)
-
     def _push_forces(self) -> None:
         """Hand ``fvec`` (already ``B^T fz``) to Exudyn."""
         self._mbs.SetObjectParameter(self._obj, "forceVector", self._fvec)

@@ -40,7 +40,7 @@ from typing import Any, Literal, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["Causality", "CausalityError", "LinearContactView", "TyreSet", "VehicleModel", "PavementModel"]
+__all__ = ["Causality", "CausalityError", "TyreSet", "VehicleModel", "PavementModel"]
 
 Causality = Literal["force", "motion"]
 
@@ -51,49 +51,6 @@ class CausalityError(NotImplementedError):
     @classmethod
     def for_force_vehicle(cls, vehicle: object) -> "CausalityError":
         return cls(f"{type(vehicle).__name__} has causality 'force': use contact_motion/set_contact_forces")
-
-
-@dataclass(frozen=True)
-class LinearContactView:
-    """Optional fast path of a force-causality vehicle whose contacts are linear in its state.
-
-    A vehicle may offer ``linear_contact_view() -> LinearContactView | None``;
-    the coupling then does the whole exchange in one compiled call (contact
-    points, tyre motion, forces) instead of calling ``contact_xy``,
-    ``contact_motion`` and ``set_contact_forces``, with the same arithmetic.
-
-    Attributes
-    ----------
-    offsets : ndarray (n_c, 2)
-        Contact points relative to the reference point [m]; at time ``t`` they
-        are at ``offsets + (x0 + speed t, y0)``.
-    x0, y0, speed : float
-        Reference point at ``t = 0`` [m] and travel speed along x [m/s].
-    B : ndarray (n_c, n)
-        Undeformed-tyre height ``B q`` [m] and rate ``B v`` [m/s] of each contact.
-    q, v : ndarray (n,)
-        Live views of the vehicle's coordinates and velocities.
-    Bt : ndarray (n, n_c)
-        ``B^T``: generalised forces of the contact forces.
-    fvec : ndarray (n,)
-        Written by the coupling: ``B^T fz`` [N].
-    fz : ndarray (n_c,)
-        Written by the coupling: the contact forces [N] (what ``contact_forces`` reports).
-    push : callable
-        Called after ``fvec`` and ``fz`` are written (hands the forces to the solver).
-    """
-
-    offsets: NDArray[np.float64]
-    x0: float
-    y0: float
-    speed: float
-    B: NDArray[np.float64]
-    q: NDArray[np.float64]
-    v: NDArray[np.float64]
-    Bt: NDArray[np.float64]
-    fvec: NDArray[np.float64]
-    fz: NDArray[np.float64]
-    push: object
 
 
 @dataclass(frozen=True)
@@ -123,10 +80,16 @@ class VehicleModel(Protocol):
     """What the coupling master needs from a vehicle (Exudyn, FMU or NumPy).
 
     Every array is indexed by contact point, in the order of ``contact_names``.
+    The coupling's compiled exchange sees a vehicle only through these methods:
+    contact positions (``contact_xy``), the undeformed tyres' motion
+    (``contact_motion``) and the force input (``set_contact_forces``) for
+    causality ``"force"``; ``set_surface_motion`` / ``contact_forces`` for ``"motion"``.
     """
 
     contact_names: tuple[str, ...]
     causality: Causality
+    #: travel speed along x [m/s] (the one copy of the speed: the coupling reads it for the road's rate)
+    speed: float
 
     def initialize(self, start_time: float) -> None:
         """Prepare for time stepping from ``start_time`` [s]."""

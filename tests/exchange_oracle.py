@@ -1,0 +1,92 @@
+"""The contact exchange written in NumPy: the specification the compiled exchange is tested against.
+
+:class:`NumpyCoupling` is a :class:`cosim.master.Coupling` whose :meth:`exchange`
+does the steps of the master's module docstring with NumPy and the public
+operators of :mod:`pavement.contact` (``weights``, ``sample``, ``spread``),
+:meth:`cosim.tyre.PatchModel.dimensions`, :func:`cosim.tyre.tyre_force` and
+:class:`cosim.road.TabulatedRoad`'s ``height``/``slope``, one readable line per
+step. The compiled :func:`cosim.exchange.exchange` must give the same numbers
+operation by operation (``tests/test_coupling.py``). Time stepping, static state
+and checkpoints are the production ones (inherited).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from cosim.master import Coupling
+from cosim.tyre import tyre_force
+from pavement.contact import Patches
+
+
+class NumpyCoupling(Coupling):
+    """:class:`cosim.master.Coupling` with the exchange in NumPy (test oracle; same constructor)."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.hist = np.zeros((2, self.n_contacts))  # FE surface heights under the patches at t_{n-1}, t_{n-2}
+        self.levels = 0
+
+    def exchange(self) -> None:
+        if self._exchanged == self.n:
+            return
+        n, veh, tyre = self.n, self.vehicle, self.tyre
+        on_step = n % self.k == 0
+        # 1. contact points; 2. patches from the force predicted at t_n (lagged one step)
+        f_size = np.maximum(2.0 * self.f_now - self.f_prev, 0.0) if n > 1 else self.f_now.copy()
+        xy = np.asarray(veh.contact_xy(self.time), dtype=float)
+        length, width = self.patch_model.dimensions(np.maximum(f_size, 0.0), tyre.pressure, tyre.width)
+        lo, hi = self.fe_x_range
+        on_fe = (xy[:, 0] >= lo) & (xy[:, 0] <= hi) & (f_size > 0)
+        weights = None
+        if on_fe.any():
+            pm = self.patch_model
+            weights = self.contact.weights(Patches(xy[on_fe, 0], xy[on_fe, 1], length[on_fe], width[on_fe],
+                                                   shape=pm.shape, profile=pm.profile))
+        # 3. surface motion: P @ u_z, its BDF2 rate, plus the roughness
+        w = np.zeros(self.n_contacts)
+        if weights is not None:
+            w[on_fe] = self.contact.sample(weights, self.pavement.surface_uz())
+        h = self.hist
+        if self.levels >= 2:
+            vz = (3.0 * w - 4.0 * h[0] + h[1]) / (2.0 * self.dt)
+        elif self.levels == 1:
+            vz = (w - h[0]) / self.dt
+        else:
+            vz = np.zeros(self.n_contacts)
+        h[1] = h[0]
+        h[0] = w
+        self.levels = min(self.levels + 1, 2)
+        zs = w.copy()
+        if self.road is not None:
+            zs += self.road.height(xy[:, 0])
+            vz += self.speed * self.road.slope(xy[:, 0])
+        # 4. contact forces
+        if self._force_causality:
+            z, vzt = veh.contact_motion()
+            f = tyre_force(zs - np.asarray(z), vz - np.asarray(vzt), tyre.stiffness, tyre.damping)
+        else:
+            if on_step:
+                veh.set_surface_motion(zs, vz)
+            f = np.asarray(veh.contact_forces(), dtype=float)
+        if n > 0 or self._exchanged is not None:
+            self.f_prev[:] = self.f_now
+        self.f_now[:] = f
+        self.xy[...] = xy
+        self.surface_z[:], self.surface_vz[:] = zs, vz
+        self.patch_length[:], self.patch_width[:] = length, width
+        # 5. -F on the pavement (P^T), the (extrapolated) force on the vehicle
+        fs = self.pavement.f_surface
+        fs[...] = 0.0
+        if weights is not None:
+            self.contact.spread(weights, -f[on_fe], fs)
+        if self._force_causality:
+            if on_step:
+                if self.options.extrapolate and n > 0 and self.k == 1:
+                    self.f_vehicle[:] = np.maximum(1.5 * f - 0.5 * self.f_prev, 0.0)
+                else:
+                    self.f_vehicle[:] = f
+                veh.set_contact_forces(self.f_vehicle)
+        else:
+            self.f_vehicle[:] = f
+        self._exchanged = n
