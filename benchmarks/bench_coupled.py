@@ -26,14 +26,25 @@ With ``--mesh small`` the same scenario (0.1 s long) runs on that mesh
 instead of ``demo``: the coupling and vehicle cost per step hardly depends
 on the mesh, so small meshes show the overhead fraction at its worst.
 
+Before/after comparison (``--baseline REF``): the coupled demo step and the
+exchange cost of this tree and of the commit ``REF`` (exported once with ``git
+archive`` into ``--baseline-dir``), measured side by side in one run: ``--rounds``
+rounds, each one child process per tree in alternating order (so a change of the
+machine's load hits both), each child building the scenario and timing
+``--steps`` coupled steps after a warm-up. Medians and per-round ratios are
+printed; the first round (numba compiling into each tree's cache) is not counted.
+
 Usage: ``python benchmarks/bench_coupled.py [--steps 3000] [--threads 0] [--model3-steps 200] [--mesh demo]``
+or ``python benchmarks/bench_coupled.py --baseline 41a103e [--rounds 5] [--steps 1000] [--mesh demo]``
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -114,15 +125,118 @@ def report(name: str, m: dict) -> None:
     print(f"  outside the timers         {1e6 * m['other_per_step_s']:10.1f} us/step (Python loop)")
 
 
+#: one measurement in a child process, with only the API both trees share (build, step, exchange, timers)
+_CHILD = """
+import json, sys, time
+sys.path.insert(0, {tree!r})
+import numpy as np
+from cosim.build import build_simulation
+from cosim.config import load_builtin, override
+scn = override(load_builtin("demo"), {{"static.enabled": False, "solver.threads": {threads},
+                                      "pavement.mesh": {{"preset": {mesh!r}}}, "probes": [],
+                                      "output.snapshot_times": []}})
+sim = build_simulation(scn)
+c = sim.coupling
+f = np.asarray(sim.vehicle.static_equilibrium(np.zeros(len(sim.vehicle.contact_names))), float)
+c.f_now[:] = f
+c.f_prev[:] = f
+for _ in range(50):
+    c.step()
+step, exch, pav, veh, alone = [], [], [], [], []
+for _ in range({batches}):
+    t0, e0, p0, v0 = time.perf_counter(), c.timers["coupling"], c.timers["pavement"], c.timers["vehicle"]
+    for _ in range({steps}):
+        c.step()
+    step.append((time.perf_counter() - t0) / {steps})
+    exch.append((c.timers["coupling"] - e0) / {steps})
+    pav.append((c.timers["pavement"] - p0) / {steps})
+    veh.append((c.timers["vehicle"] - v0) / {steps})
+for _ in range({batches}):  # the exchange alone, warm: repeated at the same step
+    t0 = time.perf_counter()
+    for _ in range(1000):
+        c._exchanged = None
+        c.exchange()
+    alone.append((time.perf_counter() - t0) / 1000)
+print("RESULT " + json.dumps({{"step": step, "exchange": exch, "pavement": pav, "vehicle": veh, "exchange_alone": alone,
+                               "elements": sim.mesh.n_elements}}))
+"""
+
+
+def export_tree(ref: str, dest: Path) -> Path:
+    """The source tree of git commit ``ref`` in ``dest`` (``git archive``; kept for later runs)."""
+    if not (dest / "cosim").is_dir():
+        dest.mkdir(parents=True, exist_ok=True)
+        root = Path(__file__).resolve().parents[1]
+        archive = subprocess.run(["git", "-C", str(root), "archive", ref], check=True, capture_output=True).stdout
+        subprocess.run(["tar", "-x", "-C", str(dest)], input=archive, check=True)
+    return dest
+
+
+def measure_tree(tree: Path, steps: int, threads: int, mesh: str, batches: int = 5) -> dict:
+    """Per-step times [s] of ``batches`` batches of ``steps`` coupled demo steps with the code of ``tree``
+    (a child process): ``step`` (whole coupled step), ``exchange`` (its exchange, ``Coupling.timers``),
+    ``exchange_alone`` (1000 exchanges repeated at one step, warm caches)."""
+    code = _CHILD.format(tree=str(tree), threads=threads, mesh=mesh, steps=steps, batches=batches)
+    env = dict(os.environ, PYTHONPATH=str(tree))
+    r = subprocess.run([sys.executable, "-c", code], cwd=str(tree), env=env, capture_output=True, text=True)
+    lines = [ln for ln in r.stdout.splitlines() if ln.startswith("RESULT ")]
+    if r.returncode != 0 or not lines:
+        raise RuntimeError(f"measurement in {tree} failed:\n{r.stderr[-3000:]}")
+    return json.loads(lines[-1][7:])
+
+
+def compare(ref: str, base_dir: Path, rounds: int, steps: int, threads: int, mesh: str) -> dict:
+    """Side-by-side timing of this tree and of commit ``ref``; prints and returns the minima and medians.
+
+    On a loaded machine the minimum over batches is the robust estimate of a cost (load only adds
+    time); the median is printed beside it.
+    """
+    here = Path(__file__).resolve().parents[1]
+    base = export_tree(ref, base_dir)
+    trees = {"before": base, "after": here}
+    keys = ("step", "exchange", "exchange_alone", "pavement", "vehicle")
+    data: dict[str, dict[str, list]] = {k: {q: [] for q in keys} for k in trees}
+    print(f"load average {os.getloadavg()}, {os.cpu_count()} CPUs; before = {ref} ({base}), after = {here}")
+    for r in range(rounds + 1):
+        order = ("before", "after") if r % 2 == 0 else ("after", "before")
+        for name in order:
+            m = measure_tree(trees[name], steps, threads, mesh)
+            tag = "warm-up (not counted)" if r == 0 else f"round {r}"
+            print(f"  {tag:22s} {name:6s}: step min {1e6 * min(m['step']):8.1f} us, exchange min "
+                  f"{1e6 * min(m['exchange']):6.2f} us, exchange alone min {1e6 * min(m['exchange_alone']):6.2f} us,"
+                  f" pavement min {1e6 * min(m['pavement']):8.1f} us, vehicle min {1e6 * min(m['vehicle']):6.2f} us"
+                  f"  (load {os.getloadavg()[0]:.2f})", flush=True)
+            if r > 0:
+                for k in data[name]:
+                    data[name][k] += m[k]
+    out = {}
+    print(f"\nover {rounds} rounds x 5 batches ({steps} steps each, mesh {mesh}, {m['elements']} elements):")
+    for key in keys:
+        b, a = data["before"][key], data["after"][key]
+        out[key] = (min(b), min(a), float(np.median(b)), float(np.median(a)))
+        print(f"  {key:15s} min: before {1e6 * min(b):9.2f} us, after {1e6 * min(a):9.2f} us, after/before "
+              f"{min(a) / min(b):6.3f};  median: before {1e6 * np.median(b):9.2f} us, after {1e6 * np.median(a):9.2f} us,"
+              f" after/before {np.median(a) / np.median(b):6.3f}")
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--steps", type=int, default=3000, help="coupled steps per measurement (default 3000)")
     ap.add_argument("--threads", type=int, default=0, help="pavement threads (0: all cores)")
     ap.add_argument("--model3-steps", type=int, default=200, help="steps on the Model 3 mesh itself (0: skip)")
     ap.add_argument("--mesh", default="demo", help="mesh preset of the measured scenario (default demo)")
+    ap.add_argument("--baseline", default=None, help="git commit to compare with, side by side (e.g. 41a103e)")
+    ap.add_argument("--baseline-dir", default="/tmp/vpcosim-baseline", help="where the baseline tree is exported")
+    ap.add_argument("--rounds", type=int, default=5, help="rounds of the comparison (default 5)")
     a = ap.parse_args(argv)
     if a.steps < 1:
         raise SystemExit(f"--steps={a.steps} must be >= 1")
+    if a.baseline:
+        if a.rounds < 1:
+            raise SystemExit(f"--rounds={a.rounds} must be >= 1")
+        compare(a.baseline, Path(a.baseline_dir) / a.baseline, a.rounds, a.steps, a.threads, a.mesh)
+        return 0
     print(f"load average {os.getloadavg()}, {os.cpu_count()} CPUs")
 
     base = load_builtin("demo")

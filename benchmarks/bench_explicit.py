@@ -32,6 +32,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from pavement import kernels as K  # noqa: E402
+from pavement import runtime  # noqa: E402
 from pavement.explicit import ExplicitSolver  # noqa: E402
 from pavement.materials import table1_layers, table1_viscoelastic_layers  # noqa: E402
 from pavement.mesh import LayeredMesh, layered_mesh, preset_mesh  # noqa: E402
@@ -142,7 +143,7 @@ def main(argv=None) -> None:
     maxthr = numba.config.NUMBA_NUM_THREADS
     print(f"numba {numba.__version__}, threading layer after first run below, {maxthr} threads available, "
           f"load average {os.getloadavg()[0]:.2f}")
-    print(f"LLVM options: {' '.join(K._LLVM_OPTIONS)}")
+    print(f"LLVM options: {' '.join(runtime.LLVM_OPTIONS)}")
     results = {}
     for name, mesh in meshes:
         nz, ny, nx = mesh.shape

@@ -1,23 +1,27 @@
 """vpcosim's coupling master, scenarios, command line and results.
 
-Data flow (each step is a few lines from Python)::
+The whole data flow, scenario -> build -> static start -> master loop -> recorder -> results
+(the README's "Architecture" section names the file owning each step)::
 
-    from pavement.mesh import preset_mesh
-    from pavement.materials import table1_layers
-    from pavement.explicit import ExplicitSolver
-    from vehicle_models.exudyn_vehicle import ExudynTruck
-    from cosim.master import Coupling
+    >>> import tempfile
+    >>> from cosim.config import load_builtin, override
+    >>> from cosim.build import build_simulation, static_solver
+    >>> small = {"length": 9.0, "width": 4.0, "h_fine": 0.3, "h_max": 0.6, "growth": 1.4, "fine_y": [[-1.4, 1.4]]}
+    >>> scn = override(load_builtin("demo"), {"pavement.mesh": small, "vehicle.kind": "quarter_car",
+    ...                                       "vehicle.model": "quarter_car", "run.x_start": 6.5,
+    ...                                       "run.duration": 0.002, "probes": [], "output.snapshot_times": []})
+    >>> sim = build_simulation(scn)                                   # the typed run object (cosim.build)
+    >>> start = sim.coupling.static_equilibrium(static_solver(sim, "dynamic"))   # coupled static start
+    >>> for _ in range(sim.n_steps):                                  # master loop (cosim.master):
+    ...     sim.coupling.step()                                       # exchange, vehicle step, pavement step
+    >>> c = sim.coupling                                              # action = reaction at t_n:
+    >>> bool(abs(c.pavement_load_total() + c.f_now.sum()) < 1e-9 * c.f_now.sum())
+    True
+    >>> from cosim.jobs import run_scenario                           # the same + recorder -> results.nc
+    >>> run_scenario(scn, tempfile.mkdtemp(), progress=False).status
+    'finished'
 
-    mesh = preset_mesh("demo")                                   # layered graded brick mesh
-    pavement = ExplicitSolver(mesh, table1_layers()[:4], boundary="absorbing")
-    truck = ExudynTruck(speed=60 / 3.6, x0=7.0)                   # EQ1168G1, 6 tyres
-    coupling = Coupling(pavement, contact, truck, patch_model)    # see cosim.build
-    coupling.static_equilibrium(static_solve)                     # implicit static initial state
-    for _ in range(1000):
-        coupling.step()                                           # one explicit coupled step
-
-The whole chain from a scenario file is :func:`cosim.build.build_simulation`
-and ``cosim run SCENARIO --out DIR`` on the command line.
+On the command line: ``cosim run SCENARIO --out DIR``.
 """
 
 __version__ = "0.1.0"

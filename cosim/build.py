@@ -20,25 +20,14 @@ from pathlib import Path
 import numpy as np
 
 from cosim.config import Scenario, ScenarioError
+from pavement.runtime import available_memory
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["Simulation", "build_simulation", "build_vehicle", "apply_param_overrides", "available_memory", "static_solver"]
+__all__ = ["Simulation", "StaticStart", "OutputPlan", "plane_layer", "build_simulation", "build_vehicle", "apply_param_overrides", "available_memory", "static_solver"]
 
 #: lateral clearance between a tyre's edge and the mesh side [m]
 SIDE_MARGIN = 0.3
-
-
-def available_memory() -> int:
-    """MemAvailable of this machine [bytes] (``/proc/meminfo``; a large number if unknown)."""
-    try:
-        with open("/proc/meminfo") as fh:
-            for line in fh:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    return 1 << 40
 
 
 def apply_param_overrides(params, overrides: dict[str, float], key: str = "vehicle.params"):
@@ -92,21 +81,14 @@ def build_vehicle(scn: Scenario):
     x0 = scn.run.x_start
     y0 = scn.run.lateral_offset
     if vc.kind == "fmu":
-        from vehicle_models.fmu_vehicle import fmu_vehicle_from_config
+        # the scenario schema validated [vehicle.fmu] already: build the adapter from the typed table
+        from vehicle_models.fmu_vehicle import ContactMap, FmuVehicle
 
         fc = vc.fmu
-        cfg = {
-            "path": str(fc.path),
-            "causality": fc.causality,
-            "contacts": [{k: v for k, v in dataclasses.asdict(c).items() if v is not None} for c in fc.contacts],
-            "outputs": dict(fc.outputs),
-            "start_values": dict(fc.start_values),
-            "speed": speed,
-            "x0": x0 + fc.reference_offset_x,
-            "y0": y0 + fc.reference_offset_y,
-            "step_multiple": fc.step_multiple,
-        }
-        return fmu_vehicle_from_config(cfg)
+        contacts = [ContactMap(**{k: v for k, v in dataclasses.asdict(c).items() if v is not None}) for c in fc.contacts]
+        return FmuVehicle(fc.path, causality=fc.causality, contacts=contacts, outputs=dict(fc.outputs),
+                          start_values=dict(fc.start_values), speed=speed, x0=x0 + fc.reference_offset_x,
+                          y0=y0 + fc.reference_offset_y, step_multiple=fc.step_multiple)
     from vehicle_models import params as P
 
     if vc.model == "quarter_car" or vc.kind == "quarter_car":
@@ -180,9 +162,69 @@ def check_vehicle_path(scn: Scenario, mesh, vehicle, patch_model) -> None:
         raise ScenarioError(sorted(set(errors)), "scenario")
 
 
+@dataclass(frozen=True)
+class StaticStart:
+    """How the run starts: the coupled static equilibrium (``[static]``) or the rigid-road wheel loads.
+
+    Attributes
+    ----------
+    enabled : bool
+        Coupled static iteration (:meth:`cosim.master.Coupling.static_equilibrium`) before the run.
+    tolerance : float
+        Relative contact-force change that ends the iteration [-].
+    max_iterations : int
+    """
+
+    enabled: bool
+    tolerance: float
+    max_iterations: int
+
+
+@dataclass(frozen=True)
+class OutputPlan:
+    """What the recorder writes besides the time histories of :class:`cosim.runner.RecordPlan`.
+
+    Attributes
+    ----------
+    title : str
+        Title of the results file.
+    fingerprint : str
+        :func:`cosim.config.scenario_fingerprint` (checkpoints and resumes must match it).
+    scenario_toml : str
+        The resolved scenario as TOML (stored in the results file).
+    planes : dict of str to (float, str or None)
+        Snapshot planes: name -> ``(z [m], layer whose side of an interface is sampled)``.
+    snapshot_fields : tuple of str
+        Quantities of the snapshots (``uz``, ``sxz``, ...).
+    vtk : bool
+        Also write a VTK file at every snapshot.
+    flush_seconds : float
+        Results-file flush interval [s].
+    checkpoint_keep : int
+        Checkpoints kept.
+    probes : tuple
+        The probe configurations (names and quantities for the results file).
+    """
+
+    title: str
+    fingerprint: str
+    scenario_toml: str
+    planes: dict
+    snapshot_fields: tuple[str, ...]
+    vtk: bool
+    flush_seconds: float
+    checkpoint_keep: int
+    probes: tuple
+
+
 @dataclass
 class Simulation:
-    """Everything a run needs, built and checked."""
+    """Everything a run needs, built and checked: the typed run object of a scenario.
+
+    :func:`build_simulation` is the only reader of the :class:`~cosim.config.Scenario`;
+    :mod:`cosim.jobs` sequences these parts (static start, master loop, recorder).
+    ``scenario`` is kept for writing it next to the results.
+    """
 
     scenario: Scenario
     mesh: object
@@ -195,10 +237,22 @@ class Simulation:
     coupling: object
     probes: object
     n_steps: int
+    static: StaticStart
+    plan: object  # cosim.runner.RecordPlan
+    output: OutputPlan
+    formulation: str
 
     @property
     def dt(self) -> float:
         return float(self.pavement.dt)
+
+
+def plane_layer(mesh, plane: str) -> str | None:
+    """The layer whose side of an interface a snapshot plane samples (``base_top`` -> the base)."""
+    if plane == "surface":
+        return mesh.layer_names[0]
+    name, side = plane.rsplit("_", 1)
+    return name if name in mesh.layer_names else None
 
 
 def build_simulation(scn: Scenario, *, check_memory: bool = True, static_analysis: str = "dynamic") -> Simulation:
@@ -212,7 +266,9 @@ def build_simulation(scn: Scenario, *, check_memory: bool = True, static_analysi
     import numba
 
     from cosim.master import Coupling, CouplingOptions
-    from pavement.explicit import ExplicitSolver, stable_time_step
+    from cosim.config import dump_toml, scenario_fingerprint
+    from cosim.runner import RecordPlan, steps_for_times
+    from pavement.explicit import ExplicitSolver
 
     mesh = scn.pavement.build_mesh()
     layers = scn.pavement.build_layers()
@@ -226,19 +282,21 @@ def build_simulation(scn: Scenario, *, check_memory: bool = True, static_analysi
     threads = scn.solver.threads or numba.config.NUMBA_NUM_THREADS
     if threads > numba.config.NUMBA_NUM_THREADS:
         raise ScenarioError([f"solver.threads: {threads} exceeds the {numba.config.NUMBA_NUM_THREADS} available"], "scenario")
-    stable = stable_time_step(mesh, layers, safety=scn.solver.safety, formulation=scn.solver.formulation)
     dt = scn.solver.dt or None
-    if dt is not None and dt > stable:
-        raise ScenarioError([f"solver.dt: {dt!r} s is above the stable time step {stable:.6g} s of this mesh and these"
-                             f" materials (safety {scn.solver.safety}); use dt <= {stable:.6g} or dt = 0 for automatic"],
-                            "scenario")
     vehicle = build_vehicle(scn)
     patch_model = _patch_model(scn)
     check_vehicle_path(scn, mesh, vehicle, patch_model)
     boundary = "absorbing" if scn.pavement.boundary == "dashpots" else scn.pavement.boundary
     pavement = ExplicitSolver(mesh, layers, boundary=boundary, springs=scn.pavement.boundary != "dashpots",
                               formulation=scn.solver.formulation,
-                              safety=scn.solver.safety, dt=dt, threads=threads, track_energy=True)
+                              safety=scn.solver.safety, dt=None, threads=threads, track_energy=True)
+    stable = pavement.stable_dt  # the one stable step: the solver's own (its boundary springs included)
+    if dt is not None:
+        if dt > stable * (1.0 + 1e-12):
+            raise ScenarioError([f"solver.dt: {dt!r} s is above the stable time step {stable:.6g} s of this mesh, these"
+                                 f" materials and boundaries (safety {scn.solver.safety}); use dt <= {stable:.6g} or"
+                                 " dt = 0 for automatic"], "scenario")
+        pavement.dt = dt
     from pavement.contact import SurfaceContact
 
     contact = SurfaceContact(mesh, outside="clip", bowl_peak_ratio=patch_model.bowl_peak_ratio,
@@ -255,7 +313,20 @@ def build_simulation(scn: Scenario, *, check_memory: bool = True, static_analysi
     probes = ProbeRecorder(mesh, layers, scn.probes, scn.solver.formulation) if scn.probes else None
     n_steps = int(math.ceil(scn.duration_s / pavement.dt - 1e-9))
     logger.info("dt = %.4g s (stable %.4g s), %d steps, %d elements", pavement.dt, stable, n_steps, mesh.n_elements)
-    return Simulation(scn, mesh, tuple(layers), pavement, contact, vehicle, patch_model, road, coupling, probes, n_steps)
+    out = scn.output
+    plan = RecordPlan(sample_every=out.sample_every, energy_every=scn.solver.energy_every,
+                      health_every=scn.solver.health_every,
+                      snapshot_steps=steps_for_times(out.snapshot_times, 0.0, pavement.dt),
+                      checkpoint_every=scn.checkpoint.every)
+    output = OutputPlan(title=scn.title or "vpcosim run", fingerprint=scenario_fingerprint(scn),
+                        scenario_toml=dump_toml(scn),
+                        planes={p: (float(scn.pavement.plane_z(p)), plane_layer(mesh, p)) for p in out.snapshot_planes},
+                        snapshot_fields=tuple(out.snapshot_fields), vtk=bool(out.vtk), flush_seconds=out.flush_seconds,
+                        checkpoint_keep=scn.checkpoint.keep, probes=tuple(scn.probes))
+    static = StaticStart(enabled=scn.static.enabled, tolerance=scn.static.tolerance,
+                         max_iterations=scn.static.max_iterations)
+    return Simulation(scn, mesh, tuple(layers), pavement, contact, vehicle, patch_model, road, coupling, probes, n_steps,
+                      static, plan, output, scn.solver.formulation)
 
 
 def static_solver(sim: Simulation, analysis: str):
@@ -273,8 +344,7 @@ def static_solver(sim: Simulation, analysis: str):
     from pavement.static import StaticSolver
 
     layers = tuple(ly.long_term() for ly in sim.layers) if analysis == "dynamic" else sim.layers
-    solver = StaticSolver(sim.mesh, layers, boundary="table2", analysis=analysis,
-                          formulation=sim.scenario.solver.formulation)
+    solver = StaticSolver(sim.mesh, layers, boundary="table2", analysis=analysis, formulation=sim.formulation)
     last: list = [None]
 
     def solve(f_surface):

@@ -143,6 +143,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from pavement import runtime
+
+    runtime.configure()  # process-wide settings first (pavement.runtime)
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv[:1] == ["layered"]:  # the Burmister CLI parses its own options
         from pavement.layered_elastic import main as le_main

@@ -88,20 +88,44 @@ results with :func:`dump_toml`; ``load(dump(s)) == s``.
 
 from __future__ import annotations
 
-import abc
 import dataclasses
-import difflib
 import hashlib
 import logging
 import math
-import numbers
 import os
 import re
 import tomllib
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+from cosim.schema import (  # the schema machinery: value specs, parsing, dumping
+    INTERVAL,
+    INTERVALS,
+    INVALID,
+    Bool,
+    Choice,
+    List,
+    File,
+    Map,
+    Num,
+    ParseContext,
+    Poisson,
+    Prony,
+    Scalar,
+    ScenarioError,
+    Str,
+    Table,
+    TableArray,
+    dump_dataclass,
+    exactly_one,
+    ok,
+    parse_dataclass,
+    spec_field,
+    suggest,
+)
+from cosim.toml_writer import dump_table
 
 logger = logging.getLogger(__name__)
 
@@ -143,412 +167,22 @@ MESH_PRESETS = ("tiny", "small", "demo", "model1", "model2", "model3")
 VEHICLE_PRESETS = ("eq1168g1",)
 ROUGHNESS_CLASSES = ("none", "A", "B", "C", "D", "E", "F", "G", "H")
 
-_IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
-_BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
-
-
-class ScenarioError(ValueError):
-    """Invalid scenario. ``errors`` lists every problem found (each names its dotted key)."""
-
-    def __init__(self, errors: Sequence[str], source: str = "scenario"):
-        self.errors = list(errors)
-        self.source = source
-        n = len(self.errors)
-        lines = "\n".join(f"  - {e}" for e in self.errors)
-        super().__init__(f"{source}: {n} error{'s' if n != 1 else ''}:\n{lines}")
-
-
-# =========================================================================== value specs
-class _Invalid:
-    """Marker of a value that failed validation (its error is already recorded)."""
-
-    def __repr__(self) -> str:
-        return "<invalid>"
-
-
-INVALID = _Invalid()
-
-
-def _ok(*values: Any) -> bool:
-    return not any(v is INVALID for v in values)
-
-
-def _show(v: Any) -> str:
-    r = repr(v)
-    return r if len(r) <= 80 else r[:77] + "..."
-
-
-def _type_name(v: Any) -> str:
-    if isinstance(v, bool):
-        return "boolean"
-    if isinstance(v, numbers.Integral):
-        return "integer"
-    if isinstance(v, numbers.Real):
-        return "float"
-    if isinstance(v, str):
-        return "string"
-    if isinstance(v, Mapping):
-        return "table"
-    if isinstance(v, (list, tuple)):
-        return "array"
-    return type(v).__name__
-
-
-class _Ctx:
-    def __init__(self, base_dir: Path):
-        self.errors: list[str] = []
-        self.base_dir = base_dir
-
-    def error(self, key: str, value: Any, msg: str) -> _Invalid:
-        self.errors.append(f"{key} = {_show(value)}: {msg}")
-        return INVALID
-
-    def fail(self, key: str, msg: str) -> _Invalid:
-        self.errors.append(f"{key}: {msg}")
-        return INVALID
-
-
-def _suggest(word: str, choices: Sequence[str]) -> str:
-    choices = list(choices)
-    low = {c.lower(): c for c in choices}
-    if word.lower() in low:
-        return f" (did you mean {low[word.lower()]!r}?)"
-    m = difflib.get_close_matches(word, choices, n=1, cutoff=0.6)
-    return f" (did you mean {m[0]!r}?)" if m else ""
-
-
-class _Spec(abc.ABC):
-    """How one field is parsed from TOML data and written back."""
-
-    @abc.abstractmethod
-    def parse(self, v: Any, key: str, ctx: _Ctx) -> Any:
-        """The validated value of ``v`` at ``key`` (problems recorded in ``ctx``)."""
-
-    def dump(self, v: Any) -> Any:
-        return v
-
-
-@dataclass(frozen=True)
-class _Num(_Spec):
-    integer: bool = False
-    lo: float | None = None
-    hi: float | None = None
-    lo_open: bool = False
-    hi_open: bool = False
-    unit: str = ""
-
-    def describe(self) -> str:
-        kind = "an integer" if self.integer else "a finite number"
-        parts = []
-        if self.lo is not None and self.hi is not None:
-            lb, rb = ("(" if self.lo_open else "["), (")" if self.hi_open else "]")
-            parts.append(f"in {lb}{self.lo:g}, {self.hi:g}{rb}")
-        elif self.lo is not None:
-            parts.append(f"{'>' if self.lo_open else '>='} {self.lo:g}")
-        elif self.hi is not None:
-            parts.append(f"{'<' if self.hi_open else '<='} {self.hi:g}")
-        s = kind + (" " + " ".join(parts) if parts else "")
-        return s + (f" [{self.unit}]" if self.unit else "")
-
-    def parse(self, v: Any, key: str, ctx: _Ctx) -> Any:
-        if isinstance(v, bool) or not isinstance(v, numbers.Real):
-            return ctx.error(key, v, f"must be {self.describe()}, got a {_type_name(v)}")
-        if self.integer:
-            if not isinstance(v, numbers.Integral):
-                return ctx.error(key, v, f"must be {self.describe()}, got a {_type_name(v)}")
-            x: Any = int(v)
-            if not -(2**63) <= x <= 2**63 - 1:
-                return ctx.error(key, v, f"must be {self.describe()} (64-bit)")
-        else:
-            try:
-                x = float(v)
-            except (OverflowError, ValueError):
-                return ctx.error(key, v, f"must be {self.describe()} (out of float range)")
-            if not math.isfinite(x):
-                return ctx.error(key, v, f"must be {self.describe()} (NaN and inf are not allowed)")
-        bad = (
-            (self.lo is not None and (x <= self.lo if self.lo_open else x < self.lo))
-            or (self.hi is not None and (x >= self.hi if self.hi_open else x > self.hi))
-        )
-        if bad:
-            return ctx.error(key, v, f"must be {self.describe()}")
-        return x
-
-
-@dataclass(frozen=True)
-class _Poisson(_Num):
-    """Poisson's ratio, with a hint for the incompressible limit."""
-
-    def parse(self, v: Any, key: str, ctx: _Ctx) -> Any:
-        x = super().parse(v, key, ctx)
-        if x is INVALID and isinstance(v, numbers.Real) and not isinstance(v, bool) and v == 0.5:
-            ctx.errors[-1] += (" (nu = 0.5 is incompressible: the explicit solver's stable time step"
-                               " goes to zero; use e.g. 0.49)")
-        return x
-
-
-@dataclass(frozen=True)
-class _Str(_Spec):
-    identifier: bool = False
-    nonempty: bool = True
-
-    def parse(self, v: Any, key: str, ctx: _Ctx) -> Any:
-        if not isinstance(v, str):
-            return ctx.error(key, v, f"must be a string, got a {_type_name(v)}")
-        if self.identifier and not _IDENT.match(v):
-            return ctx.error(key, v, "must be an identifier (ASCII letters, digits, '_'; not starting with a digit)")
-        if self.nonempty and not v.strip():
-            return ctx.error(key, v, "must be a non-empty string")
-        return str(v)
-
-
-@dataclass(frozen=True)
-class _Choice(_Spec):
-    choices: tuple[str, ...]
-
-    def parse(self, v: Any, key: str, ctx: _Ctx) -> Any:
-        if not isinstance(v, str):
-            return ctx.error(key, v, f"must be one of {list(self.choices)}, got a {_type_name(v)}")
-        if v not in self.choices:
-            return ctx.error(key, v, f"must be one of {list(self.choices)}{_suggest(v, self.choices)}")
-        return v
-
-
-@dataclass(frozen=True)
-class _Bool(_Spec):
-    def parse(self, v: Any, key: str, ctx: _Ctx) -> Any:
-        if not isinstance(v, bool):
-            return ctx.error(key, v, f"must be true or false, got a {_type_name(v)}")
-        return v
-
-
-@dataclass(frozen=True)
-class _List(_Spec):
-    item: _Spec
-    length: int | None = None
-    min_len: int = 0
-    unique: bool = False
-    increasing: bool = False
-
-    def parse(self, v: Any, key: str, ctx: _Ctx) -> Any:
-        if isinstance(v, (str, bytes, Mapping)) or not isinstance(v, (list, tuple)):
-            return ctx.error(key, v, f"must be an array, got a {_type_name(v)}")
-        if self.length is not None and len(v) != self.length:
-            return ctx.error(key, v, f"must be an array of exactly {self.length} values")
-        if len(v) < self.min_len:
-            return ctx.error(key, v, f"must hold at least {self.min_len} value(s)")
-        out = tuple(self.item.parse(x, f"{key}[{i}]", ctx) for i, x in enumerate(v))
-        if not _ok(*out):
-            return INVALID
-        if self.unique and len(set(out)) != len(out):
-            return ctx.error(key, v, "values must be unique")
-        if self.increasing and any(b <= a for a, b in zip(out[:-1], out[1:])):
-            return ctx.error(key, v, "values must be strictly increasing")
-        return out
-
-    def dump(self, v: Any) -> Any:
-        return [self.item.dump(x) for x in v]
-
-
-@dataclass(frozen=True)
-class _Prony(_Spec):
-    """Prony terms ``[[g, tau], ...]``: weights in (0, 1) summing below 1, distinct times > 0 s."""
-
-    def parse(self, v: Any, key: str, ctx: _Ctx) -> Any:
-        pair = _List(_Num(lo=0.0, lo_open=True), length=2)
-        terms = _List(pair).parse(v, key, ctx)
-        if not _ok(terms):
-            return INVALID
-        n_errors = len(ctx.errors)
-        for i, (g, _tau) in enumerate(terms):
-            if not g < 1.0:
-                ctx.error(f"{key}[{i}][0]", g, "weight g must be in (0, 1)")
-        total = sum(g for g, _ in terms)
-        if len(ctx.errors) == n_errors and terms and not total < 1.0:
-            ctx.error(key, v, f"Prony weights sum to {total:g}; the sum must be < 1 (long-term fraction 1 - sum > 0)")
-        taus = [t for _, t in terms]
-        if len(set(taus)) != len(taus):
-            ctx.error(key, v, f"relaxation times tau [s] must be distinct, got {taus}")
-        bad = len(ctx.errors) > n_errors
-        return INVALID if bad else tuple((float(g), float(t)) for g, t in terms)
-
-    def dump(self, v: Any) -> Any:
-        return [[g, t] for g, t in v]
-
-
-_INTERVAL = _List(_Num(unit="m"), length=2, increasing=True)
-_INTERVALS = _List(_INTERVAL)
-
-
-@dataclass(frozen=True)
-class _Scalar(_Spec):
-    """A number, boolean or string (FMU start values)."""
-
-    def parse(self, v: Any, key: str, ctx: _Ctx) -> Any:
-        if isinstance(v, bool):
-            return v
-        if isinstance(v, str):
-            return v
-        if isinstance(v, numbers.Integral):
-            return _Num(integer=True).parse(v, key, ctx)
-        if isinstance(v, numbers.Real):
-            return _Num().parse(v, key, ctx)
-        return ctx.error(key, v, f"must be a number, boolean or string, got a {_type_name(v)}")
-
-
-@dataclass(frozen=True)
-class _Map(_Spec):
-    """A table of free keys -> values, stored as a tuple of ``(key, value)`` pairs."""
-
-    value: _Spec
-    identifier_keys: bool = True
-
-    def parse(self, v: Any, key: str, ctx: _Ctx) -> Any:
-        if not isinstance(v, Mapping):
-            return ctx.error(key, v, f"must be a table, got a {_type_name(v)}")
-        out = []
-        for k, x in v.items():
-            if not isinstance(k, str) or (self.identifier_keys and not _IDENT.match(k)) or not k:
-                ctx.fail(f"{key}.{k}", "key must be an identifier (ASCII letters, digits, '_')")
-                out.append(INVALID)
-                continue
-            out.append((k, self.value.parse(x, f"{key}.{k}", ctx)))
-        if any(p is INVALID or p[1] is INVALID for p in out):
-            return INVALID
-        return tuple(out)
-
-    def dump(self, v: Any) -> Any:
-        return {k: self.value.dump(x) for k, x in v}
-
-
-@dataclass(frozen=True)
-class _File(_Spec):
-    """A path to an existing file, resolved against the scenario folder."""
-
-    def parse(self, v: Any, key: str, ctx: _Ctx) -> Any:
-        if not isinstance(v, (str, os.PathLike)) or not str(v).strip():
-            return ctx.error(key, v, f"must be a file path string, got a {_type_name(v)}")
-        try:
-            p = Path(os.path.expanduser(str(v)))
-            if not p.is_absolute():
-                p = ctx.base_dir / p
-            p = p.resolve()
-            found = p.is_file()
-        except (OSError, ValueError) as exc:
-            return ctx.error(key, v, f"not a usable file path ({exc})")
-        if not found:
-            return ctx.error(key, v, f"file not found (looked for {str(p)!r})")
-        return p
-
-    def dump(self, v: Any) -> Any:
-        return str(v)
-
-
-@dataclass(frozen=True)
-class _Table(_Spec):
-    cls: type
-
-    def parse(self, v: Any, key: str, ctx: _Ctx) -> Any:
-        return _parse_dataclass(self.cls, v, key, ctx)
-
-    def dump(self, v: Any) -> Any:
-        return _dump_dataclass(v)
-
-
-@dataclass(frozen=True)
-class _TableArray(_Spec):
-    cls: type
-    min_len: int = 0
-
-    def parse(self, v: Any, key: str, ctx: _Ctx) -> Any:
-        if isinstance(v, Mapping) or not isinstance(v, (list, tuple)):
-            return ctx.error(key, v, f"must be an array of tables ([[{key}]]), got a {_type_name(v)}")
-        if len(v) < self.min_len:
-            return ctx.fail(key, f"must list at least {self.min_len} entr{'y' if self.min_len == 1 else 'ies'}")
-        out = tuple(_parse_dataclass(self.cls, x, f"{key}[{i}]", ctx) for i, x in enumerate(v))
-        return out if _ok(*out) else INVALID
-
-    def dump(self, v: Any) -> Any:
-        return [_dump_dataclass(x) for x in v]
-
-
-_REQUIRED = dataclasses.MISSING
-
-
-def _f(spec: _Spec, default: Any = None, *, required: bool = False, doc: str = "") -> Any:
-    """A dataclass field carrying its parse spec (``required``: no default in TOML)."""
-    return field(default=default, metadata={"spec": spec, "required": required, "doc": doc})
-
-
-def _parse_dataclass(cls: type, data: Any, key: str, ctx: _Ctx) -> Any:
-    where = key or "scenario"
-    if not isinstance(data, Mapping):
-        return ctx.error(where, data, f"must be a table, got a {_type_name(data)}")
-    n_errors = len(ctx.errors)
-    fields = {f.name: f for f in dataclasses.fields(cls) if "spec" in f.metadata}
-    names = list(fields)
-    absent = [n for n in names if n not in data]
-    for k in data:
-        if not isinstance(k, str) or k not in fields:
-            kk = k if isinstance(k, str) else repr(k)
-            hint = _suggest(kk, absent) or _suggest(kk, names)  # prefer keys not given yet
-            ctx.fail(f"{key}.{kk}" if key else kk, f"unknown key{hint}; allowed keys here: {', '.join(names)}")
-    vals: dict[str, Any] = {}
-    for name, f in fields.items():
-        sub = f"{key}.{name}" if key else name
-        if name in data and data[name] is not None:
-            vals[name] = f.metadata["spec"].parse(data[name], sub, ctx)
-        elif f.metadata["required"] and isinstance(f.metadata["spec"], _Table):
-            vals[name] = f.metadata["spec"].parse({}, sub, ctx)
-        elif f.metadata["required"]:
-            vals[name] = ctx.fail(sub, f"missing required key ({f.metadata['doc'] or 'no default'})")
-        else:
-            vals[name] = f.default
-    resolve = getattr(cls, "_resolve", None)
-    if resolve is not None:
-        resolve(vals, key, ctx)
-    if len(ctx.errors) > n_errors:
-        return INVALID
-    return cls(**vals)
-
-
-def _dump_dataclass(obj: Any) -> dict:
-    out: dict[str, Any] = {}
-    for f in dataclasses.fields(obj):
-        if "spec" not in f.metadata:
-            continue
-        v = getattr(obj, f.name)
-        if v is None:
-            continue
-        out[f.name] = f.metadata["spec"].dump(v)
-    return out
-
-
-def _exactly_one(vals: dict, a: str, b: str, key: str, ctx: _Ctx, what: str) -> None:
-    ka = f"{key}.{a}" if key else a
-    kb = f"{key}.{b}" if key else b
-    if vals[a] is None and vals[b] is None:
-        ctx.fail(ka, f"missing required key: give {what} as {ka} or {kb}")
-    elif vals[a] is not None and vals[b] is not None:
-        ctx.fail(ka, f"give only one of {ka} and {kb} (both given: {_show(vals[a])}, {_show(vals[b])})")
-
-
 # =========================================================================== pavement
 @dataclass(frozen=True)
 class LayerConfig:
     """One pavement layer, top to bottom (see :class:`pavement.materials.Layer`)."""
 
-    name: str = _f(_Str(identifier=True), required=True, doc="layer name")
-    thickness: float | None = _f(_Num(lo=0.0, lo_open=True, unit="m"))
-    E: float = _f(_Num(lo=0.0, lo_open=True, unit="Pa"), required=True, doc="dynamic Young's modulus [Pa]")
-    E_static: float | None = _f(_Num(lo=0.0, lo_open=True, unit="Pa"))
-    nu: float = _f(_Poisson(lo=-1.0, hi=0.5, lo_open=True, hi_open=True), required=True, doc="Poisson's ratio")
-    rho: float = _f(_Num(lo=0.0, lo_open=True, unit="kg/m^3"), required=True, doc="density [kg/m^3]")
-    damping_ratio: float | None = _f(_Num(lo=0.0, hi=1.0, hi_open=True))
-    prony: tuple[tuple[float, float], ...] = _f(_Prony(), ())
+    name: str = spec_field(Str(identifier=True), required=True, doc="layer name")
+    thickness: float | None = spec_field(Num(lo=0.0, lo_open=True, unit="m"))
+    E: float = spec_field(Num(lo=0.0, lo_open=True, unit="Pa"), required=True, doc="dynamic Young's modulus [Pa]")
+    E_static: float | None = spec_field(Num(lo=0.0, lo_open=True, unit="Pa"))
+    nu: float = spec_field(Poisson(lo=-1.0, hi=0.5, lo_open=True, hi_open=True), required=True, doc="Poisson's ratio")
+    rho: float = spec_field(Num(lo=0.0, lo_open=True, unit="kg/m^3"), required=True, doc="density [kg/m^3]")
+    damping_ratio: float | None = spec_field(Num(lo=0.0, hi=1.0, hi_open=True))
+    prony: tuple[tuple[float, float], ...] = spec_field(Prony(), ())
 
     @classmethod
-    def _resolve(cls, vals: dict, key: str, ctx: _Ctx) -> None:
+    def resolve_fields(cls, vals: dict, key: str, ctx: ParseContext) -> None:
         if vals["E_static"] is None:
             vals["E_static"] = vals["E"]
 
@@ -557,25 +191,25 @@ class LayerConfig:
 class MeshConfig:
     """Mesh of the pavement box: a preset of :data:`pavement.mesh.PRESETS` with overrides, or explicit."""
 
-    preset: str | None = _f(_Choice(MESH_PRESETS))
-    length: float | None = _f(_Num(lo=0.0, lo_open=True, unit="m"))
-    x_range: tuple[float, float] | None = _f(_INTERVAL)
-    width: float | None = _f(_Num(lo=0.0, lo_open=True, unit="m"))
-    y_range: tuple[float, float] | None = _f(_INTERVAL)
-    h_fine: float | None = _f(_Num(lo=0.0, lo_open=True, unit="m"))
-    h_max: float | None = _f(_Num(lo=0.0, lo_open=True, unit="m"))
-    h_surface: float | None = _f(_Num(lo=0.0, lo_open=True, unit="m"))
-    h_max_z: float | None = _f(_Num(lo=0.0, lo_open=True, unit="m"))
-    growth: float | None = _f(_Num(lo=1.0, hi=2.0))
-    fine_x: tuple[tuple[float, float], ...] | None = _f(_INTERVALS)
-    fine_y: tuple[tuple[float, float], ...] | None = _f(_INTERVALS)
-    depth: float | None = _f(_Num(lo=0.0, lo_open=True, unit="m"))
+    preset: str | None = spec_field(Choice(MESH_PRESETS))
+    length: float | None = spec_field(Num(lo=0.0, lo_open=True, unit="m"))
+    x_range: tuple[float, float] | None = spec_field(INTERVAL)
+    width: float | None = spec_field(Num(lo=0.0, lo_open=True, unit="m"))
+    y_range: tuple[float, float] | None = spec_field(INTERVAL)
+    h_fine: float | None = spec_field(Num(lo=0.0, lo_open=True, unit="m"))
+    h_max: float | None = spec_field(Num(lo=0.0, lo_open=True, unit="m"))
+    h_surface: float | None = spec_field(Num(lo=0.0, lo_open=True, unit="m"))
+    h_max_z: float | None = spec_field(Num(lo=0.0, lo_open=True, unit="m"))
+    growth: float | None = spec_field(Num(lo=1.0, hi=2.0))
+    fine_x: tuple[tuple[float, float], ...] | None = spec_field(INTERVALS)
+    fine_y: tuple[tuple[float, float], ...] | None = spec_field(INTERVALS)
+    depth: float | None = spec_field(Num(lo=0.0, lo_open=True, unit="m"))
 
     _GEOMETRY = ("length", "x_range", "width", "y_range", "h_fine", "h_max", "h_surface", "h_max_z",
                  "growth", "fine_x", "fine_y")
 
     @classmethod
-    def _resolve(cls, vals: dict, key: str, ctx: _Ctx) -> None:
+    def resolve_fields(cls, vals: dict, key: str, ctx: ParseContext) -> None:
         given = [k for k in cls._GEOMETRY if vals[k] is not None]
         for a, b in (("length", "x_range"), ("width", "y_range")):
             if vals[a] is not None and vals[b] is not None:
@@ -588,7 +222,7 @@ class MeshConfig:
                     if vals[a] is None and (b is None or vals[b] is None):
                         alt = f" (or {key}.{b})" if b else ""
                         ctx.fail(f"{key}.{a}", f"missing required key{alt}: a mesh without a preset needs it")
-        if vals["preset"] is INVALID or not all(_ok(vals[k]) for k in cls._GEOMETRY):
+        if vals["preset"] is INVALID or not all(ok(vals[k]) for k in cls._GEOMETRY):
             return
         kw = _mesh_kwargs_from(vals)
         hf, hm = kw.get("h_fine"), kw.get("h_max")
@@ -644,16 +278,16 @@ def _mesh_kwargs_from(vals: Mapping[str, Any]) -> dict:
 class PavementConfig:
     """Pavement structure, damping, boundary and mesh."""
 
-    layers_preset: str | None = _f(_Choice(LAYER_PRESETS))
-    layers: tuple[LayerConfig, ...] | None = _f(_TableArray(LayerConfig, min_len=1))
-    damping_ratio: float = _f(_Num(lo=0.0, hi=1.0, hi_open=True), 0.02)
-    damping_band: tuple[float, float] = _f(_List(_Num(lo=0.0, lo_open=True, unit="Hz"), length=2,
+    layers_preset: str | None = spec_field(Choice(LAYER_PRESETS))
+    layers: tuple[LayerConfig, ...] | None = spec_field(TableArray(LayerConfig, min_len=1))
+    damping_ratio: float = spec_field(Num(lo=0.0, hi=1.0, hi_open=True), 0.02)
+    damping_band: tuple[float, float] = spec_field(List(Num(lo=0.0, lo_open=True, unit="Hz"), length=2,
                                                  increasing=True), (2.0, 100.0))
-    boundary: str = _f(_Choice(("absorbing", "fixed", "dashpots")), "absorbing")
-    mesh: MeshConfig = _f(_Table(MeshConfig), MeshConfig(preset="demo"))
+    boundary: str = spec_field(Choice(("absorbing", "fixed", "dashpots")), "absorbing")
+    mesh: MeshConfig = spec_field(Table(MeshConfig), MeshConfig(preset="demo"))
 
     @classmethod
-    def _resolve(cls, vals: dict, key: str, ctx: _Ctx) -> None:
+    def resolve_fields(cls, vals: dict, key: str, ctx: ParseContext) -> None:
         if vals["layers_preset"] is not None and vals["layers"] is not None:
             ctx.fail(f"{key}.layers_preset", f"give either {key}.layers_preset or [[{key}.layers]], not both")
         elif vals["layers_preset"] is None and vals["layers"] is None:
@@ -668,7 +302,7 @@ class PavementConfig:
                 if ly.thickness is None:
                     ctx.fail(f"{key}.layers[{i}].thickness",
                              "missing: only the last layer may omit its thickness (half-space)")
-            if _ok(vals["damping_ratio"]):
+            if ok(vals["damping_ratio"]):
                 vals["layers"] = tuple(
                     dataclasses.replace(ly, damping_ratio=vals["damping_ratio"]) if ly.damping_ratio is None else ly
                     for ly in layers
@@ -797,46 +431,46 @@ def _plane_table(mesh_layers: Sequence[tuple[str, float]]) -> dict[str, float]:
 class SolverConfig:
     """Explicit pavement solver."""
 
-    dt: float = _f(_Num(lo=0.0, unit="s"), 0.0)
-    safety: float = _f(_Num(lo=0.0, hi=1.0, lo_open=True), 0.9)
-    threads: int = _f(_Num(integer=True, lo=0), 0)
-    formulation: str = _f(_Choice(("incompatible", "full")), "incompatible")
-    energy_every: int = _f(_Num(integer=True, lo=0), 100)
-    health_every: int = _f(_Num(integer=True, lo=0), 100)
+    dt: float = spec_field(Num(lo=0.0, unit="s"), 0.0)
+    safety: float = spec_field(Num(lo=0.0, hi=1.0, lo_open=True), 0.9)
+    threads: int = spec_field(Num(integer=True, lo=0), 0)
+    formulation: str = spec_field(Choice(("incompatible", "full")), "incompatible")
+    energy_every: int = spec_field(Num(integer=True, lo=0), 100)
+    health_every: int = spec_field(Num(integer=True, lo=0), 100)
 
 
 @dataclass(frozen=True)
 class TyreConfig:
     """Contact patch model (maps onto :class:`cosim.tyre.PatchModel`; ``patch_shape`` is its ``shape``)."""
 
-    patch_shape: str = _f(_Choice(("rectangle", "ellipse")), "rectangle")
-    length_rule: str = _f(_Choice(("ratio", "width", "paper", "paper_sqrt")), "ratio")
-    aspect: float = _f(_Num(lo=0.05, hi=20.0), 0.8712 / 0.6)
-    profile: str = _f(_Choice(("uniform", "bowl")), "uniform")
-    bowl_peak_ratio: float = _f(_Num(lo=1.0, hi=20.0), 2.0 / 0.7)
-    bowl_radius: float = _f(_Num(lo=0.0, hi=1.0, lo_open=True), 0.25)
+    patch_shape: str = spec_field(Choice(("rectangle", "ellipse")), "rectangle")
+    length_rule: str = spec_field(Choice(("ratio", "width", "paper", "paper_sqrt")), "ratio")
+    aspect: float = spec_field(Num(lo=0.05, hi=20.0), 0.8712 / 0.6)
+    profile: str = spec_field(Choice(("uniform", "bowl")), "uniform")
+    bowl_peak_ratio: float = spec_field(Num(lo=1.0, hi=20.0), 2.0 / 0.7)
+    bowl_radius: float = spec_field(Num(lo=0.0, hi=1.0, lo_open=True), 0.25)
 
 
-_VARNAME = _Str()
+_VARNAME = Str()
 
 
 @dataclass(frozen=True)
 class FmuContactConfig:
     """One contact point of an FMU vehicle and the FMU variables that serve it."""
 
-    name: str = _f(_Str(identifier=True), required=True, doc="contact name")
-    x_offset: float = _f(_Num(unit="m"), required=True, doc="longitudinal offset from the reference point [m]")
-    y_offset: float = _f(_Num(unit="m"), required=True, doc="lateral offset from the reference point [m]")
-    input_z: str | None = _f(_VARNAME)
-    input_vz: str | None = _f(_VARNAME)
-    output_force: str | None = _f(_VARNAME)
-    input_force: str | None = _f(_VARNAME)
-    output_z: str | None = _f(_VARNAME)
-    output_vz: str | None = _f(_VARNAME)
-    stiffness: float | None = _f(_Num(lo=0.0, lo_open=True, unit="N/m"))
-    damping: float | None = _f(_Num(lo=0.0, unit="N s/m"))
-    pressure: float = _f(_Num(lo=0.0, lo_open=True, unit="Pa"), 0.7e6)
-    width: float = _f(_Num(lo=0.0, lo_open=True, unit="m"), 0.22)
+    name: str = spec_field(Str(identifier=True), required=True, doc="contact name")
+    x_offset: float = spec_field(Num(unit="m"), required=True, doc="longitudinal offset from the reference point [m]")
+    y_offset: float = spec_field(Num(unit="m"), required=True, doc="lateral offset from the reference point [m]")
+    input_z: str | None = spec_field(_VARNAME)
+    input_vz: str | None = spec_field(_VARNAME)
+    output_force: str | None = spec_field(_VARNAME)
+    input_force: str | None = spec_field(_VARNAME)
+    output_z: str | None = spec_field(_VARNAME)
+    output_vz: str | None = spec_field(_VARNAME)
+    stiffness: float | None = spec_field(Num(lo=0.0, lo_open=True, unit="N/m"))
+    damping: float | None = spec_field(Num(lo=0.0, unit="N s/m"))
+    pressure: float = spec_field(Num(lo=0.0, lo_open=True, unit="Pa"), 0.7e6)
+    width: float = spec_field(Num(lo=0.0, lo_open=True, unit="m"), 0.22)
 
 
 _CONTACT_KEYS = {
@@ -851,18 +485,18 @@ _CONTACT_KEYS = {
 class FmuConfig:
     """A co-simulation FMU vehicle (:mod:`vehicle_models.fmu_vehicle`)."""
 
-    path: Path = _f(_File(), required=True, doc="path to the .fmu file")
-    causality: str = _f(_Choice(("motion", "force")), "motion")
-    step_multiple: int = _f(_Num(integer=True, lo=1), 1)
-    reference_offset_x: float = _f(_Num(unit="m"), 0.0)
-    reference_offset_y: float = _f(_Num(unit="m"), 0.0)
-    start_values: tuple[tuple[str, Any], ...] = _f(_Map(_Scalar(), identifier_keys=False), ())
-    outputs: tuple[tuple[str, str], ...] = _f(_Map(_VARNAME), ())
-    contacts: tuple[FmuContactConfig, ...] = _f(_TableArray(FmuContactConfig, min_len=1), required=True,
+    path: Path = spec_field(File(), required=True, doc="path to the .fmu file")
+    causality: str = spec_field(Choice(("motion", "force")), "motion")
+    step_multiple: int = spec_field(Num(integer=True, lo=1), 1)
+    reference_offset_x: float = spec_field(Num(unit="m"), 0.0)
+    reference_offset_y: float = spec_field(Num(unit="m"), 0.0)
+    start_values: tuple[tuple[str, Any], ...] = spec_field(Map(Scalar(), identifier_keys=False), ())
+    outputs: tuple[tuple[str, str], ...] = spec_field(Map(_VARNAME), ())
+    contacts: tuple[FmuContactConfig, ...] = spec_field(TableArray(FmuContactConfig, min_len=1), required=True,
                                                 doc="[[vehicle.fmu.contacts]] entries")
 
     @classmethod
-    def _resolve(cls, vals: dict, key: str, ctx: _Ctx) -> None:
+    def resolve_fields(cls, vals: dict, key: str, ctx: ParseContext) -> None:
         contacts, caus = vals["contacts"], vals["causality"]
         if contacts is INVALID or contacts is None:
             return
@@ -886,16 +520,16 @@ class FmuConfig:
 class VehicleConfig:
     """The vehicle: an Exudyn model, an FMU or the NumPy quarter car."""
 
-    kind: str = _f(_Choice(("exudyn", "fmu", "quarter_car")), "exudyn")
-    model: str | None = _f(_Choice(("truck", "half_truck", "quarter_car")))
-    preset: str = _f(_Choice(VEHICLE_PRESETS), "eq1168g1")
-    load: str = _f(_Choice(("standard", "overload")), "standard")
-    params: tuple[tuple[str, float], ...] = _f(_Map(_Num(), identifier_keys=False), ())  # dotted names: "rear.tyre.stiffness"
-    fmu: FmuConfig | None = _f(_Table(FmuConfig))
-    tyre: TyreConfig = _f(_Table(TyreConfig), TyreConfig())
+    kind: str = spec_field(Choice(("exudyn", "fmu", "quarter_car")), "exudyn")
+    model: str | None = spec_field(Choice(("truck", "half_truck", "quarter_car")))
+    preset: str = spec_field(Choice(VEHICLE_PRESETS), "eq1168g1")
+    load: str = spec_field(Choice(("standard", "overload")), "standard")
+    params: tuple[tuple[str, float], ...] = spec_field(Map(Num(), identifier_keys=False), ())  # dotted names: "rear.tyre.stiffness"
+    fmu: FmuConfig | None = spec_field(Table(FmuConfig))
+    tyre: TyreConfig = spec_field(Table(TyreConfig), TyreConfig())
 
     @classmethod
-    def _resolve(cls, vals: dict, key: str, ctx: _Ctx) -> None:
+    def resolve_fields(cls, vals: dict, key: str, ctx: ParseContext) -> None:
         kind = vals["kind"]
         if kind is INVALID:
             return
@@ -919,18 +553,18 @@ class VehicleConfig:
 class RunConfig:
     """Travel: speed, how long, where the vehicle starts."""
 
-    speed: float | None = _f(_Num(lo=0.0, unit="m/s"))
-    speed_kmh: float | None = _f(_Num(lo=0.0, unit="km/h"))
-    duration: float | None = _f(_Num(lo=0.0, lo_open=True, unit="s"))
-    distance: float | None = _f(_Num(lo=0.0, lo_open=True, unit="m"))
-    x_start: float = _f(_Num(unit="m"), 0.0)
-    lateral_offset: float = _f(_Num(unit="m"), 0.0)
-    approach: float = _f(_Num(lo=0.0, unit="m"), 0.0)
+    speed: float | None = spec_field(Num(lo=0.0, unit="m/s"))
+    speed_kmh: float | None = spec_field(Num(lo=0.0, unit="km/h"))
+    duration: float | None = spec_field(Num(lo=0.0, lo_open=True, unit="s"))
+    distance: float | None = spec_field(Num(lo=0.0, lo_open=True, unit="m"))
+    x_start: float = spec_field(Num(unit="m"), 0.0)
+    lateral_offset: float = spec_field(Num(unit="m"), 0.0)
+    approach: float = spec_field(Num(lo=0.0, unit="m"), 0.0)
 
     @classmethod
-    def _resolve(cls, vals: dict, key: str, ctx: _Ctx) -> None:
-        _exactly_one(vals, "speed", "speed_kmh", key, ctx, "the speed")
-        _exactly_one(vals, "duration", "distance", key, ctx, "the length of the run")
+    def resolve_fields(cls, vals: dict, key: str, ctx: ParseContext) -> None:
+        exactly_one(vals, "speed", "speed_kmh", key, ctx, "the speed")
+        exactly_one(vals, "duration", "distance", key, ctx, "the length of the run")
         sk = "speed" if vals["speed"] is not None else "speed_kmh"
         v = vals[sk]
         if vals["distance"] not in (None, INVALID) and v not in (None, INVALID) and v <= 0:
@@ -955,65 +589,65 @@ class RunConfig:
 class RoadConfig:
     """Road roughness (ISO 8608 classes) on top of the pavement surface."""
 
-    roughness: str = _f(_Choice(ROUGHNESS_CLASSES), "none")
-    seed: int = _f(_Num(integer=True, lo=0), 0)
+    roughness: str = spec_field(Choice(ROUGHNESS_CLASSES), "none")
+    seed: int = spec_field(Num(integer=True, lo=0), 0)
 
 
 @dataclass(frozen=True)
 class StaticConfig:
     """Coupled static equilibrium used as the initial state."""
 
-    enabled: bool = _f(_Bool(), True)
-    tolerance: float = _f(_Num(lo=0.0, hi=1.0, lo_open=True, hi_open=True), 1e-6)
-    max_iterations: int = _f(_Num(integer=True, lo=1), 20)
+    enabled: bool = spec_field(Bool(), True)
+    tolerance: float = spec_field(Num(lo=0.0, hi=1.0, lo_open=True, hi_open=True), 1e-6)
+    max_iterations: int = spec_field(Num(integer=True, lo=1), 20)
 
 
 @dataclass(frozen=True)
 class ProbeConfig:
     """A point where one quantity is recorded every sample."""
 
-    name: str = _f(_Str(identifier=True), required=True, doc="probe name")
-    x: float = _f(_Num(unit="m"), required=True, doc="x [m]")
-    y: float = _f(_Num(unit="m"), required=True, doc="y [m]")
-    z: float = _f(_Num(hi=0.0, unit="m"), 0.0)
-    quantity: str = _f(_Choice(PROBE_QUANTITIES), required=True, doc=f"one of {list(PROBE_QUANTITIES)}")
-    layer: str | None = _f(_Str(identifier=True))
+    name: str = spec_field(Str(identifier=True), required=True, doc="probe name")
+    x: float = spec_field(Num(unit="m"), required=True, doc="x [m]")
+    y: float = spec_field(Num(unit="m"), required=True, doc="y [m]")
+    z: float = spec_field(Num(hi=0.0, unit="m"), 0.0)
+    quantity: str = spec_field(Choice(PROBE_QUANTITIES), required=True, doc=f"one of {list(PROBE_QUANTITIES)}")
+    layer: str | None = spec_field(Str(identifier=True))
 
 
 @dataclass(frozen=True)
 class OutputConfig:
     """What is written and how often."""
 
-    sample_every: int = _f(_Num(integer=True, lo=1), 10)
-    snapshot_times: tuple[float, ...] = _f(_List(_Num(lo=0.0, unit="s"), unique=True), ())
-    snapshot_planes: tuple[str, ...] = _f(_List(_Str(identifier=True), unique=True), ("surface",))
-    snapshot_fields: tuple[str, ...] = _f(_List(_Choice(PROBE_QUANTITIES), unique=True), ("uz", "sxz"))
-    vtk: bool = _f(_Bool(), False)
-    flush_seconds: float = _f(_Num(lo=0.0, lo_open=True, unit="s"), 5.0)
+    sample_every: int = spec_field(Num(integer=True, lo=1), 10)
+    snapshot_times: tuple[float, ...] = spec_field(List(Num(lo=0.0, unit="s"), unique=True), ())
+    snapshot_planes: tuple[str, ...] = spec_field(List(Str(identifier=True), unique=True), ("surface",))
+    snapshot_fields: tuple[str, ...] = spec_field(List(Choice(PROBE_QUANTITIES), unique=True), ("uz", "sxz"))
+    vtk: bool = spec_field(Bool(), False)
+    flush_seconds: float = spec_field(Num(lo=0.0, lo_open=True, unit="s"), 5.0)
 
 
 @dataclass(frozen=True)
 class CheckpointConfig:
     """Periodic restart files (``cosim resume``)."""
 
-    every: int = _f(_Num(integer=True, lo=0), 0)
-    keep: int = _f(_Num(integer=True, lo=1), 2)
+    every: int = spec_field(Num(integer=True, lo=0), 0)
+    keep: int = spec_field(Num(integer=True, lo=1), 2)
 
 
 @dataclass(frozen=True)
 class Scenario:
     """A complete, validated scenario (see the module docstring for the schema)."""
 
-    title: str = _f(_Str(nonempty=False), "")
-    pavement: PavementConfig = _f(_Table(PavementConfig), PavementConfig(layers_preset="table1"))
-    solver: SolverConfig = _f(_Table(SolverConfig), SolverConfig())
-    vehicle: VehicleConfig = _f(_Table(VehicleConfig), VehicleConfig(model="truck"))
-    run: RunConfig = _f(_Table(RunConfig), required=True, doc="[run] with speed and duration")
-    road: RoadConfig = _f(_Table(RoadConfig), RoadConfig())
-    static: StaticConfig = _f(_Table(StaticConfig), StaticConfig())
-    probes: tuple[ProbeConfig, ...] = _f(_TableArray(ProbeConfig), ())
-    output: OutputConfig = _f(_Table(OutputConfig), OutputConfig())
-    checkpoint: CheckpointConfig = _f(_Table(CheckpointConfig), CheckpointConfig())
+    title: str = spec_field(Str(nonempty=False), "")
+    pavement: PavementConfig = spec_field(Table(PavementConfig), PavementConfig(layers_preset="table1"))
+    solver: SolverConfig = spec_field(Table(SolverConfig), SolverConfig())
+    vehicle: VehicleConfig = spec_field(Table(VehicleConfig), VehicleConfig(model="truck"))
+    run: RunConfig = spec_field(Table(RunConfig), required=True, doc="[run] with speed and duration")
+    road: RoadConfig = spec_field(Table(RoadConfig), RoadConfig())
+    static: StaticConfig = spec_field(Table(StaticConfig), StaticConfig())
+    probes: tuple[ProbeConfig, ...] = spec_field(TableArray(ProbeConfig), ())
+    output: OutputConfig = spec_field(Table(OutputConfig), OutputConfig())
+    checkpoint: CheckpointConfig = spec_field(Table(CheckpointConfig), CheckpointConfig())
 
     @property
     def speed_ms(self) -> float:
@@ -1026,7 +660,7 @@ class Scenario:
         return self.run.duration_s
 
     @classmethod
-    def _resolve(cls, vals: dict, key: str, ctx: _Ctx) -> None:
+    def resolve_fields(cls, vals: dict, key: str, ctx: ParseContext) -> None:
         pav, probes, out, run = vals["pavement"], vals["probes"], vals["output"], vals["run"]
         planes: dict[str, float] | None = None
         layers_z: dict[str, tuple[float, float]] = {}
@@ -1061,7 +695,7 @@ class Scenario:
                 if p.layer is not None:
                     if p.layer not in layers_z:
                         ctx.error(f"{k}.layer", p.layer,
-                                  f"not a meshed layer; choose one of {list(layers_z)}{_suggest(p.layer, list(layers_z))}")
+                                  f"not a meshed layer; choose one of {list(layers_z)}{suggest(p.layer, list(layers_z))}")
                     else:
                         lo, hi = layers_z[p.layer]
                         if not lo - 1e-12 <= p.z <= hi + 1e-12:
@@ -1073,7 +707,7 @@ class Scenario:
                     if pl not in planes:
                         ctx.error(f"output.snapshot_planes[{i}]", pl,
                                   f"unknown plane; choose 'surface', '<layer>_top' or '<layer>_bottom'"
-                                  f" with a meshed layer{_suggest(pl, list(planes))}")
+                                  f" with a meshed layer{suggest(pl, list(planes))}")
             if run is not INVALID:
                 try:
                     dur = run.duration_s
@@ -1105,8 +739,8 @@ def scenario_from_dict(data: Mapping[str, Any], base_dir: str | os.PathLike | No
     ScenarioError
         Listing every problem found.
     """
-    ctx = _Ctx(Path(base_dir) if base_dir is not None else Path.cwd())
-    s = _parse_dataclass(Scenario, data, "", ctx)
+    ctx = ParseContext(Path(base_dir) if base_dir is not None else Path.cwd())
+    s = parse_dataclass(Scenario, data, "", ctx)
     if ctx.errors:
         raise ScenarioError(ctx.errors, source)
     return s
@@ -1143,7 +777,7 @@ def load_builtin(name: str = "demo") -> Scenario:
 
     names = builtin_scenarios()
     if name not in names:
-        raise ValueError(f"built-in scenario {name!r} unknown; choose one of {names}{_suggest(name, names)}")
+        raise ValueError(f"built-in scenario {name!r} unknown; choose one of {names}{suggest(name, names)}")
     res = resources.files("cosim.scenarios") / f"{name}.toml"
     with resources.as_file(res) as p:
         return load_scenario(p)
@@ -1151,7 +785,7 @@ def load_builtin(name: str = "demo") -> Scenario:
 
 def scenario_to_dict(s: Scenario) -> dict:
     """The resolved scenario as a TOML-like dict (``None`` values omitted; paths as strings)."""
-    return _dump_dataclass(s)
+    return dump_dataclass(s)
 
 
 def override(s: Scenario, changes: Mapping[str, Any], base_dir: str | os.PathLike | None = None) -> Scenario:
@@ -1179,80 +813,13 @@ def override(s: Scenario, changes: Mapping[str, Any], base_dir: str | os.PathLik
     return scenario_from_dict(d, base_dir, source="override")
 
 
-# =========================================================================== TOML writer
-def _toml_str(s: str) -> str:
-    out = ['"']
-    esc = {'"': '\\"', "\\": "\\\\", "\b": "\\b", "\t": "\\t", "\n": "\\n", "\f": "\\f", "\r": "\\r"}
-    for ch in s:
-        if ch in esc:
-            out.append(esc[ch])
-        elif ord(ch) < 0x20 or ord(ch) == 0x7F:
-            out.append(f"\\u{ord(ch):04X}")
-        else:
-            out.append(ch)
-    out.append('"')
-    return "".join(out)
-
-
-def _toml_key(k: str) -> str:
-    return k if _BARE_KEY.match(k) else _toml_str(k)
-
-
-def _toml_value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, numbers.Integral):
-        return str(int(v))
-    if isinstance(v, numbers.Real):
-        x = float(v)
-        if not math.isfinite(x):
-            return "nan" if math.isnan(x) else ("inf" if x > 0 else "-inf")
-        r = repr(x)
-        return r if any(c in r for c in ".en") else r + ".0"
-    if isinstance(v, str):
-        return _toml_str(v)
-    if isinstance(v, os.PathLike):
-        return _toml_str(os.fspath(v))
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    if isinstance(v, Mapping):
-        return "{" + ", ".join(f"{_toml_key(k)} = {_toml_value(x)}" for k, x in v.items()) + "}"
-    raise TypeError(f"cannot write {type(v).__name__} to TOML")
-
-
-def _is_table_array(v: Any) -> bool:
-    return isinstance(v, (list, tuple)) and len(v) > 0 and all(isinstance(x, Mapping) for x in v)
-
-
-def _emit(table: Mapping[str, Any], path: list[str], lines: list[str], header: str | None) -> None:
-    scalars = [(k, v) for k, v in table.items() if not isinstance(v, Mapping) and not _is_table_array(v)]
-    subtables = [(k, v) for k, v in table.items() if isinstance(v, Mapping)]
-    arrays = [(k, v) for k, v in table.items() if _is_table_array(v)]
-    if header is not None:
-        if lines:
-            lines.append("")
-        lines.append(header)
-    for k, v in scalars:
-        lines.append(f"{_toml_key(k)} = {_toml_value(v)}")
-    for k, v in subtables:
-        p = path + [k]
-        _emit(v, p, lines, "[" + ".".join(_toml_key(x) for x in p) + "]")
-    for k, v in arrays:
-        p = path + [k]
-        for item in v:
-            _emit(item, p, lines, "[[" + ".".join(_toml_key(x) for x in p) + "]]")
-
-
 def dump_toml(s: Scenario | Mapping[str, Any]) -> str:
     """The resolved scenario as TOML text (``load_scenario`` of it gives back an equal scenario).
 
     Handles the types a scenario holds: str, int, float, bool, arrays, tables
     and arrays of tables.
     """
-    d = scenario_to_dict(s) if isinstance(s, Scenario) else dict(s)
-    lines: list[str] = []
-    _emit(d, [], lines, None)
-    return "\n".join(lines) + "\n"
+    return dump_table(scenario_to_dict(s) if isinstance(s, Scenario) else dict(s))
 
 
 def save_resolved(s: Scenario, path: str | os.PathLike) -> Path:

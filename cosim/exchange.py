@@ -41,13 +41,16 @@ than a dozen arguments:
     1: prediction, 2: ``F_SIZE`` as given), ``I_SHIFT`` (1: ``f_prev <- f_now``),
     ``I_MODE`` (vehicle force: 0 keep, 1 ``F``, 2 extrapolated), ``I_PHASE`` (0:
     the whole exchange; 1: up to the surface motion; 2: from the forces on),
-    ``I_N_HIST``, ``I_N_CLR``, ``I_M`` (patches on the pavement).
+    ``I_N_HIST``, ``I_N_CLR``, ``I_M`` (patches on the pavement), ``I_KINEMATIC`` (1: the
+    contact points are ``OFF_X, OFF_Y + (x0 + speed t, y0)``, computed by :func:`exchange`;
+    0: the caller writes ``X``, ``Y``).
 ``fc`` float64 (N_FC, n)
     Per contact: forces ``F_NOW``, ``F_PREV``, ``F_SIZE``, ``F_VEH``, ``F_IN``
     [N]; patch ``LENGTH``, ``WIDTH`` [m]; surface ``Z_SURF`` [m], ``VZ_SURF``
     [m/s]; undeformed tyre ``Z_TYRE``, ``VZ_TYRE``; history ``HIST0``, ``HIST1``
     [m]; contact point ``X``, ``Y`` [m]; tyre ``STIFF`` [N/m], ``DAMP`` [N s/m],
-    ``PRESSURE`` [Pa], ``TREAD`` [m]; bowl ``BOWL_C0``, ``BOWL_C1``, ``BOWL_R0``.
+    ``PRESSURE`` [Pa], ``TREAD`` [m]; bowl ``BOWL_C0``, ``BOWL_C1``, ``BOWL_R0``;
+    ``OFF_X``, ``OFF_Y`` the vehicle's contact offsets [m].
 ``ic`` int64 (N_IC, n + 1)
     Per contact: ``SHAPE``, ``PROF``, ``NGAUSS`` codes, ``ON_FE`` (0/1); the
     patches on the pavement, compacted (first ``m`` columns): ``IDX`` their
@@ -60,7 +63,7 @@ than a dozen arguments:
     ``PBR``, ``COVER`` (coverage).
 ``w`` float64 (k,)
     Weights of the patches (``ic[OFFSET, m]`` entries used).
-``grid`` (xn, yn), ``gl`` (GL_X, GL_W), ``road`` (h, s)
+``xn``, ``yn``; ``glx``, ``glw``; ``road_h``, ``road_s``
     Surface node coordinates [m], the Gauss-Legendre table of
     :mod:`pavement.kernels_contact`, the road table (heights [m], slopes [-]).
 """
@@ -79,16 +82,16 @@ __all__ = ["patch_layout", "sample_motion", "sample_field", "forces_and_spread",
 
 # pf: float scalars
 P_T, P_DT, P_FE_LO, P_FE_HI, P_ASPECT, P_SHAPE_FACTOR, P_PAPER_WIDTH, P_SQRT_RATIO, P_ROAD_X0, P_ROAD_DX, \
-    P_SPEED = range(11)
-N_PF = 11
+    P_SPEED, P_X0, P_Y0 = range(13)
+N_PF = 13
 # pi: int switches and counters
 I_RULE, I_NSUB_ELL, I_NSUB_BOWL, I_CLIP, I_ROAD, I_TYRE_LAW, I_PREDICT, I_SHIFT, I_MODE, I_PHASE, I_N_HIST, \
-    I_N_CLR, I_M = range(13)
-N_PI = 13
+    I_N_CLR, I_M, I_KINEMATIC = range(14)
+N_PI = 14
 # fc: float rows per contact
 F_NOW, F_PREV, F_SIZE, F_VEH, F_IN, LENGTH, WIDTH, Z_SURF, VZ_SURF, Z_TYRE, VZ_TYRE, HIST0, HIST1, X, Y, STIFF, \
-    DAMP, PRESSURE, TREAD, BOWL_C0, BOWL_C1, BOWL_R0 = range(22)
-N_FC = 22
+    DAMP, PRESSURE, TREAD, BOWL_C0, BOWL_C1, BOWL_R0, OFF_X, OFF_Y = range(24)
+N_FC = 24
 # ic: int rows (n + 1 columns)
 SHAPE, PROF, NGAUSS, ON_FE, IDX, PSHAPE, PPROF, PNG, IX0, IY0, NX, NY, STATUS, OFFSET, CLR_I0, CLR_J0, CLR_NX, \
     CLR_NY = range(18)
@@ -105,7 +108,7 @@ def new_state(n: int, n_scratch: int) -> tuple[np.ndarray, np.ndarray, np.ndarra
 
 
 @njit(cache=True)
-def patch_layout(pf, pi, fc, ic, cp, w, scratch, grid, gl):
+def patch_layout(pf, pi, fc, ic, cp, w, scratch, xn, yn, glx, glw):
     """Patch force, geometry and surface weights of all contacts at one time level.
 
     Reads ``fc[X, Y]``, the forces (``pi[I_PREDICT]``), the tyre and patch parameters; writes
@@ -120,8 +123,6 @@ def patch_layout(pf, pi, fc, ic, cp, w, scratch, grid, gl):
         Without ``clip``, a patch beyond the mesh is flagged in ``ic[STATUS]`` and no weights are
         written (the caller raises).
     """
-    xn = grid[0]
-    yn = grid[1]
     n = fc.shape[1]
     predict = pi[I_PREDICT]
     f_size = fc[F_SIZE]
@@ -179,7 +180,7 @@ def patch_layout(pf, pi, fc, ic, cp, w, scratch, grid, gl):
     if size > w.size:
         return -size
     weights_fill(xn, yn, px, py, pl, pw, ic[PSHAPE, :m], ic[PPROF, :m], cp[PB0, :m], cp[PB1, :m], cp[PBR, :m],
-                 ic[PNG, :m], pi[I_NSUB_ELL], pi[I_NSUB_BOWL], gl[0], gl[1], ix0, iy0, nxs, nys, offset, w,
+                 ic[PNG, :m], pi[I_NSUB_ELL], pi[I_NSUB_BOWL], glx, glw, ix0, iy0, nxs, nys, offset, w,
                  cp[COVER, :m], scratch)
     return m
 
@@ -208,13 +209,13 @@ def sample_field(ic, m, w, field, out):
 
 
 @njit(cache=True)
-def sample_motion(pf, pi, fc, ic, w, uz, road):
+def sample_motion(pf, pi, fc, ic, w, uz, road_h, road_s):
     """Surface height under each patch and its rate into ``fc[Z_SURF]``, ``fc[VZ_SURF]``; advances the history.
 
     ``Z_SURF``: the pressure-weighted mean of ``uz`` (nny, nnx) [m] (0 off the pavement) plus the
     road height; ``VZ_SURF``: ``(3 w_n - 4 w_{n-1} + w_{n-2}) / (2 dt)`` (two history levels),
     ``(w_n - w_{n-1}) / dt`` (one), 0 (none) [m/s], plus ``speed * dh/dx`` of the road
-    (``pi[I_ROAD]``: :func:`cosim.road.hermite_lookup` of the table ``road = (h, s)``).
+    (``pi[I_ROAD]``: :func:`cosim.road.hermite_lookup` of the table ``road_h``, ``road_s``).
     """
     n = fc.shape[1]
     w_now = fc[Z_SURF]
@@ -235,7 +236,7 @@ def sample_motion(pf, pi, fc, ic, w, uz, road):
     pi[I_N_HIST] = min(n_hist + 1, 2)
     if pi[I_ROAD] == 1:
         for i in range(n):
-            rh, rs = hermite_lookup(fc[X, i], pf[P_ROAD_X0], pf[P_ROAD_DX], road[0], road[1])
+            rh, rs = hermite_lookup(fc[X, i], pf[P_ROAD_X0], pf[P_ROAD_DX], road_h, road_s)
             w_now[i] += rh
             vz[i] += pf[P_SPEED] * rs
 
@@ -290,11 +291,12 @@ def forces_and_spread(pi, fc, ic, w, f_surface):
 
 
 @njit(cache=True)
-def exchange(pf, pi, fc, ic, cp, w, scratch, grid, gl, uz, f_surface, road):
+def exchange(pf, pi, fc, ic, cp, w, scratch, xn, yn, glx, glw, uz, f_surface, road_h, road_s):
     """One contact exchange (``pi[I_PHASE]``: 0 all of it; 1 the layout and the surface motion; 2 the rest).
 
-    :func:`patch_layout`, :func:`sample_motion` (phase 0, 1), then :func:`forces_and_spread`
-    (phase 0, 2). A motion-causality vehicle computes its forces between phase 1 and phase 2.
+    The contact points at ``pf[P_T]`` (``pi[I_KINEMATIC]``), :func:`patch_layout`,
+    :func:`sample_motion` (phase 0, 1), then :func:`forces_and_spread` (phase 0, 2). A
+    motion-causality vehicle computes its forces between phase 1 and phase 2.
 
     Returns
     -------
@@ -304,10 +306,15 @@ def exchange(pf, pi, fc, ic, cp, w, scratch, grid, gl, uz, f_surface, road):
     """
     phase = pi[I_PHASE]
     if phase != 2:
-        m = patch_layout(pf, pi, fc, ic, cp, w, scratch, grid, gl)
+        if pi[I_KINEMATIC] == 1:
+            sx = pf[P_X0] + pf[P_SPEED] * pf[P_T]
+            for i in range(fc.shape[1]):
+                fc[X, i] = fc[OFF_X, i] + sx
+                fc[Y, i] = fc[OFF_Y, i] + pf[P_Y0]
+        m = patch_layout(pf, pi, fc, ic, cp, w, scratch, xn, yn, glx, glw)
         if m < 0:
             return m
-        sample_motion(pf, pi, fc, ic, w, uz, road)
+        sample_motion(pf, pi, fc, ic, w, uz, road_h, road_s)
         if phase == 1:
             return m
     forces_and_spread(pi, fc, ic, w, f_surface)

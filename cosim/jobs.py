@@ -21,7 +21,7 @@ import numpy as np
 
 from cosim.build import Simulation, build_simulation, static_solver
 from cosim.config import Scenario, ScenarioError, load_scenario, save_resolved, scenario_fingerprint
-from cosim.runner import RecordPlan, RunSummary, simulate, steps_for_times
+from cosim.runner import RunSummary, simulate
 
 logger = logging.getLogger(__name__)
 
@@ -34,70 +34,45 @@ CHECKPOINTS = "checkpoints"
 SUMMARY = "summary.json"
 
 
-def _plane_grid(sim: Simulation, plane: str):
-    return (np.asarray(sim.mesh.x, float), np.asarray(sim.mesh.y, float), float(sim.scenario.pavement.plane_z(plane)))
-
-
-def _plane_layer(sim: Simulation, plane: str) -> str | None:
-    """The layer whose side of an interface a plane samples (``base_top`` -> the base)."""
-    if plane == "surface":
-        return sim.mesh.layer_names[0]
-    name, side = plane.rsplit("_", 1)
-    return name if name in sim.mesh.layer_names else None
-
-
 def _plane_samplers(sim: Simulation) -> dict:
     from cosim.build import PlaneSampler
 
-    return {p: PlaneSampler(sim.mesh, sim.layers, sim.scenario.pavement.plane_z(p), _plane_layer(sim, p),
-                            formulation=sim.scenario.solver.formulation)
-            for p in sim.scenario.output.snapshot_planes}
+    return {p: PlaneSampler(sim.mesh, sim.layers, z, layer, formulation=sim.formulation)
+            for p, (z, layer) in sim.output.planes.items()}
 
 
 def _open_writer(sim: Simulation, path: Path):
     from cosim.results import ResultsWriter
-    from cosim.config import dump_toml
 
-    scn = sim.scenario
-    planes = {p: _plane_grid(sim, p) for p in scn.output.snapshot_planes}
+    o = sim.output
+    planes = {p: (np.asarray(sim.mesh.x, float), np.asarray(sim.mesh.y, float), z) for p, (z, _) in o.planes.items()}
     return ResultsWriter(
         path,
         contact_names=list(sim.vehicle.contact_names),
         vehicle_outputs=list(sim.vehicle.outputs().keys()),
-        probes=list(scn.probes),
+        probes=list(o.probes),
         energies=list(sim.pavement.energies().keys()),
         contact_series=["surface_z"],
         series=["pavement_load"],
         planes=planes,
-        snapshot_fields=list(scn.output.snapshot_fields),
-        attrs={"scenario_fingerprint": scenario_fingerprint(scn), "dt": sim.dt, "n_elements": sim.mesh.n_elements},
-        title=scn.title or "vpcosim run",
-        scenario_toml=dump_toml(scn),
-        flush_seconds=scn.output.flush_seconds,
-    )
-
-
-def _plan(sim: Simulation) -> RecordPlan:
-    scn = sim.scenario
-    return RecordPlan(
-        sample_every=scn.output.sample_every,
-        energy_every=scn.solver.energy_every,
-        health_every=scn.solver.health_every,
-        snapshot_steps=steps_for_times(scn.output.snapshot_times, 0.0, sim.dt),
-        checkpoint_every=scn.checkpoint.every,
+        snapshot_fields=list(o.snapshot_fields),
+        attrs={"scenario_fingerprint": o.fingerprint, "dt": sim.dt, "n_elements": sim.mesh.n_elements},
+        title=o.title,
+        scenario_toml=o.scenario_toml,
+        flush_seconds=o.flush_seconds,
     )
 
 
 def _callbacks(sim: Simulation, writer, out_dir: Path):
-    samplers = _plane_samplers(sim) if sim.scenario.output.snapshot_times else {}
+    samplers = _plane_samplers(sim) if sim.plan.snapshot_steps else {}
 
     def snapshot(coupling, n):
         ve = coupling.pavement.viscoelastic
         for plane, ps in samplers.items():
-            for f, arr in ps.fields(coupling.pavement.u, coupling.pavement.v, sim.scenario.output.snapshot_fields,
+            for f, arr in ps.fields(coupling.pavement.u, coupling.pavement.v, sim.output.snapshot_fields,
                                     None if ve is None else ve.Q).items():
                 writer.write_snapshot(plane, coupling.time, f, arr)
-        if sim.scenario.output.vtk:
+        if sim.output.vtk:
             from cosim.vtk import write_vtk
 
             write_vtk(out_dir / f"field_{n:09d}.vtu", sim.mesh, coupling.pavement.u, coupling.pavement.v)
@@ -107,7 +82,7 @@ def _callbacks(sim: Simulation, writer, out_dir: Path):
 
         state = _run_state(sim, coupling, n)
         state["vehicle"] = coupling.vehicle.get_state()
-        save_checkpoint(out_dir / CHECKPOINTS, n, state, keep=sim.scenario.checkpoint.keep)
+        save_checkpoint(out_dir / CHECKPOINTS, n, state, keep=sim.output.checkpoint_keep)
 
     return snapshot, checkpoint
 
@@ -117,7 +92,7 @@ def _run_state(sim: Simulation, coupling, n: int) -> dict:
     return {
         "pavement": coupling.pavement.get_state(),
         "coupling": coupling.get_state(),
-        "meta": {"fingerprint": scenario_fingerprint(sim.scenario), "time": coupling.time, "step": n},
+        "meta": {"fingerprint": sim.output.fingerprint, "time": coupling.time, "step": n},
     }
 
 
@@ -126,8 +101,8 @@ def _simulate_into(sim: Simulation, out: Path, writer, n_end: int, progress: boo
     snapshot, checkpoint = _callbacks(sim, writer, out)
     try:
         return _guarded(sim, out, lambda: simulate(sim.coupling, n_end, writer=writer, probes=sim.probes,
-                                                   plan=_plan(sim), snapshot=snapshot,
-                                                   checkpoint=checkpoint if sim.scenario.checkpoint.every else None,
+                                                   plan=sim.plan, snapshot=snapshot,
+                                                   checkpoint=checkpoint if sim.plan.checkpoint_every else None,
                                                    progress=progress))
     finally:
         writer.close()
@@ -174,10 +149,10 @@ def run_scenario(scn: Scenario | str | os.PathLike, out_dir: str | os.PathLike, 
     sim = build_simulation(scn)
     save_resolved(scn, out / SCENARIO)
     static_info = None
-    if scn.static.enabled:
+    if sim.static.enabled:
         t0 = _time.perf_counter()
-        res = sim.coupling.static_equilibrium(static_solver(sim, "dynamic"), tol=scn.static.tolerance,
-                                              max_iterations=scn.static.max_iterations)
+        res = sim.coupling.static_equilibrium(static_solver(sim, "dynamic"), tol=sim.static.tolerance,
+                                              max_iterations=sim.static.max_iterations)
         static_info = {"iterations": res.iterations, "change": res.change, "forces": res.forces.tolist(),
                        "wall_s": _time.perf_counter() - t0}
         logger.info("coupled static state: %d iterations, contact forces %s N", res.iterations, np.round(res.forces, 1))
@@ -235,7 +210,8 @@ def resume_run(out_dir: str | os.PathLike, *, progress: bool = True) -> RunSumma
     t_ckpt = float(state["meta"]["time"])
     logger.info("resuming %s from step %d (t = %.6f s)", out, step, t_ckpt)
     # keep what was recorded strictly before the checkpoint; the resumed run records step `step` again
-    writer = ResultsWriter.reopen(out / RESULTS, truncate_after=t_ckpt - 0.5 * sim.dt, flush_seconds=scn.output.flush_seconds)
+    writer = ResultsWriter.reopen(out / RESULTS, truncate_after=t_ckpt - 0.5 * sim.dt,
+                                  flush_seconds=sim.output.flush_seconds)
     summary = _simulate_into(sim, out, writer, sim.n_steps, progress)
     return _finish(sim, summary, out, None)
 
@@ -286,8 +262,8 @@ def static_analysis(scn: Scenario | str | os.PathLike, out_dir: str | os.PathLik
     out.mkdir(parents=True, exist_ok=True)
     save_resolved(scn, out / SCENARIO)
     sim = build_simulation(scn)
-    res = sim.coupling.static_equilibrium(static_solver(sim, "static"), tol=scn.static.tolerance,
-                                          max_iterations=scn.static.max_iterations)
+    res = sim.coupling.static_equilibrium(static_solver(sim, "static"), tol=sim.static.tolerance,
+                                          max_iterations=sim.static.max_iterations)
     u = sim.pavement.u
     xy = np.asarray(sim.vehicle.contact_xy(0.0), float)
     pts = np.column_stack([xy, np.zeros(len(xy))])
@@ -313,7 +289,7 @@ def static_analysis(scn: Scenario | str | os.PathLike, out_dir: str | os.PathLik
         },
         coords={"x": ("x", sim.mesh.x, {"units": "m"}), "y": ("y", sim.mesh.y, {"units": "m"}),
                 "contact": ("contact", list(sim.vehicle.contact_names))},
-        attrs={"title": scn.title, "analysis": "static (Table 1 compressive moduli)", "iterations": res.iterations},
+        attrs={"title": sim.output.title, "analysis": "static (Table 1 compressive moduli)", "iterations": res.iterations},
     )
     ds.to_netcdf(out / "static.nc")
     (out / "static_table.txt").write_text(report.table() + "\n")

@@ -170,7 +170,6 @@ class Coupling:
         self._exchanged: int | None = None
         self._force_causality = vehicle.causality == "force"
         self._grid = (np.ascontiguousarray(mesh.x, dtype=float), np.ascontiguousarray(mesh.y, dtype=float))
-        self._gl = (kc.GL_X, kc.GL_W)
         self._road = ((np.ascontiguousarray(road.h, dtype=float), np.ascontiguousarray(road.s, dtype=float))
                       if road is not None else (np.zeros(2), np.zeros(2)))
         nscr = kc.weights_scratch_size(self._grid[0].size, self._grid[1].size)[1]
@@ -210,10 +209,19 @@ class Coupling:
         ic[kx.SHAPE, :n] = pc.SHAPES.index(pm.shape)
         ic[kx.PROF, :n] = pc.PROFILES.index(pm.profile)
         ic[kx.NGAUSS, :n] = self.contact.n_gauss or 4
+        # contact points: from the vehicle's constant offsets inside the kernel, or contact_xy(t) each step
+        offsets = getattr(self.vehicle, "contact_offsets", None)
+        if callable(offsets):
+            off = np.asarray(offsets(), dtype=float)
+            if off.shape != (n, 2):
+                raise ValueError(f"vehicle.contact_offsets() has shape {off.shape}, expected ({n}, 2)")
+            fc[kx.OFF_X], fc[kx.OFF_Y] = off[:, 0], off[:, 1]
+            pf[kx.P_X0], pf[kx.P_Y0] = float(self.vehicle.x0), float(self.vehicle.y0)
+            pi[kx.I_KINEMATIC] = 1
         self.f_now, self.f_prev, self.f_vehicle = fc[kx.F_NOW], fc[kx.F_PREV], fc[kx.F_VEH]
         self.surface_z, self.surface_vz = fc[kx.Z_SURF], fc[kx.VZ_SURF]
         self.patch_length, self.patch_width = fc[kx.LENGTH], fc[kx.WIDTH]
-        self.xy = np.zeros((n, 2))
+        self.xy = fc[kx.X:kx.Y + 1].T  # (n, 2) view of the contact points of the last exchange
         self._args = None  # the kernel's arguments, built on first use (rebuilt when w grows)
 
     # -- geometry and exchange ---------------------------------------------
@@ -234,16 +242,13 @@ class Coupling:
     def _kernel_args(self) -> tuple:
         if self._args is None:
             p = self.pavement
-            self._args = (self._pf, self._pi, self._fc, self._ic, self._cp, self._w, self._scratch, self._grid,
-                          self._gl, p.surface_uz(), p.f_surface, self._road)
+            self._args = (self._pf, self._pi, self._fc, self._ic, self._cp, self._w, self._scratch, *self._grid,
+                          kc.GL_X, kc.GL_W, p.surface_uz(), p.f_surface, *self._road)
         return self._args
 
     def _set_points(self, t: float) -> None:
-        """Contact points at ``t`` from the vehicle into ``xy`` and the exchange state."""
-        xy = np.asarray(self.vehicle.contact_xy(t), dtype=float)
-        self.xy[...] = xy
-        self._fc[kx.X] = xy[:, 0]
-        self._fc[kx.Y] = xy[:, 1]
+        """Contact points at ``t`` from the vehicle's ``contact_xy`` into ``xy`` (the exchange state)."""
+        self.xy[...] = self.vehicle.contact_xy(t)
 
     def _run(self, phase: int, predict: int) -> int:
         """One call of :func:`cosim.exchange.exchange` (growing the weight storage when needed)."""
@@ -288,7 +293,7 @@ class Coupling:
         self._pi[kx.I_PHASE] = 0
         self._pi[kx.I_PREDICT] = 2
         while True:
-            m = kx.patch_layout(*self._kernel_args()[:9])
+            m = kx.patch_layout(*self._kernel_args()[:11])
             if m >= 0:
                 break
             self._w = np.zeros(2 * -m)
@@ -392,7 +397,9 @@ class Coupling:
         veh, fc, pi = self.vehicle, self._fc, self._pi
         t = self.t0 + n * self.dt
         on_step = n % self.k == 0
-        self._set_points(t)
+        self._pf[kx.P_T] = t
+        if not pi[kx.I_KINEMATIC]:
+            self._set_points(t)
         pi[kx.I_SHIFT] = 1 if (n > 0 or self._exchanged is not None) else 0
         # patch size from the force predicted at t_n (linear extrapolation: second order)
         predict = 1 if n > 1 else 0

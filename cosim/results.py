@@ -62,7 +62,7 @@ on the development machine (measured in ``tests/test_results.py``), i.e.
 ~0.1 % of the wall time at one flush every 5 s. Because the file is closed
 between flushes other programs can read it while the run goes on. HDF5 file
 locking is switched off for this process (``HDF5_USE_FILE_LOCKING=FALSE``,
-unless the environment sets it) so that a reader holding the file open does
+unless the environment sets it; :func:`pavement.runtime.configure`) so that a reader holding the file open does
 not make a flush fail; a flush that fails anyway keeps its rows buffered and
 is retried at the next one.
 
@@ -86,7 +86,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-os.environ.setdefault("HDF5_USE_FILE_LOCKING", "FALSE")
+from pavement import runtime
+
+runtime.configure()  # HDF5_USE_FILE_LOCKING=FALSE before netCDF4 opens a file (see pavement.runtime)
 
 import numpy as np  # noqa: E402
 from numpy.typing import ArrayLike, NDArray  # noqa: E402

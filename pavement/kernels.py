@@ -69,33 +69,19 @@ thread count.
 
 LLVM refuses to vectorise these loops with its default limits on runtime
 alias checks (numba cannot mark arrays non-aliasing). Importing this module
-raises ``-runtime-memory-check-threshold`` and
-``-vectorize-memory-check-threshold`` (process-global, set once, before
-anything here compiles). ``cache=True`` code compiled without them is not
-vectorised; the cache is keyed on source, so clear ``__pycache__`` if in
-doubt (the benchmark reports the speed).
-
-Importing this module also sets ``OMP_WAIT_POLICY=PASSIVE`` unless the
-environment already defines it (see the comment at the import).
+calls :func:`pavement.runtime.configure` (process-wide settings, documented
+there: the LLVM alias-check thresholds, set before anything here compiles, and
+``OMP_WAIT_POLICY=PASSIVE`` unless the environment defines it). ``cache=True``
+code compiled without them is not vectorised; the cache is keyed on source, so
+clear ``__pycache__`` if in doubt (the benchmark reports the speed).
 """
 
 from __future__ import annotations
 
-import os
+from pavement import runtime
 
-# libgomp's default wait policy spins; on an oversubscribed machine (other
-# processes on the cores) a 2-thread step then ran 2.7x SLOWER than 1 thread
-# (measured: 22 vs 60 M element-steps/s); with PASSIVE it degrades to the
-# 1-thread speed. Read by libgomp when numba first starts its OpenMP pool, so
-# it only takes effect if set before that; an explicit user setting wins.
-os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
-
-import llvmlite.binding as _llvm  # noqa: E402
-
-# Must run before any function of this module is compiled (see module docstring).
-_LLVM_OPTIONS = ("-runtime-memory-check-threshold=1000", "-vectorize-memory-check-threshold=1000")
-for _opt in _LLVM_OPTIONS:
-    _llvm.set_option("", _opt)
+# Must run before any function of this module is compiled (see pavement.runtime).
+runtime.configure()
 
 import numpy as np  # noqa: E402
 from numba import njit, prange  # noqa: E402

@@ -54,8 +54,6 @@ ALLOWED_PRIVATE = {
     ("benchmarks/bench_static.py", "pavement.static._FINE_SMOOTHER"),
     # the same file's MemAvailable probe, monkeypatched by its memory-limit test
     ("tests/test_static.py", "pavement.static._mem_available"),
-    # pavement/kernels.py (another engineer's, this session): its import-time LLVM options, printed by the benchmark
-    ("benchmarks/bench_explicit.py", "pavement.kernels._LLVM_OPTIONS"),
 }
 
 
@@ -131,3 +129,52 @@ def test_private_name_check_catches_each_form(tmp_path, monkeypatch):
     finally:
         path.unlink()
     assert names == ["pavement.element._X", "pavement.kernels._LLVM", "pavement.static._y", "pavement.static._Z"]
+
+
+def test_runtime_settings_are_applied_by_configure_and_respect_the_environment():
+    """``pavement.runtime.configure`` (called on import of the kernels) sets the process-wide defaults,
+    and an explicit environment setting wins (fresh interpreters: the settings are process-global)."""
+    code = ("import os, pavement.explicit, pavement.runtime as r; import llvmlite.binding as llvm; "
+            "print(os.environ['OMP_WAIT_POLICY'], os.environ['HDF5_USE_FILE_LOCKING'], r.configured())")
+    r = _fresh_python(code)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["PASSIVE", "FALSE", "True"]
+    env_code = "import os; os.environ['OMP_WAIT_POLICY'] = 'ACTIVE'; " + code
+    r = _fresh_python(env_code)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["ACTIVE", "FALSE", "True"]
+
+
+def test_cosim_package_docstring_runs():
+    """The data-flow example at the top of ``cosim/__init__.py`` (scenario -> build -> static start -> master
+    loop -> run with recorder and results) is a doctest that runs, and every example line passes."""
+    import doctest
+
+    import cosim
+
+    res = doctest.testmod(cosim, optionflags=doctest.ELLIPSIS)
+    assert res.attempted >= 10 and res.failed == 0, res
+
+
+def test_runtime_and_tyre_law_doctests_run():
+    """The examples in the docstrings of ``pavement.runtime`` and ``vehicle_models.tyre_law`` run."""
+    import doctest
+
+    import pavement.runtime
+    import vehicle_models.tyre_law
+
+    for mod in (pavement.runtime, vehicle_models.tyre_law):
+        res = doctest.testmod(mod)
+        assert res.attempted >= 1 and res.failed == 0, (mod.__name__, res)
+
+
+def test_fmu_slave_is_a_real_module_and_the_exported_script():
+    """The exported FMU's slave is the importable module ``cosim.fmu_slave`` (a pythonfmu ``Fmi2Slave``), and
+    ``cosim.fmu_export`` copies exactly that file into the FMU."""
+    from pythonfmu import Fmi2Slave  # a test dependency (pyproject [test])
+
+    import cosim.fmu_export as fe
+    import cosim.fmu_slave as slave
+
+    assert issubclass(slave.VpcosimVehicle, Fmi2Slave)
+    assert fe.SLAVE_SOURCE_PATH.resolve() == Path(slave.__file__).resolve()

@@ -165,6 +165,24 @@ def test_contact_positions():
     np.testing.assert_allclose(q.contact_xy(2.0), [[5.0, -0.3]])
 
 
+@pytest.mark.parametrize("cls", [QuarterCar, ExudynQuarterCar, ExudynHalfTruck, ExudynTruck])
+def test_contact_offsets_are_the_kinematics_of_contact_xy(cls):
+    """The coupling's compiled exchange computes the contact points from ``contact_offsets()``, ``x0``,
+    ``y0`` and ``speed`` as ``offsets + (x0 + speed t, y0)``: that must be ``contact_xy(t)`` to the last bit
+    (the exchange is compared bit for bit with the NumPy oracle, which calls ``contact_xy``)."""
+    v = cls(speed=16.7, x0=3.3, y0=-0.7)
+    off = v.contact_offsets()
+    assert off.shape == (len(v.contact_names), 2)
+    for t in (0.0, 0.123456789, 3.0):
+        xy = np.empty_like(off)
+        xy[:, 0] = off[:, 0] + (v.x0 + v.speed * t)
+        xy[:, 1] = off[:, 1] + v.y0
+        np.testing.assert_array_equal(xy, v.contact_xy(t))
+    off[...] = 99.0  # a copy: the vehicle's own offsets are not exposed
+    assert not np.any(v.contact_offsets() == 99.0)
+    v.terminate()
+
+
 # --------------------------------------------------------------------------- quarter car
 @pytest.mark.parametrize("kind", QC_KINDS)
 def test_quarter_car_static_sag_rigid_road(kind):

@@ -212,6 +212,14 @@ class _ExudynVehicle:
         self._it.currentTime = self._t
         self._it.endTime = self._t
 
+    def contact_offsets(self) -> NDArray[np.float64]:
+        """Contact points relative to the reference point ``(x0 + speed t, y0)``, ``(n, 2)`` [m] (a copy).
+
+        ``contact_xy(t)`` is ``offsets + (x0 + speed t, y0)``: the coupling's compiled exchange
+        computes the points itself from these constants.
+        """
+        return self._offsets.copy()
+
     def contact_xy(self, t: float) -> NDArray[np.float64]:
         # one array operation: this runs every step on cold caches (after the pavement step)
         sh = self._shift

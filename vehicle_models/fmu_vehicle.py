@@ -1,6 +1,8 @@
 """FMI co-simulation vehicles (FMI 2.0 and 3.0) through FMPy.
 
-This is the only module on the import side that speaks FMI: value
+This is the FMU adapter; with :mod:`vehicle_models.fmu_description` (the
+opening checks) and :mod:`vehicle_models.fmu_inspect` (the inspection and its
+TOML template) it is the only code on the import side that speaks FMI: value
 references, ``doStep``, ``getFMUstate`` and the model-description names stay
 here. Everything else in vpcosim sees a :class:`~vehicle_models.interfaces.VehicleModel`.
 
@@ -16,7 +18,7 @@ Workflow
 >>> fz = car.static_equilibrium(np.zeros(1))             # doctest: +SKIP
 
 Causalities (see :mod:`vehicle_models.interfaces`)
------------------------------------------
+--------------------------------------------------
 ``"motion"`` (FMU causality a: the FMU contains its tyres)
     Per contact: input ``input_z`` (surface height under the contact [m]),
     optional input ``input_vz`` (its vertical velocity [m/s]) and output
@@ -99,7 +101,6 @@ import os
 import shutil
 import tempfile
 import weakref
-import zipfile
 from collections.abc import Mapping, Sequence
 from ctypes import c_double, c_uint32
 from dataclasses import dataclass, fields
@@ -109,15 +110,22 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .fmu_description import (
+    REAL_TYPES,
+    FmuError,
+    check_cosimulation,
+    check_platform,
+    fmu_label,
+    open_model_description,
+    validate_fmu_file,
+    variable_listing,
+)
+from .fmu_inspect import inspect_fmu  # noqa: F401  (re-exported: the inspection lives in fmu_inspect)
 from .interfaces import Causality, TyreSet
 
 __all__ = ["FmuError", "ContactMap", "FmuVehicle", "inspect_fmu", "fmu_vehicle_from_config"]
 
 logger = logging.getLogger(__name__)
-
-
-class FmuError(ValueError):
-    """A problem with an FMU or its mapping onto the vehicle protocol."""
 
 
 # --------------------------------------------------------------------------- mapping
@@ -185,103 +193,6 @@ class ContactMap:
 
 _MOTION_FIELDS = ("input_z", "input_vz", "output_force")
 _FORCE_FIELDS = ("input_force", "output_z", "output_vz")
-
-
-# --------------------------------------------------------------------------- opening checks
-def _fmu_label(path: Path) -> str:
-    return f"FMU '{path}'"
-
-
-def _open_model_description(path: str | os.PathLike) -> tuple[Path, Any]:
-    """Check that ``path`` is an FMU and read its model description (no schema validation)."""
-    p = Path(path)
-    if not p.exists():
-        raise FmuError(f"{_fmu_label(p)} does not exist")
-    if p.is_dir():
-        raise FmuError(f"{_fmu_label(p)} is a directory; give the .fmu file (a zip archive)")
-    if not zipfile.is_zipfile(p):
-        raise FmuError(f"{_fmu_label(p)} is not an FMU: it is not a zip archive")
-    with zipfile.ZipFile(p) as zf:
-        names = set(zf.namelist())
-    if "modelDescription.xml" not in names:
-        raise FmuError(f"{_fmu_label(p)} is not an FMU: the archive contains no modelDescription.xml")
-    from fmpy import read_model_description
-
-    try:
-        md = read_model_description(str(p), validate=False)
-    except Exception as exc:  # fmpy raises plain Exceptions for malformed XML
-        raise FmuError(f"{_fmu_label(p)}: modelDescription.xml cannot be read: {exc}") from exc
-    return p, md
-
-
-def _binary_names(path: Path, md: Any) -> tuple[list[str], bool]:
-    """Binary platform folders in the archive and whether C sources are present."""
-    with zipfile.ZipFile(path) as zf:
-        names = zf.namelist()
-    folders = sorted(
-        {n.split("/")[1] for n in names if n.startswith("binaries/") and n.count("/") >= 2 and not n.endswith("/")}
-    )
-    sources = any(n.startswith("sources/") and n.endswith(".c") for n in names)
-    return folders, sources
-
-
-def _check_cosimulation(path: Path, md: Any) -> None:
-    if md.coSimulation is None:
-        kinds = "model exchange only" if md.modelExchange is not None else "neither co-simulation nor model exchange"
-        try:  # older FMPy releases shipped an ME -> CS wrapper
-            import fmpy.cswrapper  # noqa: F401
-
-            hint = "add one with fmpy.cswrapper.add_cswrapper(), or re-export the model with a co-simulation interface"
-        except ImportError:
-            hint = (
-                "re-export the model with a co-simulation interface (the installed FMPy has no ME->CS "
-                "wrapper; older FMPy releases offered fmpy.cswrapper.add_cswrapper)"
-            )
-        raise FmuError(
-            f"{_fmu_label(path)} (model '{md.modelName}', FMI {md.fmiVersion}) has no co-simulation interface "
-            f"({kinds}); FmuVehicle drives co-simulation FMUs only: {hint}"
-        )
-
-
-def _check_platform(path: Path, md: Any) -> None:
-    import fmpy
-
-    ident = md.coSimulation.modelIdentifier
-    folder = fmpy.platform_tuple if md.fmiVersion.startswith("3") else fmpy.platform
-    binary = f"binaries/{folder}/{ident}{fmpy.sharedLibraryExtension}"
-    with zipfile.ZipFile(path) as zf:
-        names = set(zf.namelist())
-    if binary in names:
-        return
-    folders, sources = _binary_names(path, md)
-    src = " It ships C sources: compile a binary with fmpy.util.compile_platform_binary()." if sources else ""
-    raise FmuError(
-        f"{_fmu_label(path)} has no co-simulation binary for this platform: expected {binary}; "
-        f"binaries present for: {folders or 'none'}.{src}"
-    )
-
-
-def _validate(path: Path) -> None:
-    from fmpy.validation import validate_fmu
-
-    problems = validate_fmu(str(path))
-    if problems:
-        listing = "\n  - ".join(problems)
-        raise FmuError(
-            f"{_fmu_label(path)} fails FMPy's validation ({len(problems)} problem(s)):\n  - {listing}\n"
-            "(pass validate=False to use it anyway)"
-        )
-
-
-_REAL_TYPES = {"Real", "Float64"}
-
-
-def _variable_listing(md: Any) -> str:
-    by = {"input": [], "output": [], "parameter": []}
-    for v in md.modelVariables:
-        if v.causality in by:
-            by[v.causality].append(f"{v.name} ({v.type})")
-    return "; ".join(f"{k}s: {', '.join(val) if val else '(none)'}" for k, val in by.items())
 
 
 # --------------------------------------------------------------------------- fast real I/O
@@ -415,7 +326,7 @@ class FmuVehicle:
         if len(set(names)) != len(names):
             raise ValueError(f"FmuVehicle contacts have duplicate names: {names}")
 
-        self.path, self._md = _open_model_description(path)
+        self.path, self._md = open_model_description(path)
         self.causality: Causality = causality
         self.contact_names: tuple[str, ...] = tuple(names)
         self.contacts: tuple[ContactMap, ...] = tuple(contacts)
@@ -427,10 +338,10 @@ class FmuVehicle:
         self.instance_name = instance_name or self._md.modelName
 
         md = self._md
-        _check_cosimulation(self.path, md)
-        _check_platform(self.path, md)
+        check_cosimulation(self.path, md)
+        check_platform(self.path, md)
         if validate:
-            _validate(self.path)
+            validate_fmu_file(self.path)
         self.fmi3 = md.fmiVersion.startswith("3")
         cs = md.coSimulation
         self.model_name: str = md.modelName
@@ -514,7 +425,7 @@ class FmuVehicle:
 
     # ------------------------------------------------------------------ mapping helpers
     def _label(self) -> str:
-        return _fmu_label(self.path)
+        return fmu_label(self.path)
 
     def _real(
         self, name: str | None, what: str, causality: str | tuple[str, ...], *, required: bool = False
@@ -527,15 +438,15 @@ class FmuVehicle:
         v = self._vars.get(name)
         if v is None:
             raise FmuError(
-                f"{self._label()}: variable {name!r} ({what}) does not exist in the FMU. {_variable_listing(self._md)}"
+                f"{self._label()}: variable {name!r} ({what}) does not exist in the FMU. {variable_listing(self._md)}"
             )
         allowed = (causality,) if isinstance(causality, str) else causality
         if v.causality not in allowed:
             raise FmuError(
                 f"{self._label()}: variable {name!r} ({what}) has causality {v.causality!r}; it must be "
-                f"{' or '.join(repr(a) for a in allowed)}. {_variable_listing(self._md)}"
+                f"{' or '.join(repr(a) for a in allowed)}. {variable_listing(self._md)}"
             )
-        if v.type not in _REAL_TYPES:
+        if v.type not in REAL_TYPES:
             raise FmuError(
                 f"{self._label()}: variable {name!r} ({what}) is of type {v.type}; it must be "
                 f"{'Float64' if self.fmi3 else 'Real'}"
@@ -553,7 +464,7 @@ class FmuVehicle:
         v = self._vars.get(name)
         if v is None:
             raise FmuError(
-                f"{self._label()}: start_values names {name!r}, which does not exist in the FMU. {_variable_listing(self._md)}"
+                f"{self._label()}: start_values names {name!r}, which does not exist in the FMU. {variable_listing(self._md)}"
             )
         settable = v.causality in ("parameter", "input", "structuralParameter") or v.initial in ("exact", "approx")
         if not settable or v.variability == "constant":
@@ -727,6 +638,14 @@ class FmuVehicle:
             self.causality,
         )
         self._instantiate(float(start_time))
+
+    def contact_offsets(self) -> NDArray[np.float64]:
+        """Contact points relative to the reference point ``(x0 + speed t, y0)``, ``(n, 2)`` [m] (a copy).
+
+        ``contact_xy(t)`` is ``offsets + (x0 + speed t, y0)``: the coupling's compiled exchange
+        computes the points itself from these constants.
+        """
+        return self._offsets.copy()
 
     def contact_xy(self, t: float) -> NDArray[np.float64]:
         xy = self._offsets.copy()
@@ -1036,221 +955,3 @@ def fmu_vehicle_from_config(section: Mapping[str, Any], base_dir: str | os.PathL
     if base_dir is not None and not path.is_absolute():
         path = Path(base_dir) / path
     return FmuVehicle(path, contacts=contacts, **kw)
-
-
-# --------------------------------------------------------------------------- inspection
-def _fmt(value: Any) -> str:
-    if value is None:
-        return "-"
-    return str(value)
-
-
-def _toml_value(value: Any) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, (int, float)):
-        return repr(value)
-    try:
-        return repr(float(value))
-    except (TypeError, ValueError):
-        return '"' + str(value).replace('"', '\\"') + '"'
-
-
-def _toml_key(name: str) -> str:
-    """A TOML key: bare if it is a plain identifier, else quoted (a bare dotted key would nest tables)."""
-    return name if name.replace("-", "_").isidentifier() else '"' + name.replace('"', '\\"') + '"'
-
-
-def _toml_start(v: Any) -> str:
-    if v.start is None:
-        return "..."
-    if v.type == "Boolean":
-        return "true" if str(v.start).lower() in ("true", "1") else "false"
-    if v.type in ("Integer", "Enumeration") or v.type.startswith(("Int", "UInt")):
-        return str(int(v.start))
-    if v.type == "String":
-        return '"' + str(v.start).replace('"', '\\"') + '"'
-    return _toml_value(v.start)
-
-
-def inspect_fmu(path: str | os.PathLike) -> str:
-    """Describe an FMU and propose a ``[vehicle.fmu]`` mapping to start from.
-
-    Lists the FMI version, model name, interfaces (co-simulation / model
-    exchange), platforms, default experiment, inputs, outputs and parameters
-    (with start values and units), FMPy's validation problems and a TOML
-    template. Contacts are guessed from the naming convention of
-    :mod:`cosim.fmu_export` (``<contact>.z``, ``<contact>.vz`` inputs and
-    ``<contact>.fz`` outputs for causality "motion"; ``<contact>.fz`` inputs
-    and ``<contact>.z`` / ``<contact>.vz`` outputs for "force";
-    ``<contact>.x_offset`` / ``.y_offset`` constants give the positions).
-
-    Raises
-    ------
-    FmuError
-        If the file is missing or not an FMU.
-    """
-    import fmpy
-    from fmpy.validation import validate_fmu
-
-    p, md = _open_model_description(path)
-    lines = [f"FMU: {p}", f"FMI version: {md.fmiVersion}", f"model name: {md.modelName}"]
-    if md.description:
-        lines.append(f"description: {md.description}")
-    if md.generationTool:
-        lines.append(f"generation tool: {md.generationTool}")
-    interfaces = []
-    if md.coSimulation is not None:
-        cs = md.coSimulation
-        interfaces.append(
-            f"co-simulation (modelIdentifier {cs.modelIdentifier}; variable step "
-            f"{str(bool(cs.canHandleVariableCommunicationStepSize)).lower()}; get/set state "
-            f"{str(bool(cs.canGetAndSetFMUstate)).lower()}; serialize state {str(bool(cs.canSerializeFMUstate)).lower()})"
-        )
-    if md.modelExchange is not None:
-        interfaces.append(f"model exchange (modelIdentifier {md.modelExchange.modelIdentifier})")
-    lines.append("interfaces: " + ("; ".join(interfaces) if interfaces else "none"))
-    try:
-        plats = fmpy.supported_platforms(str(p))
-    except Exception:  # a broken archive listing is reported, not fatal here
-        plats = []
-    folders, _ = _binary_names(p, md)
-    lines.append(
-        f"platforms: {', '.join(plats) or 'none'} (binaries/: {', '.join(folders) or 'none'}; "
-        f"this platform: {fmpy.platform_tuple if md.fmiVersion.startswith('3') else fmpy.platform})"
-    )
-    de = md.defaultExperiment
-    if de is not None:
-        lines.append(
-            f"default experiment: start {_fmt(de.startTime)}, stop {_fmt(de.stopTime)}, "
-            f"step {_fmt(de.stepSize)}, tolerance {_fmt(de.tolerance)}"
-        )
-    else:
-        lines.append("default experiment: none")
-    problems = validate_fmu(str(p))
-    lines.append("validation: " + ("ok" if not problems else f"{len(problems)} problem(s)"))
-    lines += [f"  - {pr}" for pr in problems]
-
-    def unit(v: Any) -> str:
-        u = v.unit or (
-            v.declaredType.unit
-            if getattr(v, "declaredType", None) is not None and hasattr(v.declaredType, "unit")
-            else None
-        )
-        return f" [{u}]" if u else ""
-
-    groups = {
-        "inputs": ("input",),
-        "outputs": ("output",),
-        "parameters": ("parameter", "calculatedParameter", "structuralParameter"),
-    }
-    for title, cz in groups.items():
-        vs = [v for v in md.modelVariables if v.causality in cz]
-        lines.append(f"{title} ({len(vs)}):")
-        for v in vs:
-            start = f" start={v.start}" if v.start is not None else ""
-            desc = f"  -- {v.description}" if v.description else ""
-            lines.append(f"  {v.name}: {v.type}{unit(v)}{start} ({v.variability or 'continuous'}){desc}")
-    lines.append("")
-    lines.append(_toml_template(p, md))
-    return "\n".join(lines)
-
-
-def _toml_template(p: Path, md: Any) -> str:
-    ins = {v.name: v for v in md.modelVariables if v.causality == "input"}
-    outs = {v.name: v for v in md.modelVariables if v.causality == "output"}
-    params = [v for v in md.modelVariables if v.causality == "parameter"]
-
-    def split(name: str) -> tuple[str, str] | None:
-        return tuple(name.rsplit(".", 1)) if "." in name else None  # type: ignore[return-value]
-
-    # contacts in the FMU's own order (the order of its input variables)
-    motion = list(
-        dict.fromkeys(split(n)[0] for n in ins if split(n) and split(n)[1] == "z" and f"{split(n)[0]}.fz" in outs)
-    )
-    force = list(
-        dict.fromkeys(split(n)[0] for n in ins if split(n) and split(n)[1] == "fz" and f"{split(n)[0]}.z" in outs)
-    )
-    causality = "motion" if motion or not force else "force"
-    names = motion if causality == "motion" else force
-    generated = (md.description or "").startswith("vpcosim") or "vpcosim" in (md.generationTool or "")
-    lines = [
-        "# --- mapping template for the scenario file (edit before use) ---",
-        "# travel speed and start position come from [run] (speed, x_start, lateral_offset)",
-        "[vehicle]",
-        'kind = "fmu"',
-        "",
-        "[vehicle.fmu]",
-        f'path = "{p.name}"',
-        f'causality = "{causality}"   # "motion": the FMU contains its tyres; "force": the tyres live in the coupling',
-        "step_multiple = 1  # hint: step the FMU every n pavement steps",
-        "# FmuVehicle options (keyword arguments; in a scenario only where its schema has them):",
-        f'# equilibrium = "{"initial" if generated else "settle"}"   # "settle": run to rest on the fixed surface; '
-        '"initial": the FMU starts at rest',
-        "# settle_time = 30.0",
-        "",
-        "[vehicle.fmu.outputs]",
-    ]
-    known = ("cg_z", "cg_vz", "cg_az", "pitch", "roll")
-    mapped = [k for k in known if k in outs]
-    lines += [f'{k} = "{k}"' for k in mapped]
-    others = [
-        n
-        for n, v in outs.items()
-        if n not in mapped
-        and v.variability != "constant"
-        and v.type in _REAL_TYPES
-        and not (split(n) and split(n)[0] in names)
-    ]
-    lines += [f'{_toml_key(n)} = "{n}"' for n in others]
-    lines += ["", "[vehicle.fmu.start_values]"]
-    lines += [f"# {_toml_key(v.name)} = {_toml_start(v)}" for v in params]
-
-    def const(name: str) -> float:
-        v = outs.get(name) or next((x for x in md.modelVariables if x.name == name), None)
-        try:
-            return float(v.start) if v is not None and v.start is not None else 0.0
-        except (TypeError, ValueError):
-            return 0.0
-
-    if not names:
-        lines += [
-            "",
-            "[[vehicle.fmu.contacts]]   # one table per contact point",
-            'name = "contact0"',
-            "x_offset = 0.0",
-            "y_offset = 0.0",
-            f'input_z = "..."        # inputs: {", ".join(ins) or "(none)"}',
-            'input_vz = "..."       # optional',
-            f'output_force = "..."   # outputs: {", ".join(outs) or "(none)"}',
-            "# causality 'force' instead: input_force, output_z, output_vz (optional), z_offset, stiffness, damping",
-            "pressure = 7.0e5",
-            "width = 0.22",
-        ]
-    for c in names:
-        lines += [
-            "",
-            "[[vehicle.fmu.contacts]]",
-            f'name = "{c}"',
-            f"x_offset = {const(c + '.x_offset')!r}",
-            f"y_offset = {const(c + '.y_offset')!r}",
-        ]
-        if causality == "motion":
-            lines.append(f'input_z = "{c}.z"')
-            lines.append(f'input_vz = "{c}.vz"' if f"{c}.vz" in ins else "# input_vz = ...")
-            lines.append(f'output_force = "{c}.fz"')
-        else:
-            lines.append(f'input_force = "{c}.fz"')
-            lines.append(f'output_z = "{c}.z"')
-            lines.append(
-                f'output_vz = "{c}.vz"' if f"{c}.vz" in outs else "# output_vz = ...  (else finite difference)"
-            )
-            lines += [
-                "# z_offset = 0.0   # FmuVehicle option: -radius if output_z is the wheel centre",
-                f"stiffness = {const(c + '.stiffness') or 1.0e6!r}   # tyre law of the coupling [N/m]",
-                f"damping = {const(c + '.damping') or 2.0e3!r}",
-            ]
-        pressure = const(c + ".pressure") or 7.0e5
-        width = const(c + ".width") or 0.22
-        lines += [f"pressure = {pressure!r}", f"width = {width!r}"]
-    return "\n".join(lines)

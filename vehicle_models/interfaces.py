@@ -84,6 +84,10 @@ class VehicleModel(Protocol):
     contact positions (``contact_xy``), the undeformed tyres' motion
     (``contact_motion``) and the force input (``set_contact_forces``) for
     causality ``"force"``; ``set_surface_motion`` / ``contact_forces`` for ``"motion"``.
+    A vehicle whose contact points travel kinematically may also offer
+    ``contact_offsets() -> (n, 2)`` (constant) with attributes ``x0``, ``y0``:
+    then ``contact_xy(t) == contact_offsets() + (x0 + speed t, y0)`` and the
+    exchange computes the points itself (all vpcosim vehicles do).
     """
 
     contact_names: tuple[str, ...]

@@ -120,6 +120,14 @@ class QuarterCar:
     def initialize(self, start_time: float) -> None:
         self._t = float(start_time)
 
+    def contact_offsets(self) -> NDArray[np.float64]:
+        """Contact points relative to the reference point ``(x0 + speed t, y0)``, ``(n, 2)`` [m] (a copy).
+
+        ``contact_xy(t)`` is ``offsets + (x0 + speed t, y0)``: the coupling's compiled exchange
+        computes the points itself from these constants.
+        """
+        return np.zeros((1, 2))
+
     def contact_xy(self, t: float) -> NDArray[np.float64]:
         return np.array([[self.x0 + self.speed * t, self.y0]])
 

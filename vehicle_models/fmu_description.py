@@ -1,0 +1,116 @@
+"""Opening checks of an FMU: is it an FMU, with a co-simulation binary for this platform, valid?
+
+Shared by the adapter (:mod:`vehicle_models.fmu_vehicle`) and the inspection
+(:mod:`vehicle_models.fmu_inspect`); FMI names stay verbatim here. Every
+problem is an :class:`FmuError` naming the file and what to do.
+"""
+
+from __future__ import annotations
+
+import os
+import zipfile
+from pathlib import Path
+from typing import Any
+
+__all__ = ["FmuError", "REAL_TYPES", "binary_names", "check_cosimulation", "check_platform", "fmu_label",
+           "open_model_description", "validate_fmu_file", "variable_listing"]
+
+
+class FmuError(ValueError):
+    """A problem with an FMU or its mapping onto the vehicle protocol."""
+
+
+def fmu_label(path: Path) -> str:
+    return f"FMU '{path}'"
+
+
+def open_model_description(path: str | os.PathLike) -> tuple[Path, Any]:
+    """Check that ``path`` is an FMU and read its model description (no schema validation)."""
+    p = Path(path)
+    if not p.exists():
+        raise FmuError(f"{fmu_label(p)} does not exist")
+    if p.is_dir():
+        raise FmuError(f"{fmu_label(p)} is a directory; give the .fmu file (a zip archive)")
+    if not zipfile.is_zipfile(p):
+        raise FmuError(f"{fmu_label(p)} is not an FMU: it is not a zip archive")
+    with zipfile.ZipFile(p) as zf:
+        names = set(zf.namelist())
+    if "modelDescription.xml" not in names:
+        raise FmuError(f"{fmu_label(p)} is not an FMU: the archive contains no modelDescription.xml")
+    from fmpy import read_model_description
+
+    try:
+        md = read_model_description(str(p), validate=False)
+    except Exception as exc:  # fmpy raises plain Exceptions for malformed XML
+        raise FmuError(f"{fmu_label(p)}: modelDescription.xml cannot be read: {exc}") from exc
+    return p, md
+
+
+def binary_names(path: Path, md: Any) -> tuple[list[str], bool]:
+    """Binary platform folders in the archive and whether C sources are present."""
+    with zipfile.ZipFile(path) as zf:
+        names = zf.namelist()
+    folders = sorted(
+        {n.split("/")[1] for n in names if n.startswith("binaries/") and n.count("/") >= 2 and not n.endswith("/")}
+    )
+    sources = any(n.startswith("sources/") and n.endswith(".c") for n in names)
+    return folders, sources
+
+
+def check_cosimulation(path: Path, md: Any) -> None:
+    if md.coSimulation is None:
+        kinds = "model exchange only" if md.modelExchange is not None else "neither co-simulation nor model exchange"
+        try:  # older FMPy releases shipped an ME -> CS wrapper
+            import fmpy.cswrapper  # noqa: F401
+
+            hint = "add one with fmpy.cswrapper.add_cswrapper(), or re-export the model with a co-simulation interface"
+        except ImportError:
+            hint = (
+                "re-export the model with a co-simulation interface (the installed FMPy has no ME->CS "
+                "wrapper; older FMPy releases offered fmpy.cswrapper.add_cswrapper)"
+            )
+        raise FmuError(
+            f"{fmu_label(path)} (model '{md.modelName}', FMI {md.fmiVersion}) has no co-simulation interface "
+            f"({kinds}); FmuVehicle drives co-simulation FMUs only: {hint}"
+        )
+
+
+def check_platform(path: Path, md: Any) -> None:
+    import fmpy
+
+    ident = md.coSimulation.modelIdentifier
+    folder = fmpy.platform_tuple if md.fmiVersion.startswith("3") else fmpy.platform
+    binary = f"binaries/{folder}/{ident}{fmpy.sharedLibraryExtension}"
+    with zipfile.ZipFile(path) as zf:
+        names = set(zf.namelist())
+    if binary in names:
+        return
+    folders, sources = binary_names(path, md)
+    src = " It ships C sources: compile a binary with fmpy.util.compile_platform_binary()." if sources else ""
+    raise FmuError(
+        f"{fmu_label(path)} has no co-simulation binary for this platform: expected {binary}; "
+        f"binaries present for: {folders or 'none'}.{src}"
+    )
+
+
+def validate_fmu_file(path: Path) -> None:
+    from fmpy.validation import validate_fmu
+
+    problems = validate_fmu(str(path))
+    if problems:
+        listing = "\n  - ".join(problems)
+        raise FmuError(
+            f"{fmu_label(path)} fails FMPy's validation ({len(problems)} problem(s)):\n  - {listing}\n"
+            "(pass validate=False to use it anyway)"
+        )
+
+
+REAL_TYPES = {"Real", "Float64"}
+
+
+def variable_listing(md: Any) -> str:
+    by = {"input": [], "output": [], "parameter": []}
+    for v in md.modelVariables:
+        if v.causality in by:
+            by[v.causality].append(f"{v.name} ({v.type})")
+    return "; ".join(f"{k}s: {', '.join(val) if val else '(none)'}" for k, val in by.items())
