@@ -236,9 +236,16 @@ def build_simulation(scn: Scenario, *, check_memory: bool = True, static_analysi
     patch_model = _patch_model(scn)
     check_vehicle_path(scn, mesh, vehicle, patch_model)
     boundary = "absorbing" if scn.pavement.boundary == "dashpots" else scn.pavement.boundary
+    pole = None
+    if boundary == "farfield":
+        # the far field's pole starts at the load centroid of the vehicle at rest (then follows the load)
+        from pavement.farfield import load_centroid
+
+        xy0 = np.asarray(vehicle.contact_xy(0.0), float)
+        pole = load_centroid(xy0, vehicle.static_equilibrium(np.zeros(len(xy0))))
     pavement = ExplicitSolver(mesh, layers, boundary=boundary, springs=scn.pavement.boundary != "dashpots",
                               formulation=scn.solver.formulation,
-                              safety=scn.solver.safety, dt=dt, threads=threads, track_energy=True)
+                              safety=scn.solver.safety, dt=dt, threads=threads, track_energy=True, pole=pole)
     from pavement.contact import SurfaceContact
 
     contact = SurfaceContact(mesh, outside="clip", bowl_peak_ratio=patch_model.bowl_peak_ratio,

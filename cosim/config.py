@@ -40,9 +40,11 @@ Schema (SI units; defaults in brackets; "req." = required)
                  0 < g < 1, sum g < 1, tau [s] > 0 and distinct; [[] = elastic]
       damping_ratio = 0.02                       Rayleigh damping ratio of preset layers / default
       damping_band = [2.0, 100.0]                [Hz], 0 < f1 < f2: Rayleigh ratio exact at both
-      boundary = "absorbing"                     "absorbing" (dashpots + springs) | "fixed" (Table 2 supports) |
-                                                 "dashpots" (dashpots holding the static reactions, no springs:
-                                                 how ABAQUS infinite elements act in explicit dynamics)
+      boundary = "farfield"                      "farfield" (the layered half-space: infinite elements in the static
+                                                 solves, their stiffness + dashpots in explicit dynamics, pole following
+                                                 the load) | "absorbing" (dashpots + springs) | "fixed" (Table 2
+                                                 supports) | "dashpots" (dashpots holding the static reactions, no
+                                                 springs: how ABAQUS infinite elements act in explicit dynamics)
       [pavement.mesh]
         preset = "demo"                          tiny|small|demo|model1|model2|model3; other keys override it.
                                                  Without a preset: length|x_range, width|y_range, h_fine, h_max req.
@@ -649,7 +651,7 @@ class PavementConfig:
     damping_ratio: float = _f(_Num(lo=0.0, hi=1.0, hi_open=True), 0.02)
     damping_band: tuple[float, float] = _f(_List(_Num(lo=0.0, lo_open=True, unit="Hz"), length=2,
                                                  increasing=True), (2.0, 100.0))
-    boundary: str = _f(_Choice(("absorbing", "fixed", "dashpots")), "absorbing")
+    boundary: str = _f(_Choice(("farfield", "absorbing", "fixed", "dashpots")), "farfield")
     mesh: MeshConfig = _f(_Table(MeshConfig), MeshConfig(preset="demo"))
 
     @classmethod

@@ -49,8 +49,13 @@ def _static_solver(sim: Simulation, analysis: str):
     from pavement.static import StaticSolver
 
     layers = tuple(ly.long_term() for ly in sim.layers) if analysis == "dynamic" else sim.layers
-    solver = StaticSolver(sim.mesh, layers, boundary="table2", analysis=analysis,
-                          formulation=sim.scenario.solver.formulation)
+    ff = getattr(sim.pavement, "far_field", None)
+    # the dynamic start uses the explicit model's own (coarse) far field, so that it is its equilibrium;
+    # cosim static (the comparison with layered theory) the exact infinite elements
+    op = sim.pavement.far_field_operator() if ff is not None and analysis == "dynamic" else None
+    solver = StaticSolver(sim.mesh, layers, boundary="table2" if ff is None else "farfield", analysis=analysis,
+                          formulation=sim.scenario.solver.formulation, pole=None if ff is None else ff.pole[:2],
+                          far_field_operator=op)
     last: list = [None]
 
     def solve(f_surface):

@@ -46,6 +46,7 @@ from cosim import _exchange_kernels as _k
 from cosim.interfaces import VehicleModel
 from cosim.tyre import PAPER_PATCH_WIDTH, PAPER_SQRT_RATIO, PatchModel, tyre_force
 from pavement import contact as _contact
+from pavement.farfield import centroid_x as _centroid_x
 
 logger = logging.getLogger(__name__)
 
@@ -154,6 +155,8 @@ class Coupling:
         self.w_hist = np.zeros((2, self.n_contacts))  # FE surface heights under the patches at t_{n-1}, t_{n-2}
         self.n_hist = 0
         self.timers = {"pavement": 0.0, "vehicle": 0.0, "coupling": 0.0}
+        #: the pavement's far field follows the load (boundary="farfield"): its pole is set every step
+        self._moving_pole = getattr(pavement, "far_field_pole", None) is not None
         self._weights = None
         self._exchanged: int | None = None
         self._force_causality = vehicle.causality == "force"
@@ -546,6 +549,8 @@ class Coupling:
         if self.n % self.k == 0:
             self.vehicle.step(self.time, self.k * self.dt)
         t2 = _time.perf_counter()
+        if self._moving_pole:
+            self.pavement.far_field_pole = _centroid_x(self.xy, self.f_now, self.pavement.far_field_pole)
         self.pavement.step(1)
         t3 = _time.perf_counter()
         self.n += 1

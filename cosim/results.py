@@ -118,6 +118,7 @@ _ENERGY_LONG_NAMES = {
     "strain": "strain energy of the pavement",
     "external_work": "work done by the contact loads on the pavement",
     "damping": "energy dissipated by material (Rayleigh) damping",
+    "far_field": "energy transferred to the far field (infinite elements): stored there or radiated",
     "absorbed": "energy absorbed by the boundary dashpots",
     "balance_error": "external_work - (kinetic + strain + damping + absorbed)",
 }

@@ -25,6 +25,11 @@ Boundaries (``boundary=``)
               fixed (x-faces ``u_x = 0``, y-faces ``u_y = 0``), the bottom is
               fixed in all components (default, ``bottom="all"``) or only
               vertically (``bottom="vertical"``, the paper's wording).
+``"farfield"`` the layered half-space (default of the scenarios): the mapped infinite
+              elements of :mod:`pavement.farfield` on the bottom and the four sides
+              carry slowly changing loads as the half-space does (their stiffness
+              ``K_far`` acts on the boundary nodes every step, ``f_b - K_far u``),
+              and Lysmer dashpots there (as below) absorb the outgoing waves.
 ``"absorbing"`` Lysmer-Kuhlemeyer dashpots on the sides and bottom, normal
               ``rho c_p A`` and tangential ``rho c_s A`` with the nodal
               tributary area ``A`` (per layer where a node is shared), plus
@@ -74,6 +79,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pavement import kernels as _k
+from pavement import farfield as _ff
 from pavement.element import brick_stiffness
 from pavement.materials import Layer, material_arrays
 from pavement.mesh import LayeredMesh
@@ -83,7 +89,7 @@ __all__ = ["InstabilityError", "ExplicitSolver", "stable_time_step", "element_om
 
 logger = logging.getLogger(__name__)
 
-_BOUNDARIES = ("fixed", "absorbing")
+_BOUNDARIES = ("fixed", "absorbing", "farfield")
 _FORMULATIONS = ("incompatible", "full")
 _N_BUF = 8  # force-part planes per thread block
 #: Meshes smaller than this run on one thread: a parallel region costs a few
@@ -223,7 +229,7 @@ class ExplicitSolver:
     layers : sequence of Layer
         Materials indexed by ``mesh.slab_layer`` (dynamic moduli, Rayleigh
         ``alpha, beta`` per layer).
-    boundary : {"fixed", "absorbing"}
+    boundary : {"fixed", "absorbing", "farfield"}
         See the module docstring.
     formulation : {"incompatible", "full"}
         Element of :mod:`pavement.element`.
@@ -246,6 +252,13 @@ class ExplicitSolver:
     spring_radius : float, optional
         ``R`` of the springs [m]; default: each node's distance to the centre
         of the surface.
+    pole : (float, float), optional
+        Pole of the infinite elements (``boundary="farfield"``) on the surface [m]; default the
+        centre of the surface (see :func:`pavement.farfield.far_field`).
+    far_field_fraction : float
+        Patch size of the explicit far field as a fraction of the pole distance of the faces
+        (:class:`pavement.farfield.SmoothedFarField`); 0 uses the exact element stiffness (short
+        stable step).
     dt_estimate : {"element", "global"}
         ``"element"`` (default): the rigorous element bound of
         :func:`stable_time_step` (18-30 % below the true limit on large
@@ -280,6 +293,8 @@ class ExplicitSolver:
         springs: bool = True,
         spring_radius: float | None = None,
         dt_estimate: str = "element",
+        pole: tuple[float, float] | None = None,
+        far_field_fraction: float = _ff.COARSE_FRACTION,
     ) -> None:
         if boundary not in _BOUNDARIES:
             raise ValueError(f"boundary={boundary!r} must be one of {_BOUNDARIES}")
@@ -309,6 +324,12 @@ class ExplicitSolver:
         self.bottom = bottom
         self.springs = bool(springs) and boundary == "absorbing"
         self.spring_radius = spring_radius
+        #: the infinite elements (``boundary="farfield"``), else None
+        self.far_field = None
+        if boundary == "farfield":
+            p0 = _ff.default_pole(mesh) if pole is None else (float(pole[0]), float(pole[1]))
+            p0 = (_ff.clamp_pole(mesh, p0[0]), p0[1])
+            self.far_field = _ff.far_field(mesh, layers, "dynamic", pole=p0)
 
         nz, ny, nx = mesh.shape
         nnz, nny, nnx = mesh.node_shape
@@ -363,6 +384,21 @@ class ExplicitSolver:
         self._yrow_coef = np.zeros((nnz, 2, 5, 3, nnx))  # planes >= 1, rows j = 0, nny - 1
         self._xend_coef = np.zeros((nnz, nny, 2, 5, 3))  # planes >= 1, rows 1 .. nny-2, i = 0, nnx - 1
         self._setup_boundary()
+        self._ffc = None
+        if self.far_field is not None:
+            # quasi-static by design: viscoelastic layers carry their long-term modulus in the far field
+            self._ffc = _ff.CoarseFarField.of(mesh, tuple(ly.long_term() for ly in self.layers), self.far_field.pole[1],
+                                              far_field_fraction)
+            self._ff_scratch = np.zeros((2, self._ffc.n_coarse, 3))
+            px = self.far_field.pole[0]
+            self._ff_pole = np.array([px, px])  # requested x, x of the current cell matrices
+            self._ff_data = self._ffc.matrices(px)
+            nbf = self._ffc.n_nodes
+            self._ff_fb0 = np.zeros((nbf, 3))      # constant boundary forces (static reactions)
+            self._ff_ub = np.zeros((nbf, 3))       # u_n at the far-field nodes
+            self._ff_ub_prev = np.zeros((nbf, 3))  # u_{n-1}
+            self._ff_f = np.zeros((nbf, 3))        # -K_far u_n
+            self._ff_work = np.zeros(1)            # work of the far-field forces (counted as W_ext by the kernel)
         # state and loads
         self.u = np.zeros((3, nnz, nny, nnx))
         self.v = np.zeros((3, nnz, nny, nnx))
@@ -398,7 +434,7 @@ class ExplicitSolver:
         self._scratch = np.zeros((nb, nny, 2, 6))
         self._eacc = np.zeros((nnz, 4))
         # time step
-        kappa = self._spring_kappa()
+        kappa = self._spring_kappa() + self._far_field_kappa()
         self._slab_dt = _slab_critical_dt(mesh, self.layers, formulation, kappa)
         self.critical_dt = float(self._slab_dt.min())
         self.dt_estimate = dt_estimate
@@ -510,6 +546,75 @@ class ExplicitSolver:
             kappa = max(kappa, float((view[2].max(axis=0) / m).max(initial=0.0)))
         return kappa
 
+    def _far_field_kappa(self) -> float:
+        """``max eig(M^-1 K_far)`` of the explicit far field over the pole range [1/s^2], 5 % margin.
+
+        Added to omega^2 in the time step; evaluated with the pole at both ends and the middle of
+        :func:`pavement.farfield.pole_range` (the x-end terms grow as the pole approaches an end).
+        """
+        if self.far_field is None:
+            return 0.0
+        bn = self._ffc.bnodes
+        m = self._mz[bn // self._npl] * self._mxy[bn % self._npl]
+        lo, hi = _ff.pole_range(self.mesh)
+        return 1.05 * max(self._ffc.omega2_max(m, px) for px in (lo, 0.5 * (lo + hi), hi))
+
+    #: the explicit far field's matrix follows its pole once it has moved this far [m]
+    POLE_STEP = 0.02
+
+    @property
+    def far_field_pole(self) -> float | None:
+        """``x`` of the far field's pole [m] (``boundary="farfield"``), else None.
+
+        Set it to the load centroid as the load travels (the coupling master does, every step); it is
+        clamped into :func:`pavement.farfield.pole_range`, and the far-field matrix follows once the
+        pole has moved :attr:`POLE_STEP` from where the matrix was last built.
+        """
+        return None if self._ffc is None else float(self._ff_pole[0])
+
+    @far_field_pole.setter
+    def far_field_pole(self, x: float) -> None:
+        if self._ffc is None:
+            raise ValueError("far_field_pole needs boundary='farfield'")
+        px = _ff.clamp_pole(self.mesh, x)
+        self._ff_pole[0] = px
+        if abs(px - self._ff_pole[1]) >= self.POLE_STEP:
+            self._ff_pole[1] = px
+            self._ffc_update()
+
+    def far_field_operator(self):
+        """``op(ub (nb, 3)) -> K_far ub (nb, 3)`` [N]: this solver's far field for the current pole.
+
+        For :class:`pavement.static.StaticSolver` (``far_field_operator=``), so that a static start
+        is the equilibrium of this dynamic model's far field (nodes: ``far_field.boundary_nodes()``).
+        """
+        if self._ffc is None:
+            raise ValueError("far_field_operator needs boundary='farfield'")
+        mats = self._ff_data.copy()
+        ffc = self._ffc
+
+        def op(ub):
+            return -ffc.forces(np.asarray(ub).T, mats=mats).T
+
+        return op
+
+    def _ffc_update(self) -> None:
+        c = self._ffc
+        _ff.combine_cells(c.terms, c.kind, c.xc, c.lim, float(self._ff_pole[1]), c.x_ends[0], c.x_ends[1], c.margin,
+                          self._ff_data)
+
+    def _ff_pre(self) -> None:
+        c = self._ffc
+        _ff.pre_step(self.u.reshape(3, -1), c.bnodes, c.P_idx, c.P_w, c.PT_indptr, c.PT_indices, c.PT_w, c.slot,
+                     c.dinv, c.cells, self._ff_data,
+                     self._ff_scratch, self._ff_fb0, self._ff_ub, self._ff_f, self._bot_coef, self._yrow_coef,
+                     self._xend_coef)
+
+    def _ff_post(self) -> None:
+        if not self.track_energy:
+            return
+        _ff.post_step(self.u.reshape(3, -1), self._ffc.bnodes, self._ff_f, self._ff_ub, self._ff_ub_prev, self._ff_work)
+
     def _global_omega_max(self, iterations: int = 160) -> float:
         """Largest eigenvalue of ``M^-1 (K + K_s)`` on the free dofs by ``iterations`` Lanczos steps [rad/s].
 
@@ -532,6 +637,10 @@ class ExplicitSolver:
             f = self.internal_forces(w, out=out)
             if ks is not None:
                 f = f + ks * w
+            if self._ffc is not None:
+                bn = self._ffc.bnodes
+                f = f.copy()
+                f.reshape(3, -1)[:, bn] -= self._ffc.forces(w.reshape(3, -1)[:, bn], mats=self._ff_data)
             return f * scale
 
         m = int(min(iterations, max(2, int(free.sum()))))
@@ -677,16 +786,30 @@ class ExplicitSolver:
         numba.set_num_threads(min(self.threads, self._kblock.size - 1))
         try:
             ve = self._ve
-            if ve is None:
+            ff = self._ffc is not None
+            if ve is None and not ff:
                 self._steps(n)
+            elif ve is None:
+                for _ in range(n):
+                    self._ff_pre()
+                    self._steps(1)
+                    self._ff_post()
             elif ve.fused:
                 for _ in range(n):
+                    if ff:
+                        self._ff_pre()
                     self._steps(1)
+                    if ff:
+                        self._ff_post()
                     ve.update(self.v, self._dt)  # also writes the next step's W
             else:
                 for _ in range(n):
                     ve.begin_step(self.v)
+                    if ff:
+                        self._ff_pre()
                     self._steps(1)
+                    if ff:
+                        self._ff_post()
                     ve.update(self.v, self._dt)
                     self._apply_branch_forces()
         finally:
@@ -726,13 +849,20 @@ class ExplicitSolver:
             self._ve.reset()
             self._ve.refresh_field(self.v)
         self.f_ext = f_const
-        if self.boundary == "absorbing":
+        if self.boundary in ("absorbing", "farfield"):
             r = self.internal_forces(self.u)
             r[2, -1] -= self.f_surface
             if self.f_ext is not None:
                 r -= self.f_ext
             self._scatter_boundary(3, r)
             self._scatter_boundary(4, self.u)
+            if self._ffc is not None:
+                # f_b = fb0 - K_far u: fb0 = r + K_far u0 (~0 when u0 is the far-field static state)
+                bn = self._ffc.bnodes
+                ub = self.u.reshape(3, -1)[:, bn]
+                self._ff_fb0[...] = (r.reshape(3, -1)[:, bn] - self._ffc.forces(ub, mats=self._ff_data)).T
+                self._ff_ub_prev[...] = ub.T
+                self._ff_work[:] = 0.0
         self.time = 0.0
         self.n_steps = 0
         self._reset_energy()
@@ -759,6 +889,8 @@ class ExplicitSolver:
             "eacc": self._eacc.copy(),
             "energy_ref": np.array([self._e0, self._se_ref, self._emax]),
             **({} if self._ve is None else self._ve.get_state()),
+            **({} if self._ffc is None else {"ff_fb0": self._ff_fb0.copy(), "ff_u_prev": self._ff_ub_prev.copy(),
+                                             "ff_work": self._ff_work.copy(), "ff_pole": self._ff_pole.copy()}),
         }
 
     def set_state(self, state: dict[str, NDArray]) -> None:
@@ -788,6 +920,15 @@ class ExplicitSolver:
             pos += n
         self._eacc[...] = state["eacc"]
         self._e0, self._se_ref, self._emax = (float(x) for x in state["energy_ref"])
+        if self._ffc is not None:
+            if "ff_fb0" not in state:
+                raise ValueError("state has no far-field entries ('ff_fb0') but this model has boundary='farfield'")
+            for key, arr in (("ff_fb0", self._ff_fb0), ("ff_u_prev", self._ff_ub_prev), ("ff_work", self._ff_work),
+                             ("ff_pole", self._ff_pole)):
+                if state[key].shape != arr.shape:
+                    raise ValueError(f"state[{key!r}] has shape {state[key].shape}, expected {arr.shape}")
+                arr[...] = state[key]
+            self._ffc_update()
 
     # ------------------------------------------------------------------ energies
     def _kinetic(self) -> float:
@@ -816,6 +957,8 @@ class ExplicitSolver:
 
     def _reset_energy(self) -> None:
         self._eacc[...] = 0.0
+        if self._ffc is not None:
+            self._ff_work[:] = 0.0
         if self._ve is not None:
             self._ve.work[:] = 0.0
         self._se_ref = self._strain_shadow()
@@ -828,7 +971,10 @@ class ExplicitSolver:
         Keys: ``kinetic`` (``1/2 v M v`` at ``t_{n-1/2}``), ``strain``
         (``1/2 u_n . K u_{n-1}`` plus springs: the pairing the scheme conserves
         exactly), ``external_work`` (surface loads, ``f_ext``, boundary
-        reactions), ``damping`` = ``damping_alpha`` + ``damping_beta``,
+        reactions), ``far_field`` (``boundary="farfield"`` only: the energy the
+        box gave to the far field, stored there or radiated; included in
+        ``total``; with a moving pole the far field is a time-varying
+        boundary, so it is reported as a transfer, not as strain energy), ``damping`` = ``damping_alpha`` + ``damping_beta``,
         ``absorbed`` (dashpots), ``internal_work`` (work of the internal and
         spring forces), ``initial`` (energy of the reference state), ``total``
         = kinetic + strain + damping + absorbed, ``balance_error`` = total -
@@ -858,8 +1004,11 @@ class ExplicitSolver:
         se = self._strain_shadow()
         if self.track_energy:
             wint, wext, dal, dab = (float(x) for x in self._eacc.sum(axis=0))
+            # the kernel saw the far-field forces as boundary forces: their work is the far field's, not external
+            eff = -float(self._ff_work[0]) if self._ffc is not None else 0.0
+            wext += eff
         else:
-            wint = wext = dal = dab = float("nan")
+            wint = wext = dal = dab = eff = float("nan")
         dbeta = (wint - (se - self._se_ref)) if np.any(self._beta > 0) else 0.0
         ve_stored = dve = 0.0
         if self._ve is not None and self._ve.fused:
@@ -881,6 +1030,8 @@ class ExplicitSolver:
             total = ke + se + dal + dbeta + dab + ve_stored + dve
         else:
             total = ke + se + dal + dbeta + dab
+        if self._ffc is not None:
+            total += eff
         bal = total - wext - self._e0
         if math.isfinite(total):
             self._emax = max(self._emax, abs(total), abs(wext + self._e0), ke + abs(se))
@@ -900,6 +1051,7 @@ class ExplicitSolver:
             "total": total,
             "balance_error": bal,
             "balance_error_rel": rel,
+            **({} if self._ffc is None else {"far_field": eff}),
         }
 
     def check_health(self) -> None:

@@ -99,7 +99,7 @@ import logging
 import math
 import resource
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -109,6 +109,9 @@ from numba import njit, prange
 from numpy.typing import NDArray
 
 from pavement.element import MONOMIAL_WEIGHTS, monomial_constitutive, strain_operators
+from pavement.farfield import FarField, add_to_bsr
+from pavement.farfield import far_field as build_far_field
+from pavement.farfield import stiffness_matrix as build_far_field_matrix
 from pavement.materials import Layer, MaterialArrays, material_arrays
 from pavement.mesh import LayeredMesh
 
@@ -133,7 +136,7 @@ __all__ = [
 logger = logging.getLogger(__name__)
 
 #: named boundary condition sets (see :func:`boundary_mask`)
-BOUNDARIES = ("table2", "table2_roller", "bottom_fixed_only", "none")
+BOUNDARIES = ("farfield", "table2", "table2_roller", "bottom_fixed_only", "none")
 #: ``method="auto"`` uses the direct solver up to this many dofs (measured crossover, see module doc)
 DIRECT_MAX_DOFS = 8_000
 #: ... and also up to ANISOTROPIC_DIRECT_MAX_DOFS dofs when the largest element aspect ratio exceeds
@@ -539,6 +542,8 @@ def boundary_mask(mesh: LayeredMesh, boundary: str | NDArray = "table2") -> NDAr
         stiff foundation, hence the default (as the lead's brief asks).
         ``"table2_roller"``: the literal Table 2: bottom ``u_z = 0`` only, rollers on the sides.
         ``"bottom_fixed_only"``: bottom fully fixed, sides free.
+        ``"farfield"``: no constraint: the infinite elements of :mod:`pavement.farfield` on the
+        bottom and the four sides carry the box (the layered half-space).
         ``"none"``: no constraint (singular; only for assembling).
         A boolean array of shape ``(3, nnz, nny, nnx)`` is used as given.
 
@@ -956,6 +961,17 @@ class StaticSolver:
         CG iteration limit; exceeding it raises ``RuntimeError``.
     check_memory : bool
         Refuse (``MemoryError``) when the estimate exceeds 90 % of MemAvailable.
+    pole : (float, float), optional
+        Pole of the infinite elements (``boundary="farfield"``), see :func:`pavement.farfield.far_field`.
+    far_field : FarField, optional
+        Infinite elements to add (e.g. on some faces only, with symmetry constraints in ``boundary``);
+        ``boundary="farfield"`` builds the default one (all five faces, no constraint).
+    far_field_operator : callable, optional
+        ``op(ub (nb, 3)) -> K ub (nb, 3)`` [N] on the far-field nodes (``far_field.boundary_nodes()``,
+        node-major): replaces the exact infinite elements in the operator, e.g. the coarse far field
+        of an explicit run (:meth:`pavement.explicit.ExplicitSolver.far_field_operator`), so that the
+        static start is the equilibrium of the dynamic model. Solved by CG preconditioned by the
+        AMG hierarchy or the LU factors of the exact one.
 
     Attributes
     ----------
@@ -999,6 +1015,9 @@ class StaticSolver:
         rtol: float = 1e-8,
         maxiter: int = 2000,
         check_memory: bool = True,
+        pole: tuple[float, float] | None = None,
+        far_field: FarField | None = None,
+        far_field_operator: Callable | None = None,
     ) -> None:
         t0 = time.perf_counter()
         if method not in ("auto", "direct", "amg-cg"):
@@ -1033,9 +1052,29 @@ class StaticSolver:
         self._mask = mask
         self._fixed_nm = to_node_major(mask) > 0.5
         self._A = assemble_bsr(mesh, mat, analysis, formulation, fixed=mask)
+        #: the infinite elements (``boundary="farfield"``), else None
+        if far_field is None and isinstance(boundary, str) and boundary == "farfield":
+            far_field = build_far_field(mesh, mat, analysis, pole=pole)
+        self.far_field: FarField | None = far_field
+        if far_field is not None:
+            if far_field.node_shape != mesh.node_shape:
+                raise ValueError(f"far_field is for nodes {far_field.node_shape}, the mesh has {mesh.node_shape}")
+            add_to_bsr(self._A, far_field, fixed=mask)
+        self._ff_op = far_field_operator
+        if far_field_operator is not None:
+            if far_field is None:
+                raise ValueError("far_field_operator needs boundary='farfield' or a far_field")
+            # the exact far field on its nodes, node-major compact dofs 3 b + c (subtracted from A in the operator)
+            bn = far_field.boundary_nodes()
+            idx = (np.arange(3)[None, :] * N + bn[:, None]).ravel()
+            self._ff_bn = bn
+            self._ff_Kb = build_far_field_matrix(far_field)[idx][:, idx].tocsr()
         # reactions: full (unconstrained) rows of the constrained nodes
         self._A6 = axis_matrices(mat.lam, mat.mu, formulation)
-        self._cnodes = np.nonzero(mask.reshape(3, N).any(axis=0))[0].astype(np.int64)
+        cn = mask.reshape(3, N).any(axis=0)
+        if self.far_field is not None:
+            cn[self.far_field.boundary_nodes()] = True
+        self._cnodes = np.nonzero(cn)[0].astype(np.int64)
         self._slab_layer = mesh.slab_layer.astype(np.int64)
         self._est = est
         self._aspect = aspect
@@ -1047,6 +1086,16 @@ class StaticSolver:
         self.t_setup = 0.0
         self.n_solves = 0
         self._t_pending = self.t_assemble  # charged to the first solve's info
+
+    def _matvec(self, x: NDArray) -> NDArray:
+        """The operator ``K x`` (node-major), with the far-field operator in place of the exact far field if given."""
+        y = self._fine.matvec(x) if self._fine is not None else self._A @ x
+        if self._ff_op is not None:
+            xb = x.reshape(-1, 3)[self._ff_bn]
+            corr = self._ff_op(xb) - (self._ff_Kb @ xb.ravel()).reshape(-1, 3)
+            y = y.copy() if y is x else y
+            y.reshape(-1, 3)[self._ff_bn] += corr
+        return y
 
     @property
     def n_dofs(self) -> int:
@@ -1146,11 +1195,20 @@ class StaticSolver:
                         raise ValueError(f"x0 has shape {x0.shape}; expected {(3,) + mesh.node_shape}")
                     xs = to_node_major(x0)
                     xs[fixed_nm] = 0.0
-                x, iterations, ok = _pcg(self._fine.matvec, self._vcyc.apply, b, self.rtol, self.maxiter, xs)
+                x, iterations, ok = _pcg(self._matvec, self._vcyc.apply, b, self.rtol, self.maxiter, xs)
                 if not ok:
                     raise RuntimeError(f"AMG-CG did not reach rtol={self.rtol:g} in {self.maxiter} iterations")
+            if self._ff_op is not None and self.method == "direct":
+                # CG on the operator with the coarse far field, preconditioned by the exact one's factors
+                def lu_apply(r):
+                    z = np.empty(n)
+                    z[self._perm] = self._lu.solve(r[self._perm])
+                    return z
+                x, iterations, ok = _pcg(self._matvec, lu_apply, b, self.rtol, self.maxiter, x)
+                if not ok:
+                    raise RuntimeError(f"CG with the coarse far field did not reach rtol={self.rtol:g} in {self.maxiter} iterations")
             t3 = time.perf_counter()
-        res = float(np.linalg.norm(b - self._A @ x) / bnorm) if bnorm > 0 else 0.0
+        res = float(np.linalg.norm(b - self._matvec(x)) / bnorm) if bnorm > 0 else 0.0
         x[fixed_nm] = 0.0
         u = to_component_major(x, mesh.node_shape)
 
@@ -1158,10 +1216,12 @@ class StaticSolver:
         cnodes = self._cnodes
         Ku = np.empty((cnodes.size, 3))
         _row_products_kernel(cnodes, mesh.x, mesh.y, mesh.z, self._slab_layer, self._A6, x.reshape(N, 3), Ku)
-        mask_nm = self._mask.reshape(3, N).T
         R = np.zeros((N, 3))
         R[cnodes] = Ku - f.reshape(3, N).T[cnodes]
-        R *= mask_nm
+        keep = self._mask.reshape(3, N).T.copy()
+        if self.far_field is not None:
+            keep[self.far_field.boundary_nodes()] = True
+        R *= keep
         reactions = np.ascontiguousarray(R.T).reshape((3,) + mesh.node_shape)
         t4 = time.perf_counter()
         t_assemble, self._t_pending = self._t_pending, 0.0
@@ -1192,6 +1252,8 @@ def solve_static(
     rtol: float = 1e-8,
     maxiter: int = 2000,
     check_memory: bool = True,
+    pole: tuple[float, float] | None = None,
+    far_field: FarField | None = None,
 ) -> StaticResult:
     """Static displacement and reactions of the layered box under nodal loads (one-shot).
 
@@ -1223,6 +1285,10 @@ def solve_static(
         CG iteration limit; exceeding it raises ``RuntimeError``.
     check_memory : bool
         Refuse (``MemoryError``) when the estimate exceeds 90 % of MemAvailable.
+    pole : (float, float), optional
+        Pole of the infinite elements (``boundary="farfield"``), see :func:`pavement.farfield.far_field`.
+    far_field : FarField, optional
+        Infinite elements to add, see :class:`StaticSolver`.
 
     Returns
     -------
@@ -1234,5 +1300,5 @@ def solve_static(
         raise ValueError(f"rtol={rtol!r} must be in (0, 1)")
     _as_force(mesh, f_ext)  # reject a bad load before assembling
     solver = StaticSolver(mesh, layers, boundary=boundary, analysis=analysis, formulation=formulation, method=method,
-                          rtol=rtol, maxiter=maxiter, check_memory=check_memory)
+                          rtol=rtol, maxiter=maxiter, check_memory=check_memory, pole=pole, far_field=far_field)
     return solver.solve(f_ext)
