@@ -52,6 +52,8 @@ Schema (SI units; defaults in brackets; "req." = required)
         h_fine, h_max, h_surface, h_max_z [m] (>0, h_fine <= h_max), growth (1 <= g <= 2)
         fine_x, fine_y = [[lo, hi], ...]
         depth [m] (>0; truncates the layers, or fills a half-space; [sum of finite thicknesses])
+        soil_extension [m] (>=0; natural soil below the finite layers, slabs growing 1.6x; no depth given;
+                           [the finite layers' depth with boundary = "farfield", else 0])
     [solver]
       dt = 0.0 [s] (>=0; 0 => stable step), safety = 0.9 (0 < s <= 1), threads = 0 (0 => all cores),
       formulation = "incompatible" | "full", energy_every = 100, health_every = 100 (steps, 0 => off)
@@ -572,6 +574,7 @@ class MeshConfig:
     fine_x: tuple[tuple[float, float], ...] | None = _f(_INTERVALS)
     fine_y: tuple[tuple[float, float], ...] | None = _f(_INTERVALS)
     depth: float | None = _f(_Num(lo=0.0, lo_open=True, unit="m"))
+    soil_extension: float | None = _f(_Num(lo=0.0, unit="m"))
 
     _GEOMETRY = ("length", "x_range", "width", "y_range", "h_fine", "h_max", "h_surface", "h_max_z",
                  "growth", "fine_x", "fine_y")
@@ -714,9 +717,32 @@ class PavementConfig:
             out.append(layer.with_damping_ratio(ly.damping_ratio, f1, f2) if ly.damping_ratio else layer)
         return tuple(out)
 
+    def soil_extension(self) -> float:
+        """Thickness [m] of the natural-soil extension below the finite layers (0 when none).
+
+        ``mesh.soil_extension`` if given; with ``boundary = "farfield"``, no ``mesh.depth`` and a
+        half-space last layer it defaults to the depth of the finite layers (Table 1: 2.69 m more,
+        a 5.38 m deep box): the infinite elements are accurate once the box bottom is about a
+        wheelbase below the load (Model 1, whole truck: -7 to -13 % against layered theory at
+        2.69 m, -1.9 to -3.4 % at 5.38 m, -1.8 to -2.1 % at 8 m).
+        """
+        lt = _layer_tuples(self.layers_preset, self.layers)
+        if self.mesh.depth is not None or lt[-1]["thickness"] is not None:
+            return 0.0
+        if self.mesh.soil_extension is not None:
+            return float(self.mesh.soil_extension)
+        if self.boundary == "farfield":
+            return float(sum(d["thickness"] for d in lt if d["thickness"] is not None))
+        return 0.0
+
     def mesh_layers(self) -> tuple[tuple[str, float], ...]:
         """``(name, thickness)`` of the layers as meshed (truncated by / filled to ``mesh.depth``) [m]."""
-        return _mesh_layers(_layer_tuples(self.layers_preset, self.layers), self.mesh.depth)
+        lt = _layer_tuples(self.layers_preset, self.layers)
+        depth = self.mesh.depth
+        ext = self.soil_extension()
+        if ext > 0:
+            depth = sum(d["thickness"] for d in lt if d["thickness"] is not None) + ext
+        return _mesh_layers(lt, depth)
 
     @property
     def depth(self) -> float:
@@ -740,6 +766,9 @@ class PavementConfig:
 
         ml = self.mesh_layers()
         kw = self.mesh.mesh_kwargs()
+        ext = self.soil_extension()
+        if ext > 0:
+            kw["extension_from"] = float(sum(t for _, t in ml)) - ext
         return layered_mesh(thicknesses=[t for _, t in ml], layer_names=[n for n, _ in ml], **kw)
 
 

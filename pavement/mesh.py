@@ -38,6 +38,9 @@ __all__ = ["LayeredMesh", "graded_axis", "layered_mesh", "PRESETS", "preset_mesh
 
 Interval = tuple[float, float]
 
+#: growth ratio of the soil-extension slabs below the structure (see :func:`layered_mesh`)
+EXTENSION_GROWTH = 1.6
+
 
 def _size(s: NDArray, fine: Sequence[Interval], h_min: float, h_max: float, growth: float) -> NDArray:
     s = np.asarray(s, dtype=float)
@@ -221,6 +224,8 @@ def layered_mesh(
     growth: float = 1.2,
     fine_x: Sequence[Interval] | None = None,
     fine_y: Sequence[Interval] | None = None,
+    extension_from: float | None = None,
+    extension_growth: float = EXTENSION_GROWTH,
 ) -> LayeredMesh:
     """Mesh a layered box.
 
@@ -248,6 +253,12 @@ def layered_mesh(
     fine_x, fine_y : sequence of (lo, hi), optional
         Fine intervals along x and y (default: the whole axis is fine along x,
         none along y).
+    extension_from : float, optional
+        Depth [m] below which the box is a soil extension (the far-field models: natural soil
+        between the structure and the infinite elements): its slabs grow geometrically from the
+        slab above by ``extension_growth`` (no ``h_max_z`` cap), the fewest that fill it.
+    extension_growth : float
+        Growth ratio of the extension slabs (> 1).
 
     Returns
     -------
@@ -268,7 +279,23 @@ def layered_mesh(
     hs = h_fine if h_surface is None else h_surface
     hz = h_max if h_max_z is None else h_max_z
     interfaces = list(-np.cumsum(thicknesses)[:-1])
-    z = graded_axis(-depth, 0.0, hs, hz, growth, [(0.0, 0.0)], interfaces)
+    if extension_from is not None and 0.0 < extension_from < depth - 1e-9:
+        if not extension_growth > 1.0:
+            raise ValueError(f"extension_growth={extension_growth!r} must be > 1")
+        top = graded_axis(-float(extension_from), 0.0, hs, hz, growth, [(0.0, 0.0)],
+                          [b for b in interfaces if b > -extension_from + 1e-9])
+        ext = depth - float(extension_from)
+        h0 = float(top[1] - top[0])
+        # the most slabs whose geometric sizes (h0 g, h0 g^2, ...) still fit, stretched to fill exactly
+        n, total = 1, h0 * extension_growth
+        while total + h0 * extension_growth ** (n + 1) <= ext * (1 + 1e-9):
+            n += 1
+            total += h0 * extension_growth**n
+        h = h0 * extension_growth ** np.arange(1, n + 1) * (ext / total)
+        z = np.concatenate([-float(extension_from) - np.cumsum(h)[::-1], top])
+        z[0] = -depth
+    else:
+        z = graded_axis(-depth, 0.0, hs, hz, growth, [(0.0, 0.0)], interfaces)
     zc = 0.5 * (z[1:] + z[:-1])
     tops = np.concatenate([[0.0], -np.cumsum(thicknesses)])
     slab_layer = np.searchsorted(-tops, -zc) - 1

@@ -624,15 +624,24 @@ def test_layers_resolved_with_damping():
 
 
 def test_demo_mesh_equals_pavement_preset():
-    """Reference: pavement.mesh.preset_mesh('demo') (the independent preset path); exact equality."""
-    from pavement.mesh import preset_mesh
+    """Reference: pavement.mesh.preset_mesh('demo') (the independent preset path); exact equality
+    (without the far field's soil extension; with it, the preset's nodes are the top of the mesh and
+    the extension slabs below grow geometrically into the natural soil)."""
+    from pavement.mesh import EXTENSION_GROWTH, preset_mesh
 
-    s = load_builtin("demo")
+    s = override(load_builtin("demo"), {"pavement.mesh.soil_extension": 0.0})
     m = s.pavement.build_mesh()
     ref = preset_mesh("demo")
     for a in ("x", "y", "z", "slab_layer"):
         np.testing.assert_array_equal(getattr(m, a), getattr(ref, a))
     assert m.layer_names == ref.layer_names
+    ext = load_builtin("demo").pavement.build_mesh()  # boundary = "farfield": natural soil to 2 x 2.69 m
+    np.testing.assert_array_equal(ext.x, ref.x)
+    np.testing.assert_array_equal(ext.z[-ref.z.size:], ref.z)
+    assert ext.depth == pytest.approx(2 * ref.depth)
+    h = np.diff(ext.z[: ext.z.size - ref.z.size + 1])[::-1]  # extension slabs, top down
+    assert np.all(h[1:] / h[:-1] == pytest.approx(EXTENSION_GROWTH)) and h[0] >= EXTENSION_GROWTH * ref.dz[0]
+    assert ext.layer_names[ext.slab_layer[0]] == "natural_soil"
 
 
 def test_demo_scenario_is_sensible():

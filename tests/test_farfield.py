@@ -180,3 +180,145 @@ def test_explicit_far_field_energy_balance_and_equilibrium():
     a = ExplicitSolver(small, layers, boundary="absorbing", springs=False)
     b = ExplicitSolver(small, layers, boundary="farfield")
     assert b.stable_dt > 0.9 * a.stable_dt
+
+
+# --------------------------------------------------------------------------------------------------
+# Table 1 structure vs Burmister on the half-space (the paper's static check)
+# --------------------------------------------------------------------------------------------------
+def _table1_quarter(depth, n, dual, h_max=3.0):
+    """Quarter of the Model 1 footprint (15 m x 10 m: x in [0, 7.5], y in [0, 5]), Table 1 layers and
+    natural soil to ``depth``, h = a/n under the tyre; rollers on the symmetry planes, infinite elements
+    on the bottom and the far sides (pole at the load centre). Returns FE / Burmister ratios."""
+    from test_static import BASIN_OFFSETS, DUAL_SPACING, TYRE_FORCE, TYRE_RADIUS, table1_burmister, table1_mesh
+
+    y_load = 0.5 * DUAL_SPACING if dual else 0.0
+    m = table1_mesh(depth, 7.5, 5.0, y_load, n=n, h_max=h_max)
+    layers = table1_layers()
+    a = TYRE_RADIUS
+    w = patch_weights(m, Patches(0.0, y_load, 2 * a, 2 * a, "ellipse"), outside="clip")
+    f = np.zeros(m.node_shape[1:])
+    spread(w, [-TYRE_FORCE], f)
+    mask = np.zeros((3,) + m.node_shape, bool)
+    mask[0, :, :, 0] = mask[1, :, 0, :] = True
+    ff = F.far_field(m, layers, "static", pole=(0.0, 0.0), sets=("bottom", "x1", "y1"))
+    res = solve_static(m, layers, f, boundary=mask, far_field=ff)
+    offsets = BASIN_OFFSETS[BASIN_OFFSETS <= 1.5]
+    pts = np.stack([offsets, np.full(offsets.size, y_load), np.zeros(offsets.size)], axis=1)
+    ub = ProbeSet(m, layers, pts).displacement(res.u)[:, 2]
+    e = ProbeSet(m, layers, [[0.0, y_load, -0.15]] * 2, layer=["base", "asphalt"]).strain(res.u)
+    hs = table1_burmister(y_load, dual)
+    return {"basin": ub / hs["basin"][: offsets.size], "ezz_base": e[0, 2] / hs["ezz_base"],
+            "exx_asphalt": e[1, 0] / hs["exx_asphalt"], "n_elements": m.n_elements}
+
+
+@pytest.mark.parametrize("dual", [False, True])
+def test_table1_model1_footprint_with_far_field_vs_burmister_half_space(dual):
+    """One rear tyre (26.16 kN, 0.7 MPa) or the dual pair (0.32 m), the Model 1 footprint with the
+    far field and the natural-soil extension of the scenarios (box 5.38 m deep), coarse mesh
+    (h = a/2, ~3 800 elements): the deflection at the tyre centre and along the basin to 1.5 m within
+    2 % of Burmister on the half-space (measured -0.7 to -1.0 %). With the far field directly at the
+    2.69 m bottom the basin is 1.5-3.5 % low, with fixed supports 24-30 %."""
+    r = _table1_quarter(5.38, 2, dual)
+    assert np.all(np.abs(r["basin"] - 1) < 0.02), r["basin"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("dual", [False, True])
+def test_table1_far_field_strains_converge(dual):
+    """The same at h = a/8 (slow): the vertical strain at the top of the base and the horizontal
+    strain at the bottom of the asphalt within 5 % of Burmister (interface strains converge like h:
+    about -9 % / +6 % at h = a/4), the basin within 2 %."""
+    r = _table1_quarter(5.38, 8, dual, h_max=2.0)
+    assert np.all(np.abs(r["basin"] - 1) < 0.02), r["basin"]
+    assert abs(r["ezz_base"] - 1) < 0.05, r
+    assert abs(r["exx_asphalt"] - 1) < 0.05, r
+
+
+# --------------------------------------------------------------------------------------------------
+# explicit dynamics: a slowly moving load, and wave absorption
+# --------------------------------------------------------------------------------------------------
+def test_slow_moving_load_reproduces_the_static_half_space_history():
+    """Uniform circular load (a = 1 m, p = 0.05 MPa) moving at 5 km/h over a 12 x 8 x 4 m box of
+    homogeneous soil (E = 100 MPa, nu = 0.3; h = 0.2 m near the path, 13 200 elements) with the
+    explicit far field (coarse infinite elements + dashpots, pole following the load), starting from
+    the static state of that model: the surface deflection history at a probe in the middle, against
+    the Boussinesq deflection of the static half-space for each load position, within 3 % of the peak
+    (measured 0.9 %; the peak itself +0.1 %). Energy balance of the run below 1e-9 (measured 2e-15)."""
+    from pavement.static import StaticSolver
+
+    E, nu, p, a = 100e6, 0.3, 0.05e6, 1.0
+    layer = [Layer("soil", 1.0, E=E, E_static=E, nu=nu, rho=2000.0)]
+    x = graded_axis(0.0, 12.0, 0.2, 1.0, 1.3, fine=[(2.0, 10.0)])
+    y = graded_axis(-4.0, 4.0, 0.2, 1.0, 1.3, fine=[(-1.3, 1.3)])
+    z = graded_axis(-4.0, 0.0, 0.2, 1.0, 1.3, fine=[(-1.0, 0.0)])
+    m = LayeredMesh(x, y, z, np.zeros(z.size - 1, dtype=np.int64), ("soil",))
+    s = ExplicitSolver(m, layer, boundary="farfield", threads=1)
+    speed, x0, x1, xp = 5.0 / 3.6, 3.0, 9.0, 6.0
+
+    def load(xc):
+        w = patch_weights(m, Patches(xc, 0.0, 2 * a, 2 * a, "ellipse"), outside="clip")
+        f = np.zeros(m.node_shape[1:])
+        spread(w, [-p * math.pi * a * a], f)
+        return f
+
+    s.far_field_pole = x0
+    f0 = load(x0)
+    st = StaticSolver(m, layer, boundary="farfield", analysis="dynamic", pole=(s.far_field_pole, 0.0),
+                      far_field_operator=s.far_field_operator()).solve(f0)
+    s.f_surface[...] = f0
+    s.set_initial_state(st.u)
+    probe = ProbeSet(m, layer, [[xp, 0.0, 0.0]])
+    xs, fe = [], []
+    n = int(round((x1 - x0) / speed / s.dt))
+    for k in range(n + 1):
+        xc = x0 + speed * s.time
+        if k % 20 == 0:
+            xs.append(xc)
+            fe.append(probe.displacement(s.u)[0, 2])
+        s.f_surface[...] = load(xc)
+        s.far_field_pole = xc
+        s.step(1)
+    ex = np.array([halfspace_circular_load(E, nu, CircularLoad(xc, 0, a, p), [[xp, 0, 0]]).displacement[0, 2] for xc in xs])
+    fe = np.array(fe)
+    assert np.abs(fe - ex).max() < 0.03 * np.abs(ex).max(), np.abs(fe - ex).max() / np.abs(ex).max()
+    assert abs(fe.min() / ex.min() - 1) < 0.02
+    assert abs(s.energies()["balance_error_rel"]) < 1e-9
+
+
+def _pulse(boundary, source, t_end=0.12, T0=0.02):
+    """4 x 4 x 2 m box (h = 0.2 m), E = 100 MPa soil: a 0.02 s surface pulse, energy left at 0.12 s."""
+    L, D, h = 4.0, 2.0, 0.2
+    n, m = int(L / h), int(D / h)
+    mesh = LayeredMesh(x=np.linspace(-L / 2, L / 2, n + 1), y=np.linspace(-L / 2, L / 2, n + 1),
+                       z=np.linspace(-D, 0, m + 1), slab_layer=np.zeros(m, dtype=np.int64))
+    layer = [Layer("soil", 1.0, E=100e6, E_static=100e6, nu=0.3, rho=2000.0)]
+    s = ExplicitSolver(mesh, layer, boundary=boundary, threads=1)
+    area = np.outer(np.diff(np.r_[mesh.y[0], 0.5 * (mesh.y[1:] + mesh.y[:-1]), mesh.y[-1]]),
+                    np.diff(np.r_[mesh.x[0], 0.5 * (mesh.x[1:] + mesh.x[:-1]), mesh.x[-1]]))
+    fe = np.zeros((3,) + mesh.node_shape)
+    while s.time < t_end:
+        amp = np.sin(np.pi * s.time / T0) ** 2 if s.time < T0 else 0.0
+        if source == "point":
+            fe[2, -1, n // 2, n // 2] = -1e4 * amp      # P, S and mostly Rayleigh waves
+        elif source == "P":
+            fe[2, -1] = -2e4 * area * amp               # a plane P pulse down to the bottom
+        else:
+            fe[0, -1] = -2e4 * area * amp               # a plane S pulse
+        s.f_ext = fe
+        s.step(1)
+    e = s.energies()
+    return (e["kinetic"] + e["strain"]) / e["external_work"], e
+
+
+@pytest.mark.parametrize("source", ["P", "S", "point"])
+def test_far_field_absorbs_P_S_and_Rayleigh_pulses(source):
+    """Surface pulses (0.02 s) on a 4 x 4 x 2 m box: after 0.12 s every wave has reached the boundary
+    several times over; the energy left in the box (reflected) is <= 2 % of the input work with the
+    far field (measured: plane P 0.002 %, plane S 0.01 %, point source - mostly Rayleigh - 0.8 %),
+    100 % with fixed supports (control: energy conserved), and the balance (far-field transfer
+    included) holds to 1e-12."""
+    left, e = _pulse("farfield", source)
+    assert left <= 0.02, left
+    assert abs(e["balance_error_rel"]) < 1e-12
+    fixed, _ = _pulse("fixed", source)
+    assert fixed == pytest.approx(1.0, rel=1e-9)
