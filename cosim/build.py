@@ -287,9 +287,16 @@ def build_simulation(scn: Scenario, *, check_memory: bool = True, static_analysi
     patch_model = _patch_model(scn)
     check_vehicle_path(scn, mesh, vehicle, patch_model)
     boundary = "absorbing" if scn.pavement.boundary == "dashpots" else scn.pavement.boundary
+    pole = None
+    if boundary == "farfield":
+        # the far field's pole starts at the load centroid of the vehicle at rest (then follows the load)
+        from pavement.farfield import load_centroid
+
+        xy0 = np.asarray(vehicle.contact_xy(0.0), float)
+        pole = load_centroid(xy0, vehicle.static_equilibrium(np.zeros(len(xy0))))
     pavement = ExplicitSolver(mesh, layers, boundary=boundary, springs=scn.pavement.boundary != "dashpots",
                               formulation=scn.solver.formulation,
-                              safety=scn.solver.safety, dt=None, threads=threads, track_energy=True)
+                              safety=scn.solver.safety, dt=None, threads=threads, track_energy=True, pole=pole)
     stable = pavement.stable_dt  # the one stable step: the solver's own (its boundary springs included)
     if dt is not None:
         if dt > stable * (1.0 + 1e-12):
@@ -344,7 +351,13 @@ def static_solver(sim: Simulation, analysis: str):
     from pavement.static import StaticSolver
 
     layers = tuple(ly.long_term() for ly in sim.layers) if analysis == "dynamic" else sim.layers
-    solver = StaticSolver(sim.mesh, layers, boundary="table2", analysis=analysis, formulation=sim.formulation)
+    ff = getattr(sim.pavement, "far_field", None)
+    # the dynamic start uses the explicit model's own (coarse) far field, so that it is its equilibrium;
+    # cosim static (the comparison with layered theory) the exact infinite elements
+    op = sim.pavement.far_field_operator() if ff is not None and analysis == "dynamic" else None
+    solver = StaticSolver(sim.mesh, layers, boundary="table2" if ff is None else "farfield", analysis=analysis,
+                          formulation=sim.formulation, pole=None if ff is None else ff.pole[:2],
+                          far_field_operator=op)
     last: list = [None]
 
     def solve(f_surface):
