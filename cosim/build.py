@@ -216,7 +216,8 @@ def build_simulation(scn: Scenario, *, check_memory: bool = True, static_analysi
 
     mesh = scn.pavement.build_mesh()
     layers = scn.pavement.build_layers()
-    need = ExplicitSolver.estimate_memory(mesh, layers=layers)
+    history_dtype = "float32" if scn.pavement.damping == "band" else "float64"
+    need = ExplicitSolver.estimate_memory(mesh, layers=layers, history_dtype=history_dtype)
     have = available_memory()
     logger.info("mesh: %s; explicit solver memory estimate %.1f MiB", mesh.summary_dict(), need / 2**20)
     if check_memory and need > 0.8 * have:
@@ -238,7 +239,9 @@ def build_simulation(scn: Scenario, *, check_memory: bool = True, static_analysi
     boundary = "absorbing" if scn.pavement.boundary == "dashpots" else scn.pavement.boundary
     pavement = ExplicitSolver(mesh, layers, boundary=boundary, springs=scn.pavement.boundary != "dashpots",
                               formulation=scn.solver.formulation,
-                              safety=scn.solver.safety, dt=dt, threads=threads, track_energy=True)
+                              safety=scn.solver.safety, dt=dt, threads=threads, track_energy=True,
+                              # band-damping histories in single precision: half the memory of 3 mechanisms
+                              history_dtype=history_dtype)
     from pavement.contact import SurfaceContact
 
     contact = SurfaceContact(mesh, outside="clip", bowl_peak_ratio=patch_model.bowl_peak_ratio,

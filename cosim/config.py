@@ -38,8 +38,13 @@ Schema (SI units; defaults in brackets; "req." = required)
         damping_ratio (0 <= z < 1, [pavement.damping_ratio]),
         prony = [[g, tau], ...]  viscoelastic layer (Prony series, E = instantaneous modulus):
                  0 < g < 1, sum g < 1, tau [s] > 0 and distinct; [[] = elastic]
-      damping_ratio = 0.02                       Rayleigh damping ratio of preset layers / default
-      damping_band = [2.0, 100.0]                [Hz], 0 < f1 < f2: Rayleigh ratio exact at both
+      damping_ratio = 0.02                       damping ratio of preset layers / default
+      damping_band = [2.0, 100.0]                [Hz], 0 < f1 < f2: the band of the damping ratio
+      damping = "band"                           "band": relaxation mechanisms, the ratio over the whole band,
+                                                 no effect on the stable step (pavement.damping; viscoelastic
+                                                 layers keep their own series) | "rayleigh": alpha M + beta K,
+                                                 the ratio exact at f1 and f2 (beta shortens the step ~5x)
+      damping_mechanisms = 3                     (1..8) mechanisms per layer of "band" damping
       boundary = "absorbing"                     "absorbing" (dashpots + springs) | "fixed" (Table 2 supports) |
                                                  "dashpots" (dashpots holding the static reactions, no springs:
                                                  how ABAQUS infinite elements act in explicit dynamics)
@@ -651,6 +656,8 @@ class PavementConfig:
                                                  increasing=True), (2.0, 100.0))
     boundary: str = _f(_Choice(("absorbing", "fixed", "dashpots")), "absorbing")
     mesh: MeshConfig = _f(_Table(MeshConfig), MeshConfig(preset="demo"))
+    damping: str = _f(_Choice(("band", "rayleigh")), "band")
+    damping_mechanisms: int = _f(_Num(integer=True, lo=1, hi=8), 3)
 
     @classmethod
     def _resolve(cls, vals: dict, key: str, ctx: _Ctx) -> None:
@@ -673,6 +680,13 @@ class PavementConfig:
                     dataclasses.replace(ly, damping_ratio=vals["damping_ratio"]) if ly.damping_ratio is None else ly
                     for ly in layers
                 )
+        if vals["damping"] == "band":  # the mechanism fit's range (pavement.damping.band_mechanisms)
+            if _ok(vals["damping_ratio"]) and vals["damping_ratio"] > 0.25:
+                ctx.fail(f"{key}.damping_ratio", f"= {vals['damping_ratio']!r}: band damping needs a ratio in [0, 0.25]")
+            for i, ly in enumerate(vals["layers"] if _ok(vals["layers"]) and vals["layers"] is not None else ()):
+                if ly is not INVALID and _ok(ly.damping_ratio) and ly.damping_ratio is not None and ly.damping_ratio > 0.25:
+                    ctx.fail(f"{key}.layers[{i}].damping_ratio",
+                             f"= {ly.damping_ratio!r}: band damping needs a ratio in [0, 0.25]")
         # depth / layers compatibility
         mesh = vals["mesh"]
         if mesh is INVALID or vals["layers"] is INVALID or vals["layers_preset"] is INVALID:
@@ -698,18 +712,38 @@ class PavementConfig:
         return tuple(LayerConfig(**t) for t in _layer_tuples(self.layers_preset, self.layers, self.damping_ratio))
 
     def build_layers(self) -> tuple:
-        """:class:`pavement.materials.Layer` objects with Rayleigh damping, for the meshed layers only."""
+        """:class:`pavement.materials.Layer` objects with their damping, for the meshed layers only.
+
+        ``damping = "band"``: elastic layers get :func:`pavement.damping.band_damped_layer`
+        (``E`` is then the storage modulus at the band's centre); viscoelastic layers keep
+        their own Prony series, which is their damping. ``"rayleigh"``: Rayleigh coefficients.
+        """
+        from pavement.damping import band_damped_layer, band_mechanisms
         from pavement.materials import Layer
 
         f1, f2 = self.damping_band
         meshed = dict(self.mesh_layers())
         out = []
+        # one mechanism shape for all layers, scaled per layer: proportional series keep the solver's fused
+        # form. Fitted at the geometric mean of the ratios (exact for one ratio; 0.005 and 0.05 together:
+        # each within +-10 % of its own ratio over the band)
+        ratios = [ly.damping_ratio for ly in self.layer_list() if ly.damping_ratio and not ly.prony]
+        shape = (band_mechanisms(math.sqrt(min(ratios) * max(ratios)), f1, f2, self.damping_mechanisms)
+                 if ratios else None)
         for ly in self.layer_list():
             if ly.name not in meshed:
                 continue
             layer = Layer(ly.name, meshed[ly.name], E=ly.E, E_static=ly.E_static, nu=ly.nu, rho=ly.rho,
                           prony=tuple(ly.prony or ()))
-            out.append(layer.with_damping_ratio(ly.damping_ratio, f1, f2) if ly.damping_ratio else layer)
+            if not ly.damping_ratio:
+                out.append(layer)
+            elif self.damping == "rayleigh":
+                out.append(layer.with_damping_ratio(ly.damping_ratio, f1, f2))
+            elif layer.prony:
+                logger.info("layer %r: viscoelastic, no band damping added (its Prony series is its damping)", ly.name)
+                out.append(layer)
+            else:
+                out.append(band_damped_layer(layer, ly.damping_ratio, f1, f2, shape=shape))
         return tuple(out)
 
     def mesh_layers(self) -> tuple[tuple[str, float], ...]:

@@ -77,7 +77,7 @@ from pavement import kernels as _k
 from pavement.element import brick_stiffness
 from pavement.materials import Layer, material_arrays
 from pavement.mesh import LayeredMesh
-from pavement.viscoelastic import MaxwellBranches, viscoelastic_slabs
+from pavement.viscoelastic import MaxwellBranches, branch_passes, fused_form, region_weights, viscoelastic_slabs
 
 __all__ = ["InstabilityError", "ExplicitSolver", "stable_time_step", "element_omega_max", "MIN_PARALLEL_ELEMENTS"]
 
@@ -280,6 +280,7 @@ class ExplicitSolver:
         springs: bool = True,
         spring_radius: float | None = None,
         dt_estimate: str = "element",
+        history_dtype: str = "float64",
     ) -> None:
         if boundary not in _BOUNDARIES:
             raise ValueError(f"boundary={boundary!r} must be one of {_BOUNDARIES}")
@@ -291,6 +292,8 @@ class ExplicitSolver:
             raise ValueError(f"bottom={bottom!r} must be 'all' or 'vertical'")
         if dt_estimate not in ("element", "global"):
             raise ValueError(f"dt_estimate={dt_estimate!r} must be 'element' or 'global'")
+        if history_dtype not in ("float64", "float32"):
+            raise ValueError(f"history_dtype={history_dtype!r} must be 'float64' or 'float32'")
         if spring_radius is not None and not (spring_radius > 0 and math.isfinite(spring_radius)):
             raise ValueError(f"spring_radius={spring_radius!r} must be > 0 m")
         _check_layers(mesh, layers)
@@ -356,7 +359,8 @@ class ExplicitSolver:
         side = (((ii == 0) | (ii == nnx - 1)) | ((jj == 0) | (jj == nny - 1))).ravel()
         self._emask = np.where(side, 0.0, 1.0)
         self._emxy = self._emask * self._mxy
-        self._ve = (MaxwellBranches(mesh, self.layers, formulation, (self._ex_r, self._ex_h, self._ey_r, self._ey_h))
+        self._ve = (MaxwellBranches(mesh, self.layers, formulation, (self._ex_r, self._ex_h, self._ey_r, self._ey_h),
+                                    dtype=np.dtype(history_dtype).type)
                     if self._ve_region is not None else None)
         # boundary coefficients [free, c_d, k_s, f_b, u_ref] x component, per boundary group
         self._bot_coef = np.zeros((5, 3, npl))  # plane 0 (every node)
@@ -379,12 +383,15 @@ class ExplicitSolver:
             ka, kb = self._ve_region
             coef = self._ve.fused_coefficients(self._beta[ka:kb])
             if coef is not None:
+                beta_w, c_w, factor = coef
                 self._wfield = np.zeros_like(self.u)
-                self._ve.enable_fused(self._wfield, *coef)
+                self._ve.enable_fused(self._wfield, beta_w, c_w)
                 ve_slab = np.zeros(nz, dtype=np.bool_)
                 ve_slab[ka:kb] = self._ve.g.sum(axis=1) > 0
                 self._use_w = ve_slab
-                self._beta_k = np.where(ve_slab, 1.0, self._beta)
+                fac = np.ones(nz)
+                fac[ka:kb] = factor
+                self._beta_k = np.ascontiguousarray(np.where(ve_slab, fac, self._beta))
             else:
                 self._ve_sep = True
                 self.f_ext = None
@@ -396,6 +403,7 @@ class ExplicitSolver:
         self._bufs = np.zeros((nb, _N_BUF, 3, npl))
         self._zero_plane = np.zeros((3, npl))
         self._scratch = np.zeros((nb, nny, 2, 6))
+        self._no_hist = (False, np.zeros((1, 3, 1, 1, 1)), np.zeros(1), np.zeros(1), np.zeros(1), 0, 0.0, 0.0, self.v)
         self._eacc = np.zeros((nnz, 4))
         # time step
         kappa = self._spring_kappa()
@@ -677,12 +685,8 @@ class ExplicitSolver:
         numba.set_num_threads(min(self.threads, self._kblock.size - 1))
         try:
             ve = self._ve
-            if ve is None:
+            if ve is None or ve.fused:  # fused histories advance inside the step
                 self._steps(n)
-            elif ve.fused:
-                for _ in range(n):
-                    self._steps(1)
-                    ve.update(self.v, self._dt)  # also writes the next step's W
             else:
                 for _ in range(n):
                     ve.begin_step(self.v)
@@ -701,6 +705,7 @@ class ExplicitSolver:
                 self._fzs, self._fc, self._has_fc, self._inv_mxy, self._mxy, self._emxy, self._emask,
                 self._bot_coef, self._yrow_coef, self._xend_coef, self._kblock, self._chunk_rows, self._bufs,
                 self._zero_plane, self._scratch, self.track_energy, self._eacc, self._wfield, self._use_w,
+                self._ve.kernel_args() if self._ve is not None and self._ve.fused else self._no_hist,
             )
 
     # ------------------------------------------------------------------ state
@@ -777,8 +782,7 @@ class ExplicitSolver:
         if self._ve is not None:
             if "ve_Q" not in state:
                 raise ValueError("state has no viscoelastic histories ('ve_Q') but this model has viscoelastic layers")
-            self._ve.set_state(state)
-            self._ve.refresh_field(self.v)
+            self._ve.set_state(state, self.v)
         self.f_ext = state["f_ext"] if state["f_ext"].size else None
         flat = state["boundary_coef"]
         pos = 0
@@ -942,11 +946,14 @@ class ExplicitSolver:
         return int(total)
 
     @staticmethod
-    def estimate_memory(mesh: LayeredMesh, threads: int | None = None, layers: Sequence[Layer] | None = None) -> int:
+    def estimate_memory(mesh: LayeredMesh, threads: int | None = None, layers: Sequence[Layer] | None = None,
+                        history_dtype: str = "float64") -> int:
         """Bytes :class:`ExplicitSolver` will allocate for ``mesh`` (without ``f_ext``).
 
-        With ``layers`` given, viscoelastic layers add their branch arrays and one
-        full nodal field (the fused branch field or the branch-force array).
+        With ``layers`` given, viscoelastic layers (and band damping) add their
+        branch histories (``history_dtype``) and one full nodal field (the fused
+        branch field or the branch-force array); the separate form also its
+        combined histories, forces and old velocities on the region.
         """
         nz, ny, nx = mesh.shape
         nnz, nny, nnx = mesh.node_shape
@@ -966,7 +973,11 @@ class ExplicitSolver:
         )
         region = None if layers is None else viscoelastic_slabs(mesh, layers)
         if region is not None:
-            m = len({t for ly in layers for _, t in ly.prony})
+            tau, g, g_inf = region_weights(mesh, layers)
+            m = tau.size
             npr = region[1] - region[0] + 1
-            b += 8 * (3 * nn + (m + 4) * 3 * npr * npl)  # W or f_c; Q (m), H, f, a work plane, v_old
+            beta = material_arrays(layers, "dynamic").beta[mesh.slab_layer[region[0]:region[1]]]
+            b += 8 * 3 * nn + np.dtype(history_dtype).itemsize * m * 3 * npr * npl  # W or f_c; Q
+            if fused_form(g, g_inf, beta) is None:
+                b += 8 * (branch_passes(g)[0].shape[0] + 2) * 3 * npr * npl  # H, f, v_old
         return int(b)

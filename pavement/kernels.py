@@ -112,6 +112,7 @@ __all__ = [
     "coef_update",
     "xend_update",
     "plane_update",
+    "history_rows",
 ]
 
 # Safe fast-math: contraction to FMA, no signed zeros, reciprocal allowed.
@@ -822,17 +823,89 @@ def apply_xend_scratch(u, v, kp, ja, jb, scratch):
                 v[c, kp, j, i] = scratch[j, sd, 3 + c]
 
 
+@njit(cache=True, fastmath=_FM)
+def history_rows(v, kp, p0, p1, hq, ha, hb, hg, hka, hbeta, hc, w):
+    """Maxwell-branch histories of node plane ``kp`` at plane positions ``p0 <= p < p1`` (fused form).
+
+    Run right after the plane's central-difference update, with the new
+    velocity ``v_{n+1/2}`` still in cache::
+
+        q_j <- a_j q_j + (b_j dt) v_{n+1/2}          (u_{n+1} - u_n = dt v_{n+1/2})
+        w   <- hbeta v_{n+1/2} + hc sum_j gamma_j q_j
+
+    (:mod:`pavement.viscoelastic`; ``w`` is the field the element pass reads in
+    the viscoelastic slabs at the next step). The histories may be stored in
+    single precision; the arithmetic is double.
+
+    Parameters
+    ----------
+    v : ndarray (3, nnz, nny, nnx)
+        Mid-step velocity [m/s], already updated on these nodes.
+    kp : int
+        Node plane, ``hka <= kp < hka + hq.shape[2]``.
+    p0, p1 : int
+        Range of plane positions ``j nnx + i``.
+    hq : ndarray (m, 3, npr, nny, nnx), float64 or float32
+        Histories ``q_j`` [m] of the planes ``hka .. hka + npr - 1``, updated in place.
+    ha, hb : ndarray (m,)
+        ``exp(-dt/tau_j)`` and ``tau_j (1 - exp(-dt/tau_j))`` [s] (``b_j dt``).
+    hg : ndarray (m,)
+        Weights ``gamma_j`` of the combined history ``H = sum_j gamma_j q_j``.
+    hka : int
+        First node plane of the histories.
+    hbeta, hc : float
+        Coefficients of ``w`` [s], [-].
+    w : ndarray (3, nnz, nny, nnx)
+        Output field, overwritten on these nodes.
+    """
+    m = hq.shape[0]
+    n = p1 - p0
+    kr = kp - hka
+    for c in range(3):
+        vc = v[c, kp].ravel()[p0:]
+        wc = w[c, kp].ravel()[p0:]
+        for j in range(m):
+            qc = hq[j, c, kr].ravel()[p0:]
+            aj = ha[j]
+            bj = hb[j]
+            gj = hg[j]
+            # q is read back after the store: w sums the values as stored (single or double)
+            if j == 0:
+                for p in range(n):
+                    qc[p] = aj * qc[p] + bj * vc[p]
+                    wc[p] = gj * qc[p]
+            else:
+                for p in range(n):
+                    qc[p] = aj * qc[p] + bj * vc[p]
+                    wc[p] += gj * qc[p]
+        for p in range(n):
+            wc[p] = hbeta * vc[p] + hc * wc[p]
+
+
 @njit(cache=True)
 def _finish_rows(u, v, kp, ja, jb, nnz_top, qa, qb, mz, cz, dt, t0, t1, b0, b1, fzs, fzero, fc, has_fc,
-                 inv_mxy, mxy, emxy, emask, bot_coef, yrow_coef, xend_coef, track, eacc, scratch):
-    """Update node rows ``ja <= j < jb`` of plane ``kp`` once their four force parts are complete."""
+                 inv_mxy, mxy, emxy, emask, bot_coef, yrow_coef, xend_coef, track, eacc, scratch, hist):
+    """Update node rows ``ja <= j < jb`` of plane ``kp`` once their four force parts are complete.
+
+    ``hist``: the fused branch histories ``(has, hq, ha, hb, hg, hka, hbeta, hc, w)``
+    (see :func:`history_rows`), advanced on these rows afterwards when ``has``.
+    """
     nnx = u.shape[3]
     nny = u.shape[2]
     fz = fzs if kp == nnz_top else fzero
+    has_h, hq, ha, hb, hg, hka, hbeta, hc, hw = hist
+    if has_h and hka <= kp < hka + hq.shape[2]:
+        p0h = ja * nnx
+        p1h = jb * nnx
+    else:
+        p0h = 0
+        p1h = 0
     if kp == 0:  # the bottom plane: every node is a boundary node
         p0 = ja * nnx
         coef_update(u, v, 0, p0, (jb - ja) * nnx, bot_coef[:, :, p0:], mz, cz, dt, t0, t1, b0, b1, fz, fzero, fc, has_fc,
                     mxy, track, eacc)
+        if p1h > p0h:
+            history_rows(v, kp, p0h, p1h, hq, ha, hb, hg, hka, hbeta, hc, hw)
         return
     if ja == 0:  # y-face row j = 0
         coef_update(u, v, kp, 0, nnx, yrow_coef[kp, 0], mz, cz, dt, t0, t1, b0, b1, fz, fzero, fc, has_fc, mxy, track, eacc)
@@ -847,11 +920,13 @@ def _finish_rows(u, v, kp, ja, jb, nnz_top, qa, qb, mz, cz, dt, t0, t1, b0, b1, 
         plane_update(u, v, kp, ja * nnx, jb * nnx, qa, qb, cz, dt, t0, t1, b0, b1, fz, fzero, fc, has_fc, inv_mxy, emxy,
                      emask, track, eacc)
         apply_xend_scratch(u, v, kp, ja, jb, scratch)
+    if p1h > p0h:
+        history_rows(v, kp, p0h, p1h, hq, ha, hb, hg, hka, hbeta, hc, hw)
 
 
 @njit(cache=True)
 def _finish_plane(u, v, kp, chunk_rows, nnz_top, qa, qb, mz, cz, dt, t0, t1, b0, b1, fzs, fzero, fc, has_fc,
-                  inv_mxy, mxy, emxy, emask, bot_coef, yrow_coef, xend_coef, track, eacc, scratch):
+                  inv_mxy, mxy, emxy, emask, bot_coef, yrow_coef, xend_coef, track, eacc, scratch, hist):
     """Update a whole plane, in the same row chunks as the fused pass (identical arithmetic and sums)."""
     ny = u.shape[2] - 1
     for ja in range(0, ny, chunk_rows):
@@ -859,14 +934,14 @@ def _finish_plane(u, v, kp, chunk_rows, nnz_top, qa, qb, mz, cz, dt, t0, t1, b0,
         if jb >= ny:
             jb = ny + 1
         _finish_rows(u, v, kp, ja, jb, nnz_top, qa, qb, mz, cz, dt, t0, t1, b0, b1, fzs, fzero, fc, has_fc,
-                     inv_mxy, mxy, emxy, emask, bot_coef, yrow_coef, xend_coef, track, eacc, scratch)
+                     inv_mxy, mxy, emxy, emask, bot_coef, yrow_coef, xend_coef, track, eacc, scratch, hist)
 
 
 @njit(cache=True, parallel=True)
 def explicit_steps(nsteps, u, v, beta, ex_r, ex_h, ey_r, ey_h, rz, hz, lam, mu, c1, c2, muf,
                    qa, qb, mz, cz, dt, fzs, fc, has_fc, inv_mxy, mxy, emxy, emask,
                    bot_coef, yrow_coef, xend_coef, kblock, chunk_rows, bufs, zero_plane, scratch, track, eacc,
-                   w, use_w):
+                   w, use_w, hist):
     """``nsteps`` fused central-difference steps (internal forces + update + boundaries + damping).
 
     Each thread block runs through its slabs; a slab is done in chunks of
@@ -910,8 +985,12 @@ def explicit_steps(nsteps, u, v, beta, ex_r, ex_h, ey_r, ey_h, rz, hz, lam, mu, 
     w : ndarray (3, nnz, nny, nnx)
         Second field of the slabs with ``use_w[k]``: their forces are ``K_k (u + beta[k] w)``
         instead of ``K_k (u + beta[k] v)`` (viscoelastic slabs, :mod:`pavement.viscoelastic`:
-        ``w`` holds Rayleigh and branch terms, ``beta[k] = 1``). Pass ``v`` when unused.
+        ``w`` holds the Rayleigh and branch terms, ``beta[k]`` their slab factor). Pass ``v`` when unused.
     use_w : ndarray of bool (nz,)
+    hist : tuple ``(has, hq, ha, hb, hg, hka, hbeta, hc, w)``
+        Fused branch histories, advanced node row by node row right after
+        the central-difference update (:func:`history_rows`); they also
+        write ``w``. ``has = False`` (and small dummies) when unused.
     """
     nz = rz.size
     nnx = u.shape[3]
@@ -957,12 +1036,12 @@ def explicit_steps(nsteps, u, v, beta, ex_r, ex_h, ey_r, ey_h, rz, hz, lam, mu, 
                     if not interface:
                         _finish_rows(u, v, k, ja, jb, nz, qa[k], qb[k], mz[k], cz[k], dt, tlo, tlu, o0, o1,
                                      fzs, fzero, fc, has_fc, inv_mxy, mxy, emxy, emask, bot_coef, yrow_coef, xend_coef,
-                                     track, eacc, sc)
+                                     track, eacc, sc, hist)
             if k1 == nz:
                 s = (k1 - 1 - k0) & 1
                 _finish_plane(u, v, nz, chunk_rows, nz, qa[nz], qb[nz], mz[nz], cz[nz], dt, bb[4 + 2 * s], bb[5 + 2 * s],
                               zero_plane, zero_plane, fzs, fzero, fc, has_fc, inv_mxy, mxy, emxy, emask, bot_coef,
-                              yrow_coef, xend_coef, track, eacc, sc)
+                              yrow_coef, xend_coef, track, eacc, sc, hist)
         # planes shared by two blocks
         for b in range(1, nb):
             k = kblock[b]
@@ -972,5 +1051,5 @@ def explicit_steps(nsteps, u, v, beta, ex_r, ex_h, ey_r, ey_h, rz, hz, lam, mu, 
             hi = bufs[b]
             _finish_plane(u, v, k, chunk_rows, nz, qa[k], qb[k], mz[k], cz[k], dt, lo[4 + 2 * s], lo[5 + 2 * s], hi[2], hi[3],
                           fzs, fzero, fc, has_fc, inv_mxy, mxy, emxy, emask, bot_coef, yrow_coef, xend_coef,
-                          track, eacc, scratch[b])
+                          track, eacc, scratch[b], hist)
     return nsteps

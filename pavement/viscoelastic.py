@@ -37,8 +37,14 @@ Fused form: when moreover every viscoelastic slab has the same ratio
 is folded into the main element pass, ``K(E g_inf) (u + beta v) + K(E sum g) H
 = K(E g_inf) (u + W)`` with the nodal field ``W = beta v + c H`` on the
 region's planes (:func:`pavement.kernels.explicit_steps` reads ``W`` instead of
-``v`` in those slabs): no separate force pass. Otherwise the separate pass is
-used.
+``v`` in those slabs): no separate force pass. Without Rayleigh ``beta`` in
+those slabs any per-slab ``c_k`` fuses too (``W = H``, the slab's factor
+``c_k``): this is the case of frequency-band damping (:mod:`pavement.damping`),
+whose mechanisms are such branches on every layer. In the fused form the
+histories are advanced inside the explicit step, node row by node row right
+after the central-difference update (:func:`pavement.kernels.history_rows`),
+so they cost no extra pass over the mesh; only ``Q`` (optionally in single
+precision) and ``W`` are stored. Otherwise the separate pass is used.
 
 The state at the start of a run (``q_j = 0``) is the fully relaxed one: the
 static initial state must then be solved with the long-term moduli
@@ -63,7 +69,7 @@ from pavement import kernels_ve as _kve
 from pavement.materials import Layer, lame_parameters, prony_table
 from pavement.mesh import LayeredMesh
 
-__all__ = ["MaxwellBranches", "viscoelastic_slabs"]
+__all__ = ["MaxwellBranches", "viscoelastic_slabs", "branch_passes", "fused_form", "region_weights"]
 
 logger = logging.getLogger(__name__)
 
@@ -77,6 +83,48 @@ def viscoelastic_slabs(mesh: LayeredMesh, layers: Sequence[Layer]) -> tuple[int,
     return int(ks[0]), int(ks[-1]) + 1
 
 
+def branch_passes(g: NDArray) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Force passes of the branch weights ``g`` (nslab, m): ``gamma`` (P, m) and ``scale`` (P, nslab).
+
+    Pass ``p`` acts on ``H_p = sum_j gamma[p, j] q_j`` with the slab moduli
+    scaled by ``scale[p]``: one pass (``P = 1``) when the slabs' series are
+    proportional, else one per relaxation time.
+    """
+    m = g.shape[1]
+    ve_rows = g[g.sum(axis=1) > 0]
+    gamma0 = ve_rows[0] / ve_rows[0].sum()
+    if all(np.allclose(row, row.sum() * gamma0, rtol=1e-13, atol=0.0) for row in ve_rows):
+        return gamma0[None, :], g.sum(axis=1)[None, :]
+    return np.eye(m), g.T.copy()
+
+
+def fused_form(g: NDArray, g_inf: NDArray, beta_slabs: NDArray) -> tuple[float, float, NDArray[np.float64]] | None:
+    """``(beta_w, c_w, factor)`` of the fused form for weights ``g`` (nslab, m), or None (see :meth:`MaxwellBranches.fused_coefficients`)."""
+    gamma, scale = branch_passes(g)
+    if gamma.shape[0] != 1:
+        return None
+    ve = g.sum(axis=1) > 0
+    c = scale[0][ve] / g_inf[ve]
+    b = np.asarray(beta_slabs, dtype=float)[ve]
+    if np.all(b == 0.0):
+        factor = np.ones(ve.size)
+        factor[ve] = c
+        return 0.0, 1.0, factor
+    if np.all(c == c[0]) and np.all(b == b[0]):
+        return float(b[0]), float(c[0]), np.ones(ve.size)
+    return None
+
+
+def region_weights(mesh: LayeredMesh, layers: Sequence[Layer]) -> tuple[NDArray, NDArray, NDArray] | None:
+    """``(tau, g, g_inf)`` of the slabs of :func:`viscoelastic_slabs` (``g`` (nslab, m)), or None."""
+    region = viscoelastic_slabs(mesh, layers)
+    if region is None:
+        return None
+    tau, g_layer, ginf_layer = prony_table(layers)
+    sl = mesh.slab_layer[region[0]:region[1]].astype(np.int64)
+    return tau, np.ascontiguousarray(g_layer[sl]), np.ascontiguousarray(ginf_layer[sl])
+
+
 class MaxwellBranches:
     """Branch histories and forces of the viscoelastic slabs of an explicit model.
 
@@ -88,6 +136,11 @@ class MaxwellBranches:
     formulation : {"incompatible", "full"}
     plane_factors : tuple of 4 ndarray (nny * nnx,)
         ``ex_r, ex_h, ey_r, ey_h`` of the explicit solver (size factors of the plane positions).
+    dtype : {numpy.float64, numpy.float32}
+        Storage of the histories ``Q`` (arithmetic is double either way). Single
+        precision halves their memory and traffic; it rounds each history to
+        6e-8 relative, i.e. the branch stresses (a fraction ``sum g`` of the
+        stress) to about ``6e-8 sum g`` of the stress.
 
     Attributes
     ----------
@@ -105,30 +158,20 @@ class MaxwellBranches:
         Internal-force passes per step (1 for proportional series).
     """
 
-    def __init__(self, mesh: LayeredMesh, layers: Sequence[Layer], formulation: str, plane_factors) -> None:
+    def __init__(self, mesh: LayeredMesh, layers: Sequence[Layer], formulation: str, plane_factors,
+                 dtype: type = np.float64) -> None:
         region = viscoelastic_slabs(mesh, layers)
         if region is None:
             raise ValueError("no viscoelastic layer in the mesh (no Layer with prony terms)")
         self.ka, self.kb = region
         ka, kb = region
-        tau, g_layer, ginf_layer = prony_table(layers)
+        tau, self.g, self.g_inf = region_weights(mesh, layers)
         sl = mesh.slab_layer[ka:kb].astype(np.int64)
         self.tau = tau
-        self.g = np.ascontiguousarray(g_layer[sl])
-        self.g_inf = np.ascontiguousarray(ginf_layer[sl])
         m = tau.size
         nnz, nny, nnx = mesh.node_shape
         npr = kb - ka + 1
-        # force passes: gamma (P, m) combination of the histories, scale (P, nslab) of the slab moduli
-        ve_rows = self.g[self.g.sum(axis=1) > 0]
-        gamma0 = ve_rows[0] / ve_rows[0].sum()
-        proportional = all(np.allclose(row, row.sum() * gamma0, rtol=1e-13, atol=0.0) for row in ve_rows)
-        if proportional:
-            gamma = gamma0[None, :]
-            scale = self.g.sum(axis=1)[None, :]
-        else:
-            gamma = np.eye(m)
-            scale = self.g.T.copy()
+        gamma, scale = branch_passes(self.g)
         self.gamma = np.ascontiguousarray(gamma)
         self.n_passes = int(gamma.shape[0])
         E0 = np.array([layers[int(li)].E for li in sl])
@@ -146,13 +189,16 @@ class MaxwellBranches:
         self._hz = np.ascontiguousarray(dz, dtype=float)
         self._beta0 = np.zeros(kb - ka)
         self._pf = tuple(np.ascontiguousarray(a) for a in plane_factors)
-        self.Q = np.zeros((m, 3, npr, nny, nnx))
+        if np.dtype(dtype) not in (np.dtype(np.float64), np.dtype(np.float32)):
+            raise ValueError(f"dtype={dtype!r} must be numpy.float64 or numpy.float32")
+        self.Q = np.zeros((m, 3, npr, nny, nnx), dtype=dtype)
+        # fields of the separate form (dropped by enable_fused, which needs none of them)
         self.H = np.zeros((self.n_passes, 3, npr, nny, nnx))
         self.f = np.zeros((3, npr, nny, nnx))
-        self._fp = np.zeros((3, npr, nny, nnx))
         self._vold = np.zeros((3, npr, nny, nnx))
         self.work = np.zeros(1)
         self._dt = float("nan")
+        self._a = self._hb = np.zeros(m)
         self.fused = False
         self._W = np.zeros((3, 1, 1, 1))
         self._beta_w = 0.0
@@ -161,33 +207,49 @@ class MaxwellBranches:
         logger.info("viscoelastic slabs %d..%d (%d node planes), %d relaxation time(s) %s s, %d force pass(es) per step",
                     ka, kb - 1, npr, m, np.array2string(tau, precision=3), self.n_passes)
 
-    def fused_coefficients(self, beta_slabs: NDArray) -> tuple[float, float] | None:
-        """``(beta, c)`` of the fused form if every viscoelastic slab shares them, else None.
+    def fused_coefficients(self, beta_slabs: NDArray) -> tuple[float, float, NDArray[np.float64]] | None:
+        """``(beta_w, c_w, factor)`` of the fused form, or None where it does not apply.
 
-        ``beta_slabs``: Rayleigh ``beta`` of the region's slabs (nslab,) [s].
+        The element pass of viscoelastic slab ``k`` then computes
+        ``K(E g_inf)(u + factor[k] W)`` with ``W = beta_w v + c_w H``:
+
+        * Rayleigh ``beta = 0`` in every viscoelastic slab: ``W = H`` and
+          ``factor[k] = c_k = (sum_j g_j / g_inf)_k`` (any ``c_k``: frequency-band
+          damping, :mod:`pavement.damping`, gives every layer the same series);
+        * else, when all share ``beta`` and ``c``: ``W = beta v + c H``, ``factor = 1``.
+
+        ``beta_slabs``: Rayleigh ``beta`` of the region's slabs (nslab,) [s];
+        ``factor`` has that shape (1 in the region's elastic slabs, unused).
         """
-        if self.n_passes != 1:
-            return None
-        ve = self.g.sum(axis=1) > 0
-        c = self._scale0[ve] / self.g_inf[ve]
-        b = np.asarray(beta_slabs, dtype=float)[ve]
-        if np.all(c == c[0]) and np.all(b == b[0]):
-            return float(b[0]), float(c[0])
-        return None
+        return fused_form(self.g, self.g_inf, beta_slabs)
 
     def enable_fused(self, W: NDArray, beta: float, c: float) -> None:
-        """Write the fused field into ``W`` (3, nnz, nny, nnx) from now on (see the module docstring)."""
+        """Write the fused field ``W = beta v + c H`` into ``W`` (3, nnz, nny, nnx) from now on.
+
+        The histories are then advanced inside the explicit step
+        (:func:`pavement.kernels.history_rows` via :meth:`kernel_args`); the
+        fields of the separate form (``H``, ``f``) are released.
+        """
         self.fused = True
         self._W = W
         self._beta_w = float(beta)
         self._c_w = float(c)
+        self.H = None
+        self.f = None
+        self._vold = None
+
+    def kernel_args(self) -> tuple:
+        """The ``hist`` argument of :func:`pavement.kernels.explicit_steps` (fused form)."""
+        return (True, self.Q, self._a, self._hb, np.ascontiguousarray(self.gamma[0]), self.ka, self._beta_w, self._c_w,
+                self._W)
 
     def refresh_field(self, v: NDArray) -> None:
         """``W = beta v + c H`` on the region's planes from the current state (fused form)."""
         if self.fused:
             planes = slice(self.ka, self.kb + 1)
+            H = np.einsum("j,jcknm->cknm", self.gamma[0], self.Q.astype(float, copy=False))
             np.multiply(v[:, planes], self._beta_w, out=self._W[:, planes])
-            self._W[:, planes] += self._c_w * self.H[0]
+            self._W[:, planes] += self._c_w * H
 
     # ------------------------------------------------------------------ stepping
     def set_dt(self, dt: float) -> None:
@@ -196,6 +258,7 @@ class MaxwellBranches:
         r = self._dt / self.tau
         self._a = np.exp(-r)
         self._b = -np.expm1(-r) / r
+        self._hb = -self.tau * np.expm1(-r)  # b dt
 
     def _pass(self, field: NDArray, const, out: NDArray) -> NDArray:
         lam, mu, c1, c2, muf = const
@@ -208,8 +271,9 @@ class MaxwellBranches:
         if self.n_passes == 1:
             return self._pass(self.H[0], self._const[0], self.f)
         self.f[...] = 0.0
+        fp = np.empty_like(self.f)
         for p in range(self.n_passes):
-            self.f += self._pass(self.H[p], self._const[p], self._fp)
+            self.f += self._pass(self.H[p], self._const[p], fp)
         return self.f
 
     def begin_step(self, v: NDArray) -> None:
@@ -220,41 +284,62 @@ class MaxwellBranches:
         """Advance the histories with the mid-step velocity ``v`` (3, nnz, nny, nnx) of a step ``dt`` [s]."""
         if dt != self._dt:
             self.set_dt(dt)
+        if self.fused:  # the explicit step does this itself; here for callers outside it
+            npl = v.shape[2] * v.shape[3]
+            for kp in range(self.ka, self.kb + 1):
+                _k.history_rows(v, kp, 0, npl, self.Q, self._a, self._hb, np.ascontiguousarray(self.gamma[0]), self.ka,
+                                self._beta_w, self._c_w, self._W)
+            return
         _kve.branch_update(self.Q, self._a, self._b, self.gamma, v, self._vold, self.ka, self._dt, self.f, self.H,
                            self.work, 1 if self.fused else 0, self._W, self._beta_w, self._c_w)
 
     def reset(self) -> None:
         """Relaxed state: zero histories and branch work."""
         self.Q[...] = 0.0
-        self.H[...] = 0.0
-        self.f[...] = 0.0
+        if not self.fused:
+            self.H[...] = 0.0
+            self.f[...] = 0.0
         self.work[:] = 0.0
 
     def _refresh(self) -> None:
-        np.einsum("pj,jcknm->pcknm", self.gamma, self.Q, out=self.H)
+        if not self.fused:
+            np.einsum("pj,jcknm->pcknm", self.gamma, self.Q.astype(float, copy=False), out=self.H)
 
     # ------------------------------------------------------------------ outputs
     def stored_energy(self) -> float:
         """Energy held by the branches ``1/2 sum_j q_j . K(E g_j) q_j`` [J]."""
         e = 0.0
+        fp = np.empty(self.Q.shape[1:])  # transient: one field of the region
         for j in range(self.tau.size):
-            e += 0.5 * float(np.vdot(self.Q[j], self._pass(self.Q[j], self._const_term[j], self._fp)))
+            q = np.ascontiguousarray(self.Q[j], dtype=float)
+            e += 0.5 * float(np.vdot(q, self._pass(q, self._const_term[j], fp)))
         return e
 
     def get_state(self) -> dict[str, NDArray]:
-        return {"ve_Q": self.Q.copy(), "ve_work": self.work.copy()}
+        """Histories and branch work (fused form: also the region's ``W``, so a restart is bit-identical)."""
+        out = {"ve_Q": self.Q.copy(), "ve_work": self.work.copy()}
+        if self.fused:
+            out["ve_W"] = self._W[:, self.ka:self.kb + 1].copy()
+        return out
 
-    def set_state(self, state: dict[str, NDArray]) -> None:
+    def set_state(self, state: dict[str, NDArray], v: NDArray | None = None) -> None:
+        """Restore :meth:`get_state`; ``v`` (the solver's velocity) rebuilds ``W`` where the state has none."""
         if state["ve_Q"].shape != self.Q.shape:
             raise ValueError(f"state['ve_Q'] has shape {state['ve_Q'].shape}, expected {self.Q.shape}")
         self.Q[...] = state["ve_Q"]
         self.work[:] = state["ve_work"]
         self._refresh()
-        if not self.fused:
+        if self.fused:
+            if "ve_W" in state:
+                self._W[:, self.ka:self.kb + 1] = state["ve_W"]
+            elif v is not None:
+                self.refresh_field(v)
+        else:
             self.compute_forces()
 
     def memory_bytes(self) -> int:
-        return int(self.Q.nbytes + self.H.nbytes + self.f.nbytes + self._fp.nbytes + self._vold.nbytes)
+        """Bytes of the branch arrays (the fused field ``W`` belongs to the solver)."""
+        return int(sum(a.nbytes for a in (self.Q, self.H, self.f, self._vold) if a is not None))
 
     def describe(self) -> str:
         how = "fused into the element pass" if self.fused else f"{self.n_passes} force pass(es) per step"

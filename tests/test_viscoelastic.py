@@ -105,7 +105,8 @@ def _run_column(mesh, layers, div: int, t_end: float, every: int = 25):
 
 
 LAYER_A = Layer("a", 0.3, E=2e7, E_static=2e7, nu=0.3, rho=2000.0, prony=((0.3, 0.003), (0.3, 0.03)))
-#: same relaxation shape as LAYER_A (proportional weights): one force pass
+#: same relaxation shape as LAYER_A (proportional weights), other g / g_inf: one combined history,
+#: fused into the element pass with a per-slab factor (no Rayleigh beta)
 LAYER_B_PROP = Layer("b", None, E=1e7, E_static=1e7, nu=0.25, rho=1800.0, prony=((0.2, 0.003), (0.2, 0.03)))
 #: different shape: one force pass per relaxation time
 LAYER_B_OWN = Layer("b", None, E=1e7, E_static=1e7, nu=0.25, rho=1800.0, prony=((0.4, 0.01),))
@@ -113,7 +114,7 @@ LAYER_B_OWN = Layer("b", None, E=1e7, E_static=1e7, nu=0.25, rho=1800.0, prony=(
 LAYER_B_SAME = Layer("b", None, E=1e7, E_static=1e7, nu=0.25, rho=1800.0, prony=((0.3, 0.003), (0.3, 0.03)))
 
 
-@pytest.mark.parametrize("lower, passes, fused", [(LAYER_B_PROP, 1, False), (LAYER_B_OWN, 3, False),
+@pytest.mark.parametrize("lower, passes, fused", [(LAYER_B_PROP, 1, True), (LAYER_B_OWN, 3, False),
                                                   (LAYER_B_SAME, 1, True)])
 def test_column_matches_exact_chain_second_order(lower, passes, fused):
     """Creep of a two-material viscoelastic column under a step load vs the exact ODE solution.
