@@ -52,7 +52,8 @@ MODEL3_SECONDS = 200.0 / (60.0 / 3.6)  # the truck crossing the 200 m Model 3 at
 
 def scenario(damping_ratio: float | None, threads: int, mesh_preset: str = "demo"):
     """The demo scenario, optionally without Rayleigh damping / on another mesh preset (no static state)."""
-    changes: dict = {"static.enabled": False, "solver.threads": threads, "pavement.mesh": {"preset": mesh_preset}}
+    changes: dict = {"static.enabled": False, "solver.threads": threads, "pavement.mesh": {"preset": mesh_preset},
+                     "pavement.damping": "rayleigh"}  # this benchmark's cases; band damping: bench_model3.py
     if damping_ratio is not None:
         changes["pavement.damping_ratio"] = damping_ratio
     if mesh_preset == "small":  # 8 m long: the front axle (x = 6 m at t = 0) leaves it after 0.11 s

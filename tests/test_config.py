@@ -613,14 +613,32 @@ def test_layers_resolved_with_damping():
     ly = s.pavement.layers
     assert ly[0].damping_ratio == 0.03 and ly[1].damping_ratio == 0.02       # explicit / inherited
     assert ly[1].E_static == ly[1].E                                          # defaulted to E
-    mats = s.pavement.build_layers()
-    assert [m.name for m in mats] == ["asphalt", "base", "soil"]
-    # Rayleigh ratio at the two band frequencies equals the requested ratio
+    assert s.pavement.damping == "band" and s.pavement.damping_mechanisms == 3  # defaults
     f1, f2 = s.pavement.damping_band
+    # Rayleigh (option): the ratio at the two band frequencies equals the requested ratio
+    mats = dataclasses.replace(s.pavement, damping="rayleigh").build_layers()
+    assert [m.name for m in mats] == ["asphalt", "base", "soil"]
     for m, z in zip(mats, (0.03, 0.02, 0.02)):
         for f in (f1, f2):
             w = 2 * math.pi * f
             assert m.alpha / (2 * w) + m.beta * w / 2 == pytest.approx(z, rel=1e-12)
+    # band (default): each layer's ratio over the whole band within 5 % of its own (one mechanism shape for
+    # 0.03 and 0.02, fitted at their geometric mean: pavement.damping), proportional series, the given E
+    # as the storage modulus at the band centre
+    from pavement.damping import complex_modulus, damping_ratio
+
+    mats = s.pavement.build_layers()
+    w = 2 * math.pi * np.geomspace(f1, f2, 200)
+    shapes = []
+    for m, z, given in zip(mats, (0.03, 0.02, 0.02), s.pavement.layers):
+        tau = np.array([t for _, t in m.prony])
+        delta = np.array([g for g, _ in m.prony]) / m.g_inf
+        assert m.alpha == 0 and m.beta == 0 and len(m.prony) == 3
+        assert np.abs(damping_ratio(w, tau, delta) / z - 1).max() < 0.05
+        wc = np.array(2 * math.pi * math.sqrt(f1 * f2))
+        assert m.E_long * float(complex_modulus(wc, tau, delta).real) == pytest.approx(given.E, rel=1e-12)
+        shapes.append(delta / delta.sum())
+    np.testing.assert_allclose(shapes[0], shapes[1], rtol=1e-13)
 
 
 def test_demo_mesh_equals_pavement_preset():
@@ -767,3 +785,30 @@ def test_boundary_choices_reach_the_solver(boundary, solver_boundary, springs):
                                         "run.duration": 0.001, "probes": [], "output.snapshot_times": []})
     sim = build_simulation(s)
     assert (sim.pavement.boundary, sim.pavement.springs) == (solver_boundary, springs)
+
+
+def test_damping_keys_checked():
+    """``pavement.damping`` / ``damping_mechanisms`` are validated and named; band damping's ratio range
+    (the mechanism fit, pavement.damping: <= 0.25) is checked before any build, Rayleigh keeps [0, 1)."""
+    for key, value in (("damping", "viscous"), ("damping_mechanisms", 0), ("damping_mechanisms", 9),
+                       ("damping_mechanisms", 2.5)):
+        d = base_exudyn()
+        d["pavement"][key] = value
+        with pytest.raises(ScenarioError) as ei:
+            parse(d)
+        assert_names(ei.value, f"pavement.{key}")
+    d = base_exudyn()
+    d["pavement"]["damping_ratio"] = 0.3
+    with pytest.raises(ScenarioError) as ei:
+        parse(d)
+    assert_names(ei.value, "pavement.damping_ratio")
+    d["pavement"]["damping"] = "rayleigh"
+    assert parse(d).pavement.damping_ratio == 0.3
+    d = base_exudyn()
+    d["pavement"]["layers"][0]["damping_ratio"] = 0.3
+    with pytest.raises(ScenarioError) as ei:
+        parse(d)
+    assert_names(ei.value, "pavement.layers[0].damping_ratio")
+    d = base_exudyn()
+    d["pavement"]["damping_mechanisms"] = 2
+    assert all(len(m.prony) == 2 for m in parse(d).pavement.build_layers())

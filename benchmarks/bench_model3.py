@@ -1,0 +1,185 @@
+"""Model 3 as a scenario builds it: step cost, memory and the projected 12 s crossing, damping before/after.
+
+Builds the paper's Model 3 (mesh preset ``model3``: 200 m x 10 m x 2.69 m,
+644 000 elements, Table 1, absorbing boundary) with the EQ1168G1 truck at
+60 km/h exactly as ``cosim run`` does (:func:`cosim.build.build_simulation`),
+then times ``--steps`` coupled explicit steps (:meth:`cosim.master.Coupling.step`:
+exchange + truck + pavement) for each damping, in ONE process:
+
+* ``band``     the default: 2 % over 2-100 Hz by 3 relaxation mechanisms per
+               layer (:mod:`pavement.damping`), histories in single precision;
+* ``rayleigh`` the former default, 2 % Rayleigh damping exact at 2 and 100 Hz
+               (its ``beta K`` term shortens the stable step ~5x);
+* ``none``     undamped, for the cost of the damping itself.
+
+For each it prints the time step, wall time, coupled steps/s, pavement
+element-steps/s, the time split, the bytes per element (the solver's arrays;
+every NumPy array the built simulation holds, traced by :mod:`tracemalloc`;
+and the process's peak RSS, which includes Python, numba/LLVM and Exudyn)
+and the projected wall time of the 12 s crossing (200 m at 60 km/h) =
+12 s / dt x the measured wall time per coupled step. The runs start from the
+truck's rigid-road wheel loads on an undeformed pavement (no static state):
+the cost of a step does not depend on it. The machine is shared: the load
+average is printed before and after each measurement.
+
+``--full`` instead runs the whole crossing with the default damping through
+:func:`cosim.jobs.run_scenario` (static initial state, results file, probes):
+the front axle from x = 0 (the rear axle on a rigid approach) to the end of
+the mesh, about 12 s of simulated time; hours of wall time on 2 cores.
+
+Usage::
+
+    python benchmarks/bench_model3.py [--steps 300] [--threads 0] [--cases band,rayleigh,none]
+    python benchmarks/bench_model3.py --full --out model3-run
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import math
+import os
+import resource
+import sys
+import time
+import tracemalloc
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from cosim.build import build_simulation  # noqa: E402
+from cosim.config import load_builtin, override  # noqa: E402
+
+SPEED_KMH = 60.0
+CROSSING_S = 200.0 / (SPEED_KMH / 3.6)  # the truck crossing the 200 m Model 3 [s]
+CASES = {
+    "band": {"pavement.damping": "band"},
+    "rayleigh": {"pavement.damping": "rayleigh"},
+    "none": {"pavement.damping_ratio": 0.0},
+}
+
+
+def model3_scenario(threads: int, changes: dict, full: bool = False):
+    """The demo scenario on the ``model3`` mesh (no static state unless ``full``)."""
+    base = {"solver.threads": threads, "pavement.mesh": {"preset": "model3"}, "output.snapshot_times": []}
+    if full:
+        wheelbase, margin = 5.6, 0.35  # front axle to rear axle [m]; patch half-length + clearance at the far end
+        base.update({"run.x_start": 0.0, "run.approach": wheelbase + 1.0,
+                     "run.duration": (200.0 - margin) / (SPEED_KMH / 3.6), "checkpoint.every": 200_000})
+    else:
+        base["static.enabled"] = False
+    base.update(changes)
+    return override(load_builtin("demo"), base)
+
+
+def _load() -> str:
+    return "/".join(f"{x:.2f}" for x in os.getloadavg())
+
+
+def measure(name: str, threads: int, steps: int, warmup: int) -> dict:
+    scn = model3_scenario(threads, CASES[name])
+    gc.collect()
+    tracemalloc.start()
+    t0 = time.perf_counter()
+    sim = build_simulation(scn)
+    build_s = time.perf_counter() - t0
+    traced, traced_peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    c = sim.coupling
+    f = np.asarray(sim.vehicle.static_equilibrium(np.zeros(len(sim.vehicle.contact_names))), float)
+    c.f_now[:] = f
+    c.f_prev[:] = f
+    for _ in range(warmup):  # compiles on first use
+        c.step()
+    for k in c.timers:
+        c.timers[k] = 0.0
+    load0 = _load()
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        c.step()
+    wall = time.perf_counter() - t0
+    sim.pavement.check_health()
+    n_el = sim.mesh.n_elements
+    tm = dict(c.timers)
+    out = {
+        "name": name, "elements": n_el, "dt": sim.dt, "threads": sim.pavement.threads, "build_s": build_s,
+        "steps": steps, "wall_s": wall, "timers": tm, "load": f"{load0} -> {_load()}",
+        "solver_B": sim.pavement.memory_bytes() / n_el, "traced_B": traced / n_el, "traced_peak_B": traced_peak / n_el,
+        "rss_MiB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        "fused": None if sim.pavement.viscoelastic is None else sim.pavement.viscoelastic.describe(),
+    }
+    out["per_step_s"] = wall / steps
+    out["element_steps_per_s"] = n_el * steps / tm["pavement"]
+    out["coupled_element_steps_per_s"] = n_el * steps / wall
+    out["crossing_steps"] = math.ceil(CROSSING_S / sim.dt)
+    out["projection_s"] = out["crossing_steps"] * out["per_step_s"]
+    del sim, c
+    gc.collect()
+    return out
+
+
+def report(m: dict) -> None:
+    tm = m["timers"]
+    tot = m["wall_s"]
+    print(f"\n[{m['name']}] {m['elements']} elements, dt = {m['dt']:.4g} s, {m['threads']} thread(s), "
+          f"build {m['build_s']:.1f} s; {m['fused'] or 'no branch histories'}")
+    print(f"  {m['steps']} coupled steps: {tot:.2f} s wall = {1e3 * m['per_step_s']:.2f} ms/step   (load {m['load']})")
+    print(f"  pavement {m['element_steps_per_s'] / 1e6:.1f} M element-steps/s; coupled step "
+          f"{m['coupled_element_steps_per_s'] / 1e6:.1f} M element-steps/s; split "
+          + ", ".join(f"{k} {100 * v / tot:.1f} %" for k, v in tm.items())
+          + f", Python loop {100 * (tot - sum(tm.values())) / tot:.1f} %")
+    print(f"  memory: solver arrays {m['solver_B']:.0f} B/element; all arrays of the built simulation "
+          f"{m['traced_B']:.0f} B/element (build peak {m['traced_peak_B']:.0f}); process peak RSS {m['rss_MiB']:.0f} MiB")
+    print(f"  projection: {CROSSING_S:.1f} s / dt = {m['crossing_steps']} steps x {1e3 * m['per_step_s']:.2f} ms"
+          f" = {m['projection_s'] / 60:.1f} min ({m['projection_s'] / 3600:.2f} h)")
+
+
+def run_full(threads: int, out_dir: str) -> int:
+    from cosim.jobs import run_scenario
+
+    scn = model3_scenario(threads, CASES["band"], full=True)
+    print(f"full Model 3 crossing: {scn.duration_s:.2f} s simulated, default damping, load {_load()}", flush=True)
+    t0 = time.perf_counter()
+    summary = run_scenario(scn, out_dir)
+    wall = time.perf_counter() - t0
+    print(f"wall time {wall:.0f} s = {wall / 60:.1f} min; load {_load()}; peak RSS "
+          f"{resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MiB\n{summary}")
+    return 0
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--steps", type=int, default=300, help="timed coupled steps per case (default 300)")
+    ap.add_argument("--warmup", type=int, default=20, help="untimed steps first (default 20)")
+    ap.add_argument("--threads", type=int, default=0, help="pavement threads (0: all cores)")
+    ap.add_argument("--cases", default="band,rayleigh,none", help="comma-separated subset of band,rayleigh,none")
+    ap.add_argument("--full", action="store_true", help="run the whole crossing (default damping) instead")
+    ap.add_argument("--out", default="model3-run", help="output folder of --full")
+    a = ap.parse_args(argv)
+    if a.full:
+        return run_full(a.threads, a.out)
+    cases = [c.strip() for c in a.cases.split(",") if c.strip()]
+    bad = [c for c in cases if c not in CASES]
+    if bad or a.steps < 1:
+        raise SystemExit(f"--cases must name {sorted(CASES)} (got {bad}); --steps >= 1 (got {a.steps})")
+    print(f"Model 3 benchmark: {os.cpu_count()} CPUs, load average {_load()}")
+    res = {c: measure(c, a.threads, a.steps, a.warmup) for c in cases}
+    for m in res.values():
+        report(m)
+    if "band" in res:
+        b = res["band"]
+        print("\nsummary (same process, same machine state as printed above):")
+        for other in ("rayleigh", "none"):
+            if other in res:
+                o = res[other]
+                print(f"  band vs {other}: step cost x{b['per_step_s'] / o['per_step_s']:.3f} (coupled step), "
+                      f"x{o['element_steps_per_s'] / b['element_steps_per_s']:.3f} (pavement step); dt x"
+                      f"{b['dt'] / o['dt']:.3f}; crossing {b['projection_s'] / 60:.1f} min vs {o['projection_s'] / 60:.1f} min"
+                      f" (x{o['projection_s'] / b['projection_s']:.2f} faster)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
