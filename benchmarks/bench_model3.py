@@ -4,13 +4,16 @@ Builds the paper's Model 3 (mesh preset ``model3``: 200 m x 10 m x 2.69 m,
 644 000 elements, Table 1, absorbing boundary) with the EQ1168G1 truck at
 60 km/h exactly as ``cosim run`` does (:func:`cosim.build.build_simulation`),
 then times ``--steps`` coupled explicit steps (:meth:`cosim.master.Coupling.step`:
-exchange + truck + pavement) for each damping, in ONE process:
+exchange + truck + pavement) for each damping, in ONE process, in interleaved
+rounds (every case sees the same machine load):
 
 * ``band``     the default: 2 % over 2-100 Hz by 3 relaxation mechanisms per
                layer (:mod:`pavement.damping`), histories in single precision;
 * ``rayleigh`` the former default, 2 % Rayleigh damping exact at 2 and 100 Hz
                (its ``beta K`` term shortens the stable step ~5x);
-* ``none``     undamped, for the cost of the damping itself.
+* ``none``     undamped, for the cost of the damping itself;
+* ``band_global`` the default damping with ``solver.dt_estimate = "global"``
+               (the mesh's own highest frequency instead of the element bound).
 
 For each it prints the time step, wall time, coupled steps/s, pavement
 element-steps/s, the time split, the bytes per element (the solver's arrays;
@@ -20,7 +23,7 @@ and the projected wall time of the 12 s crossing (200 m at 60 km/h) =
 12 s / dt x the measured wall time per coupled step. The runs start from the
 truck's rigid-road wheel loads on an undeformed pavement (no static state):
 the cost of a step does not depend on it. The machine is shared: the load
-average is printed before and after each measurement.
+average is printed after each round, the per-round ratios with the summary.
 
 ``--full`` instead runs the whole crossing with the default damping through
 :func:`cosim.jobs.run_scenario` (static initial state, results file, probes):
@@ -29,7 +32,7 @@ the mesh, about 12 s of simulated time; hours of wall time on 2 cores.
 
 Usage::
 
-    python benchmarks/bench_model3.py [--steps 300] [--threads 0] [--cases band,rayleigh,none]
+    python benchmarks/bench_model3.py [--steps 300] [--rounds 5] [--threads 0] [--cases band,rayleigh,none,band_global]
     python benchmarks/bench_model3.py --full --out model3-run
 """
 
@@ -56,6 +59,7 @@ SPEED_KMH = 60.0
 CROSSING_S = 200.0 / (SPEED_KMH / 3.6)  # the truck crossing the 200 m Model 3 [s]
 CASES = {
     "band": {"pavement.damping": "band"},
+    "band_global": {"pavement.damping": "band", "solver.dt_estimate": "global"},
     "rayleigh": {"pavement.damping": "rayleigh"},
     "none": {"pavement.damping_ratio": 0.0},
 }
@@ -78,7 +82,17 @@ def _load() -> str:
     return "/".join(f"{x:.2f}" for x in os.getloadavg())
 
 
-def measure(name: str, threads: int, steps: int, warmup: int) -> dict:
+def warm_up(name: str, threads: int) -> None:
+    """Imports and compiled kernels of a case, on the small mesh: kept out of the traced memory and the timing."""
+    scn = override(model3_scenario(threads, CASES[name]), {"pavement.mesh": {"preset": "small"}, "run.duration": 0.1})
+    sim = build_simulation(scn)
+    for _ in range(3):
+        sim.coupling.step()
+
+
+def build_case(name: str, threads: int, warmup: int):
+    """Build a case as a scenario does (memory traced), start it from the wheel loads, take ``warmup`` steps."""
+    warm_up(name, threads)
     scn = model3_scenario(threads, CASES[name])
     gc.collect()
     tracemalloc.start()
@@ -91,33 +105,45 @@ def measure(name: str, threads: int, steps: int, warmup: int) -> dict:
     f = np.asarray(sim.vehicle.static_equilibrium(np.zeros(len(sim.vehicle.contact_names))), float)
     c.f_now[:] = f
     c.f_prev[:] = f
-    for _ in range(warmup):  # compiles on first use
+    for _ in range(warmup):
         c.step()
-    for k in c.timers:
-        c.timers[k] = 0.0
-    load0 = _load()
+    n_el = sim.mesh.n_elements
+    info = {
+        "name": name, "elements": n_el, "dt": sim.dt, "threads": sim.pavement.threads, "build_s": build_s,
+        "solver_B": sim.pavement.memory_bytes() / n_el, "traced_B": traced / n_el, "traced_peak_B": traced_peak / n_el,
+        "rss_MiB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        "fused": None if sim.pavement.viscoelastic is None else sim.pavement.viscoelastic.describe(),
+        "steps": 0, "wall_s": 0.0, "rounds": [], "timers": {k: 0.0 for k in c.timers},
+    }
+    return sim, info
+
+
+def time_round(sim, info: dict, steps: int) -> None:
+    """``steps`` coupled steps of one case; wall time and the coupling's timers added to ``info``."""
+    c = sim.coupling
+    t_before = dict(c.timers)
     t0 = time.perf_counter()
     for _ in range(steps):
         c.step()
     wall = time.perf_counter() - t0
+    for k in c.timers:
+        info["timers"][k] += c.timers[k] - t_before[k]
+    info["steps"] += steps
+    info["wall_s"] += wall
+    info["rounds"].append(wall / steps)
+
+
+def finish(sim, info: dict) -> dict:
     sim.pavement.check_health()
-    n_el = sim.mesh.n_elements
-    tm = dict(c.timers)
-    out = {
-        "name": name, "elements": n_el, "dt": sim.dt, "threads": sim.pavement.threads, "build_s": build_s,
-        "steps": steps, "wall_s": wall, "timers": tm, "load": f"{load0} -> {_load()}",
-        "solver_B": sim.pavement.memory_bytes() / n_el, "traced_B": traced / n_el, "traced_peak_B": traced_peak / n_el,
-        "rss_MiB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-        "fused": None if sim.pavement.viscoelastic is None else sim.pavement.viscoelastic.describe(),
-    }
-    out["per_step_s"] = wall / steps
-    out["element_steps_per_s"] = n_el * steps / tm["pavement"]
-    out["coupled_element_steps_per_s"] = n_el * steps / wall
-    out["crossing_steps"] = math.ceil(CROSSING_S / sim.dt)
-    out["projection_s"] = out["crossing_steps"] * out["per_step_s"]
-    del sim, c
-    gc.collect()
-    return out
+    n_el = info["elements"]
+    tm = info["timers"]
+    info["per_step_s"] = info["wall_s"] / info["steps"]
+    info["element_steps_per_s"] = n_el * info["steps"] / tm["pavement"]
+    info["coupled_element_steps_per_s"] = n_el * info["steps"] / info["wall_s"]
+    info["crossing_steps"] = math.ceil(CROSSING_S / info["dt"])
+    info["projection_s"] = info["crossing_steps"] * info["per_step_s"]
+    info["best_projection_s"] = info["crossing_steps"] * min(info["rounds"])
+    return info
 
 
 def report(m: dict) -> None:
@@ -125,7 +151,8 @@ def report(m: dict) -> None:
     tot = m["wall_s"]
     print(f"\n[{m['name']}] {m['elements']} elements, dt = {m['dt']:.4g} s, {m['threads']} thread(s), "
           f"build {m['build_s']:.1f} s; {m['fused'] or 'no branch histories'}")
-    print(f"  {m['steps']} coupled steps: {tot:.2f} s wall = {1e3 * m['per_step_s']:.2f} ms/step   (load {m['load']})")
+    print(f"  {m['steps']} coupled steps in {len(m['rounds'])} rounds: {tot:.2f} s wall = {1e3 * m['per_step_s']:.2f} ms/step"
+          f" (rounds {', '.join(f'{1e3 * r:.1f}' for r in m['rounds'])} ms)")
     print(f"  pavement {m['element_steps_per_s'] / 1e6:.1f} M element-steps/s; coupled step "
           f"{m['coupled_element_steps_per_s'] / 1e6:.1f} M element-steps/s; split "
           + ", ".join(f"{k} {100 * v / tot:.1f} %" for k, v in tm.items())
@@ -133,7 +160,8 @@ def report(m: dict) -> None:
     print(f"  memory: solver arrays {m['solver_B']:.0f} B/element; all arrays of the built simulation "
           f"{m['traced_B']:.0f} B/element (build peak {m['traced_peak_B']:.0f}); process peak RSS {m['rss_MiB']:.0f} MiB")
     print(f"  projection: {CROSSING_S:.1f} s / dt = {m['crossing_steps']} steps x {1e3 * m['per_step_s']:.2f} ms"
-          f" = {m['projection_s'] / 60:.1f} min ({m['projection_s'] / 3600:.2f} h)")
+          f" = {m['projection_s'] / 60:.1f} min ({m['projection_s'] / 3600:.2f} h); at the best round "
+          f"{m['best_projection_s'] / 60:.1f} min")
 
 
 def run_full(threads: int, out_dir: str) -> int:
@@ -153,8 +181,10 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--steps", type=int, default=300, help="timed coupled steps per case (default 300)")
     ap.add_argument("--warmup", type=int, default=20, help="untimed steps first (default 20)")
+    ap.add_argument("--rounds", type=int, default=5, help="interleaved timing rounds over the cases (default 5)")
     ap.add_argument("--threads", type=int, default=0, help="pavement threads (0: all cores)")
-    ap.add_argument("--cases", default="band,rayleigh,none", help="comma-separated subset of band,rayleigh,none")
+    ap.add_argument("--cases", default="band,rayleigh,none,band_global",
+                    help="comma-separated subset of band,rayleigh,none,band_global")
     ap.add_argument("--full", action="store_true", help="run the whole crossing (default damping) instead")
     ap.add_argument("--out", default="model3-run", help="output folder of --full")
     a = ap.parse_args(argv)
@@ -165,16 +195,25 @@ def main(argv=None) -> int:
     if bad or a.steps < 1:
         raise SystemExit(f"--cases must name {sorted(CASES)} (got {bad}); --steps >= 1 (got {a.steps})")
     print(f"Model 3 benchmark: {os.cpu_count()} CPUs, load average {_load()}")
-    res = {c: measure(c, a.threads, a.steps, a.warmup) for c in cases}
+    built = {c: build_case(c, a.threads, a.warmup) for c in cases}
+    # interleaved rounds: on a shared machine every case sees the same load
+    per_round = max(1, a.steps // a.rounds)
+    for r in range(a.rounds):
+        for c in cases:
+            time_round(*built[c], per_round)
+        print(f"round {r + 1}/{a.rounds} done, load {_load()}", flush=True)
+    res = {c: finish(*built[c]) for c in cases}
     for m in res.values():
         report(m)
     if "band" in res:
         b = res["band"]
         print("\nsummary (same process, same machine state as printed above):")
-        for other in ("rayleigh", "none"):
+        for other in ("rayleigh", "none", "band_global"):
             if other in res:
                 o = res[other]
-                print(f"  band vs {other}: step cost x{b['per_step_s'] / o['per_step_s']:.3f} (coupled step), "
+                ratios = sorted(rb / ro for rb, ro in zip(b["rounds"], o["rounds"], strict=True))
+                print(f"  band vs {other}: step cost x{b['per_step_s'] / o['per_step_s']:.3f} (coupled step; per round"
+                      f" median x{ratios[len(ratios) // 2]:.3f}, range {ratios[0]:.3f}-{ratios[-1]:.3f}), "
                       f"x{o['element_steps_per_s'] / b['element_steps_per_s']:.3f} (pavement step); dt x"
                       f"{b['dt'] / o['dt']:.3f}; crossing {b['projection_s'] / 60:.1f} min vs {o['projection_s'] / 60:.1f} min"
                       f" (x{o['projection_s'] / b['projection_s']:.2f} faster)")

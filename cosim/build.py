@@ -240,6 +240,7 @@ def build_simulation(scn: Scenario, *, check_memory: bool = True, static_analysi
     pavement = ExplicitSolver(mesh, layers, boundary=boundary, springs=scn.pavement.boundary != "dashpots",
                               formulation=scn.solver.formulation,
                               safety=scn.solver.safety, dt=dt, threads=threads, track_energy=True,
+                              dt_estimate=scn.solver.dt_estimate,
                               # band-damping histories in single precision: half the memory of 3 mechanisms
                               history_dtype=history_dtype)
     from pavement.contact import SurfaceContact

@@ -57,7 +57,9 @@ Schema (SI units; defaults in brackets; "req." = required)
         depth [m] (>0; truncates the layers, or fills a half-space; [sum of finite thicknesses])
     [solver]
       dt = 0.0 [s] (>=0; 0 => stable step), safety = 0.9 (0 < s <= 1), threads = 0 (0 => all cores),
-      formulation = "incompatible" | "full", energy_every = 100, health_every = 100 (steps, 0 => off)
+      formulation = "incompatible" | "full", energy_every = 100, health_every = 100 (steps, 0 => off),
+      dt_estimate = "element" (rigorous element bound) | "global" (the mesh's omega_max by Lanczos, +1 % margin:
+                    a 1.3-1.4x longer step on large meshes; pavement.explicit.ExplicitSolver)
     [vehicle]
       kind = "exudyn" | "fmu" | "quarter_car";  model = "truck" | "half_truck" | "quarter_car" (exudyn)
       preset = "eq1168g1";  load = "standard" | "overload"
@@ -837,6 +839,7 @@ class SolverConfig:
     formulation: str = _f(_Choice(("incompatible", "full")), "incompatible")
     energy_every: int = _f(_Num(integer=True, lo=0), 100)
     health_every: int = _f(_Num(integer=True, lo=0), 100)
+    dt_estimate: str = _f(_Choice(("element", "global")), "element")
 
 
 @dataclass(frozen=True)

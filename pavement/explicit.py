@@ -253,6 +253,13 @@ class ExplicitSolver:
         steps with the solver's kernel (ABAQUS' "global estimator"),
         increased by 1 % against the iteration's underestimate: a 1.3-1.4x
         longer stable step for 160 internal-force passes at construction.
+        It uses the instantaneous moduli of viscoelastic (and band-damped) layers.
+    history_dtype : {"float64", "float32"}
+        Storage of the Maxwell-branch histories and, in the fused form, of the
+        branch field ``W`` (:mod:`pavement.viscoelastic`; band damping,
+        :mod:`pavement.damping`, is such branches). ``"float32"`` halves their
+        memory and traffic and rounds the branch terms to 6e-8 relative; the
+        arithmetic stays double. Results are deterministic either way.
 
     Attributes
     ----------
@@ -384,7 +391,8 @@ class ExplicitSolver:
             coef = self._ve.fused_coefficients(self._beta[ka:kb])
             if coef is not None:
                 beta_w, c_w, factor = coef
-                self._wfield = np.zeros_like(self.u)
+                # the branch field in the histories' precision (single: half its traffic in the element pass)
+                self._wfield = np.zeros(self.u.shape, dtype=history_dtype)
                 self._ve.enable_fused(self._wfield, beta_w, c_w)
                 ve_slab = np.zeros(nz, dtype=np.bool_)
                 ve_slab[ka:kb] = self._ve.g.sum(axis=1) > 0
@@ -534,10 +542,17 @@ class ExplicitSolver:
         rm = 1.0 / np.sqrt(self._mz[:, None, None] * self._mxy.reshape(nny, nnx)[None])
         scale = free * rm  # M^-1/2 restricted to the free dofs
         out = np.empty(self.u.shape)
+        # the instantaneous stiffness: viscoelastic slabs (and band damping) carry E g_inf in the kernel
+        # constants, which are homogeneous of degree 1 in E; the branch recursion never adds more than
+        # the instantaneous modulus (its increment factor b_j <= 1)
+        ginf = np.array([self.layers[int(li)].g_inf for li in self.mesh.slab_layer])
+        inst = [np.ascontiguousarray(a / ginf) for a in (self._lam, self._mu, self._c1, self._c2, self._muf)]
 
         def matvec(x):
             w = x * scale
-            f = self.internal_forces(w, out=out)
+            _k.internal_forces(w, w, self._beta0, self._ex_r, self._ex_h, self._ey_r, self._ey_h, self._rz,
+                               self._hz, *inst, out)
+            f = out
             if ks is not None:
                 f = f + ks * w
             return f * scale
@@ -951,9 +966,9 @@ class ExplicitSolver:
         """Bytes :class:`ExplicitSolver` will allocate for ``mesh`` (without ``f_ext``).
 
         With ``layers`` given, viscoelastic layers (and band damping) add their
-        branch histories (``history_dtype``) and one full nodal field (the fused
-        branch field or the branch-force array); the separate form also its
-        combined histories, forces and old velocities on the region.
+        branch histories and one full nodal field: the fused branch field (both
+        in ``history_dtype``) or, in the separate form, the branch-force array
+        and the combined histories, forces and old velocities of the region.
         """
         nz, ny, nx = mesh.shape
         nnz, nny, nnx = mesh.node_shape
@@ -977,7 +992,10 @@ class ExplicitSolver:
             m = tau.size
             npr = region[1] - region[0] + 1
             beta = material_arrays(layers, "dynamic").beta[mesh.slab_layer[region[0]:region[1]]]
-            b += 8 * 3 * nn + np.dtype(history_dtype).itemsize * m * 3 * npr * npl  # W or f_c; Q
+            size = np.dtype(history_dtype).itemsize
+            b += size * m * 3 * npr * npl  # Q
             if fused_form(g, g_inf, beta) is None:
-                b += 8 * (branch_passes(g)[0].shape[0] + 2) * 3 * npr * npl  # H, f, v_old
+                b += 8 * 3 * nn + 8 * (branch_passes(g)[0].shape[0] + 2) * 3 * npr * npl  # f_c; H, f, v_old
+            else:
+                b += size * 3 * nn  # W
         return int(b)

@@ -379,7 +379,8 @@ def element_plane_forces(u, v, k, e0, e1, beta, ex_r, ex_h, ey_r, ey_h, rz, hz, 
     Parameters
     ----------
     u, v : ndarray (3, nnz, nny, nnx)
-        Displacement [m] and velocity [m/s] (``v`` is read only if ``beta != 0``).
+        Displacement [m] and velocity [m/s] (``v`` is read only if ``beta != 0``;
+        float64, or float32 for a single-precision branch field).
     k : int
         Element slab (between node planes ``k`` and ``k + 1``).
     e0, e1 : int
@@ -418,20 +419,14 @@ def element_plane_forces(u, v, k, e0, e1, beta, ex_r, ex_h, ey_r, ey_h, rz, hz, 
     pu1x = u[0, k + 1].ravel()
     pu1y = u[1, k + 1].ravel()
     pu1z = u[2, k + 1].ravel()
-    if beta != 0.0:
-        pv0x = v[0, k].ravel()
-        pv0y = v[1, k].ravel()
-        pv0z = v[2, k].ravel()
-        pv1x = v[0, k + 1].ravel()
-        pv1y = v[1, k + 1].ravel()
-        pv1z = v[2, k + 1].ravel()
-    else:  # read u again: one code path, and the loads hit the same cache lines
-        pv0x = pu0x
-        pv0y = pu0y
-        pv0z = pu0z
-        pv1x = pu1x
-        pv1y = pu1y
-        pv1z = pu1z
+    # views of v are made either way (the beta = 0 loop below never reads them); v may be stored in
+    # single precision (the fused branch field)
+    pv0x = v[0, k].ravel()
+    pv0y = v[1, k].ravel()
+    pv0z = v[2, k].ravel()
+    pv1x = v[0, k + 1].ravel()
+    pv1y = v[1, k + 1].ravel()
+    pv1z = v[2, k + 1].ravel()
     u0x = pu0x[e0:]
     u0y = pu0y[e0:]
     u0z = pu0z[e0:]
@@ -864,6 +859,20 @@ def history_rows(v, kp, p0, p1, hq, ha, hb, hg, hka, hbeta, hc, w):
     for c in range(3):
         vc = v[c, kp].ravel()[p0:]
         wc = w[c, kp].ravel()[p0:]
+        if m == 3:  # the default of band damping: one vectorised pass, q read back as stored
+            q0 = hq[0, c, kr].ravel()[p0:]
+            q1 = hq[1, c, kr].ravel()[p0:]
+            q2 = hq[2, c, kr].ravel()[p0:]
+            a0, a1, a2 = ha[0], ha[1], ha[2]
+            b0, b1, b2 = hb[0], hb[1], hb[2]
+            g0, g1, g2 = hg[0], hg[1], hg[2]
+            for p in range(n):
+                vp = vc[p]
+                q0[p] = a0 * q0[p] + b0 * vp
+                q1[p] = a1 * q1[p] + b1 * vp
+                q2[p] = a2 * q2[p] + b2 * vp
+                wc[p] = hbeta * vp + hc * ((g0 * q0[p] + g1 * q1[p]) + g2 * q2[p])
+            continue
         for j in range(m):
             qc = hq[j, c, kr].ravel()[p0:]
             aj = ha[j]
@@ -982,7 +991,7 @@ def explicit_steps(nsteps, u, v, beta, ex_r, ex_h, ey_r, ey_h, rz, hz, lam, mu, 
     scratch : ndarray (nblocks, nny, 2, 6)
     track : bool
         Accumulate energy increments into ``eacc`` (nnz, 4).
-    w : ndarray (3, nnz, nny, nnx)
+    w : ndarray (3, nnz, nny, nnx), float64 or float32
         Second field of the slabs with ``use_w[k]``: their forces are ``K_k (u + beta[k] w)``
         instead of ``K_k (u + beta[k] v)`` (viscoelastic slabs, :mod:`pavement.viscoelastic`:
         ``w`` holds the Rayleigh and branch terms, ``beta[k]`` their slab factor). Pass ``v`` when unused.
@@ -1029,10 +1038,14 @@ def explicit_steps(nsteps, u, v, beta, ex_r, ex_h, ey_r, ey_h, rz, hz, lam, mu, 
                         jb = ny + 1  # the last chunk also completes node row ny
                     e0 = ja * nnx
                     e1 = min(jb * nnx, ne)
-                    vk = w if use_w[k] else v
-                    element_plane_forces(u, vk, k, e0, e1, beta[k], ex_r, ex_h, ey_r, ey_h, rz[k], hz[k], lam[k], mu[k],
-                                         c1[k], c2[k], muf[k], o0[0], o0[1], o0[2], o1[0], o1[1], o1[2],
-                                         o2[0], o2[1], o2[2], o3[0], o3[1], o3[2])
+                    if use_w[k]:  # two calls: w may be stored in single precision
+                        element_plane_forces(u, w, k, e0, e1, beta[k], ex_r, ex_h, ey_r, ey_h, rz[k], hz[k], lam[k],
+                                             mu[k], c1[k], c2[k], muf[k], o0[0], o0[1], o0[2], o1[0], o1[1], o1[2],
+                                             o2[0], o2[1], o2[2], o3[0], o3[1], o3[2])
+                    else:
+                        element_plane_forces(u, v, k, e0, e1, beta[k], ex_r, ex_h, ey_r, ey_h, rz[k], hz[k], lam[k],
+                                             mu[k], c1[k], c2[k], muf[k], o0[0], o0[1], o0[2], o1[0], o1[1], o1[2],
+                                             o2[0], o2[1], o2[2], o3[0], o3[1], o3[2])
                     if not interface:
                         _finish_rows(u, v, k, ja, jb, nz, qa[k], qb[k], mz[k], cz[k], dt, tlo, tlu, o0, o1,
                                      fzs, fzero, fc, has_fc, inv_mxy, mxy, emxy, emask, bot_coef, yrow_coef, xend_coef,

@@ -197,6 +197,19 @@ def test_stable_step_is_the_undamped_one_of_the_instantaneous_modulus():
     assert e["kinetic"] + e["strain"] < e0  # damped: the energy only fell
 
 
+def test_global_step_estimate_uses_the_instantaneous_modulus():
+    """dt_estimate="global" (Lanczos on the solver's operator) sees the instantaneous stiffness of band-damped
+    layers: the same critical step as the elastic model with the instantaneous moduli (1e-9: the two operators
+    differ by rounding only), and longer than the element bound."""
+    mesh = layered_mesh(1.0, 0.6, (0.15, 0.34, 0.3), h_fine=0.05, h_max=0.15, growth=1.3)
+    band = _table1_band(3)
+    elastic_u = [Layer(ly.name, ly.thickness, E=ly.E, E_static=ly.E_static, nu=ly.nu, rho=ly.rho) for ly in band]
+    s_b = ExplicitSolver(mesh, band, threads=1, track_energy=False, dt_estimate="global")
+    s_e = ExplicitSolver(mesh, elastic_u, threads=1, track_energy=False, dt_estimate="global")
+    assert s_b.critical_dt == pytest.approx(s_e.critical_dt, rel=1e-9)
+    assert s_b.critical_dt > float(s_b._slab_dt.min())
+
+
 def _loaded_run(s, n0, n1):
     nnz, nny, nnx = s.mesh.node_shape
     for n in range(n0, n1, 10):
