@@ -42,8 +42,11 @@ runs with their long-term moduli and, in those slabs, on ``u + W`` with the
 branch field ``W = beta v + c H`` of the nodal histories (fused form; when
 the viscoelastic slabs differ in ``beta`` or ``g / g_inf`` the branch forces
 are added as minus external forces from a separate pass instead), and the
-histories are advanced after each step. ``E`` of such a layer is the instantaneous modulus, which
-sets the stable step. A run starts fully relaxed (zero histories), so its
+histories are advanced after each step (in the fused form inside it, node row
+by node row after the update). ``E`` of such a layer is the instantaneous modulus, which
+sets the stable step. Frequency-band damping (:mod:`pavement.damping`) is such
+branches on the elastic layers: it damps without shortening the step as
+``beta K`` does. A run starts fully relaxed (zero histories), so its
 initial static state is the one of the long-term moduli.
 
 Energies
