@@ -272,7 +272,8 @@ def build_simulation(scn: Scenario, *, check_memory: bool = True, static_analysi
 
     mesh = scn.pavement.build_mesh()
     layers = scn.pavement.build_layers()
-    need = ExplicitSolver.estimate_memory(mesh, layers=layers)
+    history_dtype = "float32" if scn.pavement.damping == "band" else "float64"
+    need = ExplicitSolver.estimate_memory(mesh, layers=layers, history_dtype=history_dtype)
     have = available_memory()
     logger.info("mesh: %s; explicit solver memory estimate %.1f MiB", mesh.summary_dict(), need / 2**20)
     if check_memory and need > 0.8 * have:
@@ -296,7 +297,10 @@ def build_simulation(scn: Scenario, *, check_memory: bool = True, static_analysi
         pole = load_centroid(xy0, vehicle.static_equilibrium(np.zeros(len(xy0))))
     pavement = ExplicitSolver(mesh, layers, boundary=boundary, springs=scn.pavement.boundary != "dashpots",
                               formulation=scn.solver.formulation,
-                              safety=scn.solver.safety, dt=None, threads=threads, track_energy=True, pole=pole)
+                              safety=scn.solver.safety, dt=None, threads=threads, track_energy=True, pole=pole,
+                              dt_estimate=scn.solver.dt_estimate,
+                              # band-damping histories in single precision: half the memory of 3 mechanisms
+                              history_dtype=history_dtype)
     stable = pavement.stable_dt  # the one stable step: the solver's own (its boundary springs included)
     if dt is not None:
         if dt > stable * (1.0 + 1e-12):

@@ -47,8 +47,11 @@ runs with their long-term moduli and, in those slabs, on ``u + W`` with the
 branch field ``W = beta v + c H`` of the nodal histories (fused form; when
 the viscoelastic slabs differ in ``beta`` or ``g / g_inf`` the branch forces
 are added as minus external forces from a separate pass instead), and the
-histories are advanced after each step. ``E`` of such a layer is the instantaneous modulus, which
-sets the stable step. A run starts fully relaxed (zero histories), so its
+histories are advanced after each step (in the fused form inside it, node row
+by node row after the update). ``E`` of such a layer is the instantaneous modulus, which
+sets the stable step. Frequency-band damping (:mod:`pavement.damping`) is such
+branches on the elastic layers: it damps without shortening the step as
+``beta K`` does. A run starts fully relaxed (zero histories), so its
 initial static state is the one of the long-term moduli.
 
 Energies
@@ -83,7 +86,7 @@ from pavement import farfield as _ff
 from pavement.element import brick_stiffness
 from pavement.materials import Layer, material_arrays
 from pavement.mesh import LayeredMesh
-from pavement.viscoelastic import MaxwellBranches, viscoelastic_slabs
+from pavement.viscoelastic import MaxwellBranches, branch_passes, fused_form, region_weights, viscoelastic_slabs
 
 __all__ = ["InstabilityError", "ExplicitSolver", "stable_time_step", "element_omega_max", "MIN_PARALLEL_ELEMENTS"]
 
@@ -266,6 +269,13 @@ class ExplicitSolver:
         steps with the solver's kernel (ABAQUS' "global estimator"),
         increased by 1 % against the iteration's underestimate: a 1.3-1.4x
         longer stable step for 160 internal-force passes at construction.
+        It uses the instantaneous moduli of viscoelastic (and band-damped) layers.
+    history_dtype : {"float64", "float32"}
+        Storage of the Maxwell-branch histories and, in the fused form, of the
+        branch field ``W`` (:mod:`pavement.viscoelastic`; band damping,
+        :mod:`pavement.damping`, is such branches). ``"float32"`` halves their
+        memory and traffic and rounds the branch terms to 6e-8 relative; the
+        arithmetic stays double. Results are deterministic either way.
 
     Attributes
     ----------
@@ -295,6 +305,7 @@ class ExplicitSolver:
         dt_estimate: str = "element",
         pole: tuple[float, float] | None = None,
         far_field_fraction: float = _ff.COARSE_FRACTION,
+        history_dtype: str = "float64",
     ) -> None:
         if boundary not in _BOUNDARIES:
             raise ValueError(f"boundary={boundary!r} must be one of {_BOUNDARIES}")
@@ -306,6 +317,8 @@ class ExplicitSolver:
             raise ValueError(f"bottom={bottom!r} must be 'all' or 'vertical'")
         if dt_estimate not in ("element", "global"):
             raise ValueError(f"dt_estimate={dt_estimate!r} must be 'element' or 'global'")
+        if history_dtype not in ("float64", "float32"):
+            raise ValueError(f"history_dtype={history_dtype!r} must be 'float64' or 'float32'")
         if spring_radius is not None and not (spring_radius > 0 and math.isfinite(spring_radius)):
             raise ValueError(f"spring_radius={spring_radius!r} must be > 0 m")
         _check_layers(mesh, layers)
@@ -377,7 +390,8 @@ class ExplicitSolver:
         side = (((ii == 0) | (ii == nnx - 1)) | ((jj == 0) | (jj == nny - 1))).ravel()
         self._emask = np.where(side, 0.0, 1.0)
         self._emxy = self._emask * self._mxy
-        self._ve = (MaxwellBranches(mesh, self.layers, formulation, (self._ex_r, self._ex_h, self._ey_r, self._ey_h))
+        self._ve = (MaxwellBranches(mesh, self.layers, formulation, (self._ex_r, self._ex_h, self._ey_r, self._ey_h),
+                                    dtype=np.dtype(history_dtype).type)
                     if self._ve_region is not None else None)
         # boundary coefficients [free, c_d, k_s, f_b, u_ref] x component, per boundary group
         self._bot_coef = np.zeros((5, 3, npl))  # plane 0 (every node)
@@ -415,12 +429,16 @@ class ExplicitSolver:
             ka, kb = self._ve_region
             coef = self._ve.fused_coefficients(self._beta[ka:kb])
             if coef is not None:
-                self._wfield = np.zeros_like(self.u)
-                self._ve.enable_fused(self._wfield, *coef)
+                beta_w, c_w, factor = coef
+                # the branch field in the histories' precision (single: half its traffic in the element pass)
+                self._wfield = np.zeros(self.u.shape, dtype=history_dtype)
+                self._ve.enable_fused(self._wfield, beta_w, c_w)
                 ve_slab = np.zeros(nz, dtype=np.bool_)
                 ve_slab[ka:kb] = self._ve.g.sum(axis=1) > 0
                 self._use_w = ve_slab
-                self._beta_k = np.where(ve_slab, 1.0, self._beta)
+                fac = np.ones(nz)
+                fac[ka:kb] = factor
+                self._beta_k = np.ascontiguousarray(np.where(ve_slab, fac, self._beta))
             else:
                 self._ve_sep = True
                 self.f_ext = None
@@ -432,6 +450,7 @@ class ExplicitSolver:
         self._bufs = np.zeros((nb, _N_BUF, 3, npl))
         self._zero_plane = np.zeros((3, npl))
         self._scratch = np.zeros((nb, nny, 2, 6))
+        self._no_hist = (False, np.zeros((1, 3, 1, 1, 1)), np.zeros(1), np.zeros(1), np.zeros(1), 0, 0.0, 0.0, self.v)
         self._eacc = np.zeros((nnz, 4))
         # time step
         kappa = self._spring_kappa() + self._far_field_kappa()
@@ -631,10 +650,17 @@ class ExplicitSolver:
         rm = 1.0 / np.sqrt(self._mz[:, None, None] * self._mxy.reshape(nny, nnx)[None])
         scale = free * rm  # M^-1/2 restricted to the free dofs
         out = np.empty(self.u.shape)
+        # the instantaneous stiffness: viscoelastic slabs (and band damping) carry E g_inf in the kernel
+        # constants, which are homogeneous of degree 1 in E; the branch recursion never adds more than
+        # the instantaneous modulus (its increment factor b_j <= 1)
+        ginf = np.array([self.layers[int(li)].g_inf for li in self.mesh.slab_layer])
+        inst = [np.ascontiguousarray(a / ginf) for a in (self._lam, self._mu, self._c1, self._c2, self._muf)]
 
         def matvec(x):
             w = x * scale
-            f = self.internal_forces(w, out=out)
+            _k.internal_forces(w, w, self._beta0, self._ex_r, self._ex_h, self._ey_r, self._ey_h, self._rz,
+                               self._hz, *inst, out)
+            f = out
             if ks is not None:
                 f = f + ks * w
             if self._ffc is not None:
@@ -787,21 +813,13 @@ class ExplicitSolver:
         try:
             ve = self._ve
             ff = self._ffc is not None
-            if ve is None and not ff:
+            if (ve is None or ve.fused) and not ff:  # fused histories advance inside the step
                 self._steps(n)
-            elif ve is None:
+            elif ve is None or ve.fused:
                 for _ in range(n):
                     self._ff_pre()
                     self._steps(1)
                     self._ff_post()
-            elif ve.fused:
-                for _ in range(n):
-                    if ff:
-                        self._ff_pre()
-                    self._steps(1)
-                    if ff:
-                        self._ff_post()
-                    ve.update(self.v, self._dt)  # also writes the next step's W
             else:
                 for _ in range(n):
                     ve.begin_step(self.v)
@@ -824,6 +842,7 @@ class ExplicitSolver:
                 self._fzs, self._fc, self._has_fc, self._inv_mxy, self._mxy, self._emxy, self._emask,
                 self._bot_coef, self._yrow_coef, self._xend_coef, self._kblock, self._chunk_rows, self._bufs,
                 self._zero_plane, self._scratch, self.track_energy, self._eacc, self._wfield, self._use_w,
+                self._ve.kernel_args() if self._ve is not None and self._ve.fused else self._no_hist,
             )
 
     # ------------------------------------------------------------------ state
@@ -909,8 +928,7 @@ class ExplicitSolver:
         if self._ve is not None:
             if "ve_Q" not in state:
                 raise ValueError("state has no viscoelastic histories ('ve_Q') but this model has viscoelastic layers")
-            self._ve.set_state(state)
-            self._ve.refresh_field(self.v)
+            self._ve.set_state(state, self.v)
         self.f_ext = state["f_ext"] if state["f_ext"].size else None
         flat = state["boundary_coef"]
         pos = 0
@@ -1094,11 +1112,14 @@ class ExplicitSolver:
         return int(total)
 
     @staticmethod
-    def estimate_memory(mesh: LayeredMesh, threads: int | None = None, layers: Sequence[Layer] | None = None) -> int:
+    def estimate_memory(mesh: LayeredMesh, threads: int | None = None, layers: Sequence[Layer] | None = None,
+                        history_dtype: str = "float64") -> int:
         """Bytes :class:`ExplicitSolver` will allocate for ``mesh`` (without ``f_ext``).
 
-        With ``layers`` given, viscoelastic layers add their branch arrays and one
-        full nodal field (the fused branch field or the branch-force array).
+        With ``layers`` given, viscoelastic layers (and band damping) add their
+        branch histories and one full nodal field: the fused branch field (both
+        in ``history_dtype``) or, in the separate form, the branch-force array
+        and the combined histories, forces and old velocities of the region.
         """
         nz, ny, nx = mesh.shape
         nnz, nny, nnx = mesh.node_shape
@@ -1118,7 +1139,14 @@ class ExplicitSolver:
         )
         region = None if layers is None else viscoelastic_slabs(mesh, layers)
         if region is not None:
-            m = len({t for ly in layers for _, t in ly.prony})
+            tau, g, g_inf = region_weights(mesh, layers)
+            m = tau.size
             npr = region[1] - region[0] + 1
-            b += 8 * (3 * nn + (m + 4) * 3 * npr * npl)  # W or f_c; Q (m), H, f, a work plane, v_old
+            beta = material_arrays(layers, "dynamic").beta[mesh.slab_layer[region[0]:region[1]]]
+            size = np.dtype(history_dtype).itemsize
+            b += size * m * 3 * npr * npl  # Q
+            if fused_form(g, g_inf, beta) is None:
+                b += 8 * 3 * nn + 8 * (branch_passes(g)[0].shape[0] + 2) * 3 * npr * npl  # f_c; H, f, v_old
+            else:
+                b += size * 3 * nn  # W
         return int(b)
