@@ -322,10 +322,10 @@ class PavementConfig:
                     for ly in layers
                 )
         if vals["damping"] == "band":  # the mechanism fit's range (pavement.damping.band_mechanisms)
-            if _ok(vals["damping_ratio"]) and vals["damping_ratio"] > 0.25:
+            if ok(vals["damping_ratio"]) and vals["damping_ratio"] > 0.25:
                 ctx.fail(f"{key}.damping_ratio", f"= {vals['damping_ratio']!r}: band damping needs a ratio in [0, 0.25]")
-            for i, ly in enumerate(vals["layers"] if _ok(vals["layers"]) and vals["layers"] is not None else ()):
-                if ly is not INVALID and _ok(ly.damping_ratio) and ly.damping_ratio is not None and ly.damping_ratio > 0.25:
+            for i, ly in enumerate(vals["layers"] if ok(vals["layers"]) and vals["layers"] is not None else ()):
+                if ly is not INVALID and ok(ly.damping_ratio) and ly.damping_ratio is not None and ly.damping_ratio > 0.25:
                     ctx.fail(f"{key}.layers[{i}].damping_ratio",
                              f"= {ly.damping_ratio!r}: band damping needs a ratio in [0, 0.25]")
         # depth / layers compatibility

@@ -122,7 +122,7 @@ QUANTITIES = {"deflection": ("defl", -1.0), "ezz_base_top": ("ezz_base_top", -1.
 
 
 def build_scenario(speed_kmh: float, mesh: dict, *, damping_ratio: float = 0.0, threads: int = 0,
-                   boundary: str = "absorbing", layers: str = "table1"):
+                   boundary: str = "farfield", layers: str = "table1"):
     """The sweep's scenario at one speed (demo scenario with the sweep's layout, mesh and probes).
 
     ``layers``: ``pavement.layers_preset`` (``"table1"`` elastic, ``"table1_viscoelastic"``).
@@ -181,7 +181,10 @@ class StaticCache:
         m = sim.mesh
         geometry = hashlib.sha1(b"".join(np.ascontiguousarray(a).tobytes() for a in (m.x, m.y, m.z, m.slab_layer))).hexdigest()
         layers = tuple(ly.long_term() for ly in sim.layers)  # viscoelastic layers: relaxed
-        key0 = (m.shape, geometry, tuple((float(ly.E), float(ly.nu)) for ly in layers), formulation)
+        ff = getattr(sim.pavement, "far_field", None)
+        # far field: the start is the equilibrium of the explicit model's own far field (pole at the load)
+        ffkey = None if ff is None else ("farfield", ff.pole)
+        key0 = (m.shape, geometry, tuple((float(ly.E), float(ly.nu)) for ly in layers), formulation, ffkey)
         last: list = [None]
 
         def solve(f_surface):
@@ -190,8 +193,13 @@ class StaticCache:
                 t0 = time.perf_counter()
                 if self._solver_key != key0:
                     self._solver = None  # free the previous mesh's solver first
-                    self._solver = StaticSolver(sim.mesh, layers, boundary="table2", analysis="dynamic",
-                                                formulation=formulation)
+                    if ff is None:
+                        self._solver = StaticSolver(sim.mesh, layers, boundary="table2", analysis="dynamic",
+                                                    formulation=formulation)
+                    else:
+                        self._solver = StaticSolver(sim.mesh, layers, boundary="farfield", analysis="dynamic",
+                                                    formulation=formulation, pole=ff.pole[:2],
+                                                    far_field_operator=sim.pavement.far_field_operator())
                     self._solver_key = key0
                     self.setups += 1
                 res = self._solver.solve(f_surface, x0=last[0] if warm_start else None)
@@ -242,7 +250,16 @@ def static_reference(scn, solver: StaticCache) -> dict[str, dict[str, float]]:
         w = sim.contact.weights(Patches(xy[:, 0], xy[:, 1], length, width, shape=pm.shape, profile=pm.profile))
         f = np.zeros(sim.mesh.node_shape[1:])
         sim.contact.spread(w, -forces, f)
-        u, _ = solve(f)
+        if getattr(sim.pavement, "far_field", None) is not None:
+            # the half-space at rest: the exact infinite elements, pole at this position's load centroid
+            from pavement.farfield import clamp_pole, load_centroid
+            from pavement.static import StaticSolver
+
+            pole = (clamp_pole(sim.mesh, load_centroid(xy, forces)[0]), sim.pavement.far_field.pole[1])
+            u = StaticSolver(sim.mesh, tuple(ly.long_term() for ly in sim.layers), boundary="farfield",
+                             analysis="dynamic", formulation=sim.scenario.solver.formulation, pole=pole).solve(f).u
+        else:
+            u, _ = solve(f)
         out[name] = _probe_values(sim, u)
     return out
 
@@ -479,7 +496,7 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="tiny mesh, 10 and 90 km/h")
     ap.add_argument("--damping-ratio", type=float, default=0.0, help="pavement.damping_ratio (default 0)")
     ap.add_argument("--threads", type=int, default=0, help="pavement solver threads (0: all)")
-    ap.add_argument("--boundary", default="absorbing", choices=("absorbing", "fixed", "dashpots"),
+    ap.add_argument("--boundary", default="farfield", choices=("farfield", "absorbing", "fixed", "dashpots"),
                     help="pavement.boundary of the coupled runs")
     ap.add_argument("--also-fixed", type=float, nargs="*", default=None,
                     help="speeds [km/h] to rerun with the fixed boundary (like-for-like with the static solves)")
