@@ -49,37 +49,52 @@ are computed every ``solver.energy_every`` steps, samples every
 
 Writing, flushing and crashes
 -----------------------------
-:class:`ResultsWriter` buffers samples in memory. A *flush* opens the file in
-append mode, writes the buffered rows in one slice per variable, closes the
-file (which writes all HDF5 metadata) and ``fsync``\\ s it. Between flushes the
-file is closed and consistent on disk, so a killed process (SIGKILL, OOM,
-power loss after the fsync) leaves a file that opens, holding every row up to
-the last flush. A flush happens at least every ``flush_seconds`` of wall time
-(checked at each :meth:`~ResultsWriter.append`), when ``max_buffer_rows`` rows
-are waiting, and on :meth:`~ResultsWriter.flush` / :meth:`~ResultsWriter.close`.
-The cost is one open/close per flush: about 5-7 ms for a file of ~25 variables
-on the development machine (measured in ``tests/test_results.py``), i.e.
-~0.1 % of the wall time at one flush every 5 s. Because the file is closed
-between flushes other programs can read it while the run goes on. HDF5 file
-locking is switched off for this process (``HDF5_USE_FILE_LOCKING=FALSE``,
-unless the environment sets it) so that a reader holding the file open does
-not make a flush fail; a flush that fails anyway keeps its rows buffered and
-is retried at the next one.
+:class:`ResultsWriter` buffers samples in memory. A *flush* never modifies
+``results.nc``: it writes the buffered rows as one new *part*,
+``results.nc.parts/part_<n>.npz`` (an uncompressed NumPy archive written to a
+temporary name, ``fsync``\\ ed and renamed into place), so a flush that fails
+half-way (disk full, a file-size limit, a kill) leaves every earlier flush
+intact. Every ``merge_every`` flushes, and on :meth:`~ResultsWriter.close`,
+the parts are *merged* into ``results.nc`` by copy-on-write: the file is
+copied to ``results.nc.merging``, the parts are appended to the copy, the copy
+is ``fsync``\\ ed and renamed over ``results.nc``, then the parts are removed.
+A failing merge leaves ``results.nc`` and the parts as they were. Merging is
+idempotent (rows already in the file, by time, are skipped), so a kill between
+the rename and the removal of the parts loses and duplicates nothing.
 
-Resuming (``cosim resume``): :meth:`ResultsWriter.reopen` opens an existing
-file for appending, optionally discarding every record after a given time
-(the time of the checkpoint), which rewrites the file through a temporary
-copy and an atomic rename.
+So at every moment ``results.nc`` is a complete, consistent NetCDF file (it
+lags the run by at most ``merge_every`` flushes), and ``results.nc`` plus its
+parts hold every sample up to the last successful flush.
+:func:`read_results` (and ``cosim plot``) merge pending parts on the fly (into
+a temporary copy), so they always see everything flushed; ``cosim resume``
+merges them into the file. A flush that cannot write raises
+:class:`ResultsWriteError` (an ``OSError``) naming the path and the cause
+("disk full", "file too large"); the rows stay buffered.
+
+A flush happens at least every ``flush_seconds`` of wall time (checked at each
+:meth:`~ResultsWriter.append`), when ``max_buffer_rows`` rows are waiting, and
+on :meth:`~ResultsWriter.flush` / :meth:`~ResultsWriter.close`. A part costs
+about a millisecond; a merge copies the file once (measured in
+``tests/test_results.py::test_flush_cost``). HDF5 file locking is switched off
+for this process (``HDF5_USE_FILE_LOCKING=FALSE``, unless the environment sets
+it) so that a reader holding the file open does not make a merge fail.
+
+Resuming (``cosim resume``): :meth:`ResultsWriter.reopen` merges the parts,
+optionally discarding every record after a given time (the time of the
+checkpoint), which rewrites the file through a temporary copy and an atomic
+rename.
 """
 
 from __future__ import annotations
 
 import datetime as _dt
+import errno
 import json
 import logging
 import math
 import os
 import re
+import shutil
 import time as _time
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
@@ -95,6 +110,9 @@ logger = logging.getLogger(__name__)
 
 __all__ = [
     "ResultsWriter",
+    "ResultsWriteError",
+    "merge_parts",
+    "pending_parts",
     "ProbeInfo",
     "PlaneGrid",
     "read_results",
@@ -269,6 +287,191 @@ def _fsync_dir(path: Path) -> None:
         os.close(fd)
 
 
+class ResultsWriteError(OSError):
+    """A results file or one of its parts could not be written (disk full, file-size limit, permissions).
+
+    The message names the path and the cause; what was flushed before stays readable.
+    """
+
+
+_PART = re.compile(r"^part_(\d{8})\.npz$")
+
+
+def parts_dir(path: str | os.PathLike) -> Path:
+    """Folder of the pending parts of a results file (``results.nc`` -> ``results.nc.parts``)."""
+    p = Path(path)
+    return p.with_name(p.name + ".parts")
+
+
+def pending_parts(path: str | os.PathLike) -> list[Path]:
+    """Parts of ``path`` not merged yet, oldest first."""
+    d = parts_dir(path)
+    if not d.is_dir():
+        return []
+    return sorted((q for q in d.iterdir() if _PART.match(q.name)), key=lambda q: q.name)
+
+
+def _space_note(path: Path) -> str:
+    """Why a write may have failed: free space on the device and the file-size limit."""
+    notes = []
+    try:
+        st = os.statvfs(path.parent if path.parent.exists() else ".")
+        notes.append(f"{st.f_bavail * st.f_frsize / 2**20:.1f} MiB free on the device")
+    except OSError:
+        pass
+    try:
+        import resource
+
+        soft, _ = resource.getrlimit(resource.RLIMIT_FSIZE)
+        if soft != resource.RLIM_INFINITY:
+            notes.append(f"file-size limit {soft} bytes (ulimit -f)")
+    except (ImportError, OSError, ValueError):
+        pass
+    return "; ".join(notes)
+
+
+def write_error(path: Path, exc: BaseException, what: str) -> ResultsWriteError:
+    """A :class:`ResultsWriteError` naming ``path`` and the cause of ``exc``."""
+    code = getattr(exc, "errno", None)
+    cause = {errno.ENOSPC: "disk full", errno.EFBIG: "file too large (file-size limit)",
+             errno.EDQUOT: "disk quota exceeded", errno.EACCES: "permission denied",
+             errno.EROFS: "read-only file system"}.get(code, f"{type(exc).__name__}: {exc}")
+    note = _space_note(path)
+    err = ResultsWriteError(code or errno.EIO, f"{what} {path}: {cause}" + (f" ({note})" if note else ""))
+    return err
+
+
+def _write_part(path: Path, seq: int, members: Mapping[str, np.ndarray], fsync: bool) -> Path:
+    """Write one part atomically (temporary name, fsync, rename, fsync of the folder)."""
+    d = parts_dir(path)
+    d.mkdir(exist_ok=True)
+    final = d / f"part_{seq:08d}.npz"
+    tmp = d / f".tmp_{seq:08d}.npz"
+    try:
+        with open(tmp, "wb") as f:
+            np.savez(f, **members)
+            f.flush()
+            if fsync:
+                os.fsync(f.fileno())
+        os.replace(tmp, final)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    if fsync:
+        _fsync_dir(d)
+    return final
+
+
+def _ensure_snap_var(ds: Any, plane: str, field: str) -> str:
+    """The variable ``snap_<plane>_<field>`` of an open dataset, created (NaN-filled) if missing."""
+    name = f"snap_{plane}_{field}"
+    if name in ds.variables:
+        return name
+    info = json.loads(ds.snapshot_planes)[plane]
+    ydim, xdim = info["ydim"], info["xdim"]
+    ny, nx = len(ds.dimensions[ydim]), len(ds.dimensions[xdim])
+    v = ds.createVariable(name, "f8", ("snapshot_time", ydim, xdim), fill_value=np.nan, chunksizes=(1, ny, nx))
+    v.units = quantity_units(field)
+    v.long_name = f"{_quantity_long_name(field)} on plane {plane}"
+    v.role = "snapshot"
+    v.plane = plane
+    v.field = field
+    v.z = float(info["z"]) if info["z"] is not None else math.nan
+    return name
+
+
+def _last(ds: Any, dim: str) -> float:
+    n = len(ds.dimensions[dim]) if dim in ds.dimensions else 0
+    return float(ds[dim][n - 1]) if n else -math.inf
+
+
+def _append_part(ds: Any, z: Mapping[str, np.ndarray]) -> None:
+    """Append one part's records to an open dataset, skipping records already there (by time)."""
+    if "r__time" in z:
+        t = z["r__time"]
+        keep = t > _last(ds, "time")
+        if keep.any():
+            i0 = len(ds.dimensions["time"])
+            sl = slice(i0, i0 + int(keep.sum()))
+            for key in z:
+                if key.startswith("r__"):
+                    ds[key[3:]][sl, ...] = z[key][keep]
+    if "e__energy_time" in z:
+        t = z["e__energy_time"]
+        keep = t > _last(ds, "energy_time")
+        if keep.any():
+            i0 = len(ds.dimensions["energy_time"])
+            sl = slice(i0, i0 + int(keep.sum()))
+            for key in z:
+                if key.startswith("e__"):
+                    ds[key[3:]][sl] = z[key][keep]
+    if "s__index" in z:
+        index = json.loads(bytes(z["s__index"]).decode("utf-8"))
+        times = [float(x) for x in np.asarray(ds["snapshot_time"][:])] if len(ds.dimensions["snapshot_time"]) else []
+        for i, (plane, t, field) in enumerate(index):
+            idx = next((j for j, ts in enumerate(times) if abs(ts - t) <= 1e-9 * max(1.0, abs(t))), None)
+            if idx is None:
+                idx = len(times)
+                ds["snapshot_time"][idx] = t
+                times.append(t)
+            ds[_ensure_snap_var(ds, plane, field)][idx, :, :] = z[f"s__{i}"]
+
+
+def merge_parts(path: str | os.PathLike, dst: str | os.PathLike | None = None, *, fsync: bool = True) -> Path:
+    """Merge the pending parts of a results file by copy-on-write.
+
+    Parameters
+    ----------
+    path : path
+        The results file (``results.nc``).
+    dst : path, optional
+        Write the merged file here and leave ``path`` and its parts alone (readers);
+        by default ``path`` is replaced atomically and the parts are removed.
+    fsync : bool
+        ``fsync`` the merged file and its folder.
+
+    Returns
+    -------
+    Path
+        The merged file (``path`` itself when there was nothing to merge and no ``dst``).
+
+    Raises
+    ------
+    ResultsWriteError
+        The copy could not be written; ``path`` and its parts are unchanged.
+    """
+    import netCDF4
+
+    path = Path(path)
+    parts = pending_parts(path)
+    if not parts and dst is None:
+        return path
+    target = Path(dst) if dst is not None else path
+    tmp = target.with_name(target.name + ".merging")
+    try:
+        shutil.copyfile(path, tmp)
+        with netCDF4.Dataset(tmp, "a") as ds:
+            for q in parts:
+                with np.load(q, allow_pickle=False) as z:
+                    _append_part(ds, {k: z[k] for k in z.files})
+        if fsync:
+            _fsync_path(tmp)
+        os.replace(tmp, target)
+    except Exception as exc:
+        tmp.unlink(missing_ok=True)
+        if isinstance(exc, OSError) or "HDF" in str(exc) or "NetCDF" in str(exc):
+            raise write_error(tmp, exc, "results: cannot merge into") from exc
+        raise
+    if fsync:
+        _fsync_dir(target.parent)
+    if dst is None:
+        for q in parts:
+            q.unlink(missing_ok=True)
+        if fsync:
+            _fsync_dir(parts_dir(path))
+    return target
+
+
 class ResultsWriter:
     """Incremental writer of a results file (see the module docstring for the layout).
 
@@ -306,7 +509,9 @@ class ResultsWriter:
     max_buffer_rows : int
         Flush when this many samples are buffered.
     fsync : bool
-        ``fsync`` the file after each flush (survives power loss, ~1 ms).
+        ``fsync`` each part and merged file (survives power loss, ~1 ms).
+    merge_every : int
+        Merge the parts into the file every this many flushes (>= 1), and on close.
     strict : bool
         Unknown keys given to :meth:`append` / :meth:`append_energy` raise
         ``KeyError`` (default); with ``False`` they are dropped with one
@@ -332,9 +537,10 @@ class ResultsWriter:
         max_buffer_rows: int = 100_000,
         fsync: bool = True,
         strict: bool = True,
+        merge_every: int = 12,
     ) -> None:
         self.path = Path(path)
-        self._setup_runtime(flush_seconds, max_buffer_rows, fsync, strict)
+        self._setup_runtime(flush_seconds, max_buffer_rows, fsync, strict, merge_every)
         self.contact_names = tuple(str(c) for c in contact_names)
         self.vehicle_outputs: dict[str, tuple[str, str]] = _described(vehicle_outputs, _VEHICLE_OUTPUTS,
                                                                       "vehicle output")
@@ -351,7 +557,16 @@ class ResultsWriter:
         self._create(snapshot_fields, dict(attrs or {}), title, scenario_toml)
 
     # ------------------------------------------------------------------ set-up
-    def _setup_runtime(self, flush_seconds: float, max_buffer_rows: int, fsync: bool, strict: bool = True) -> None:
+    def _setup_runtime(self, flush_seconds: float, max_buffer_rows: int, fsync: bool, strict: bool = True,
+                       merge_every: int = 12) -> None:
+        if isinstance(merge_every, bool) or not isinstance(merge_every, int) or merge_every < 1:
+            raise ValueError(f"merge_every={merge_every!r} must be an integer >= 1")
+        self.merge_every = merge_every
+        self._unmerged = 0
+        parts = pending_parts(self.path)
+        self._seq = 1 + max((int(_PART.match(q.name).group(1)) for q in parts), default=-1)
+        self.merge_count = 0
+        self.merge_wall_seconds = 0.0
         self.strict = bool(strict)
         self._ignored: set[str] = set()
         self.flush_seconds = float(flush_seconds)
@@ -400,6 +615,10 @@ class ResultsWriter:
         import netCDF4
 
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        stale = parts_dir(self.path)
+        if stale.exists():  # parts of an earlier file of this name would be merged into the new one
+            shutil.rmtree(stale)
+        self._seq = 0
         tmp = self.path.with_name(self.path.name + ".creating")
         ds = netCDF4.Dataset(tmp, "w", format="NETCDF4")
         try:
@@ -490,26 +709,16 @@ class ResultsWriter:
         return v
 
     def _snap_var(self, ds: Any, plane: str, field: str) -> str:
-        name = f"snap_{plane}_{field}"
-        if name in ds.variables:
-            self._snap_vars.add(name)
-            return name
-        ydim, xdim = self._dims_of_plane[plane]
-        g = self.planes[plane]
-        v = self._var(ds, name, "f8", ("snapshot_time", ydim, xdim), quantity_units(field),
-                      f"{_quantity_long_name(field)} on plane {plane}", chunks=(1, g.y.size, g.x.size),
-                      role="snapshot")
-        v.plane = plane
-        v.field = field
-        v.z = float(g.z)
+        name = _ensure_snap_var(ds, plane, field)
         self._snap_vars.add(name)
         return name
 
     # ------------------------------------------------------------------ resume
     @classmethod
     def reopen(cls, path: str | os.PathLike, *, truncate_after: float | None = None, flush_seconds: float = 5.0,
-               max_buffer_rows: int = 100_000, fsync: bool = True, strict: bool = True) -> "ResultsWriter":
-        """Open an existing results file to append to it (resume).
+               max_buffer_rows: int = 100_000, fsync: bool = True, strict: bool = True,
+               merge_every: int = 12) -> "ResultsWriter":
+        """Open an existing results file to append to it (resume); its pending parts are merged first.
 
         Parameters
         ----------
@@ -522,9 +731,11 @@ class ResultsWriter:
         path = Path(path)
         if truncate_after is not None:
             truncate_results(path, truncate_after)
+        else:
+            merge_parts(path, fsync=fsync)
         self = cls.__new__(cls)
         self.path = path
-        self._setup_runtime(flush_seconds, max_buffer_rows, fsync, strict)
+        self._setup_runtime(flush_seconds, max_buffer_rows, fsync, strict, merge_every)
         import netCDF4
 
         with netCDF4.Dataset(path, "r") as ds:
@@ -573,7 +784,8 @@ class ResultsWriter:
         self.flush()
         truncate_results(self.path, t)
         fresh = ResultsWriter.reopen(self.path, flush_seconds=self.flush_seconds,
-                                     max_buffer_rows=self.max_buffer_rows, fsync=self.fsync, strict=self.strict)
+                                     max_buffer_rows=self.max_buffer_rows, fsync=self.fsync, strict=self.strict,
+                                     merge_every=self.merge_every)
         self.__dict__.update(fresh.__dict__)
 
     # ------------------------------------------------------------------ writing
@@ -689,86 +901,92 @@ class ResultsWriter:
             raise RuntimeError(f"results file {self.path} is closed")
 
     def flush(self) -> None:
-        """Write everything buffered to disk (open, write, close, fsync)."""
+        """Write everything buffered as one new part (atomic); merge the parts every ``merge_every`` flushes.
+
+        Raises
+        ------
+        ResultsWriteError
+            The part could not be written (disk full, file-size limit, ...): the
+            rows stay buffered and everything flushed before stays readable.
+        """
         self._last_flush = _time.monotonic()
         if not (self._rows or self._energy_rows or self._snaps):
             return
-        import netCDF4
-
         t0 = _time.perf_counter()
+        members = self._part_members()
         try:
-            ds = netCDF4.Dataset(self.path, "a")
+            _write_part(self.path, self._seq, members, self.fsync)
         except OSError as exc:
-            logger.warning("results flush to %s failed (%s); %d samples stay buffered", self.path, exc,
-                           len(self._rows))
-            if self._closed:
-                raise
-            return
-        try:
-            self._write_rows(ds)
-            self._write_energy(ds)
-            self._write_snaps(ds)
-        finally:
-            ds.close()
-        if self.fsync:
-            _fsync_path(self.path)
+            raise write_error(parts_dir(self.path) / f"part_{self._seq:08d}.npz", exc,
+                              "results: cannot write") from exc
+        self._seq += 1
+        self._n_time += len(self._rows)
+        self._n_energy += len(self._energy_rows)
+        self._rows.clear()
+        self._energy_rows.clear()
+        self._snaps.clear()
+        self._unmerged += 1
         dt = _time.perf_counter() - t0
         self.flush_count += 1
         self.flush_wall_seconds += dt
-        logger.debug("flushed results to %s in %.1f ms (%d samples total)", self.path, 1e3 * dt, self._n_time)
+        logger.debug("flushed results part to %s in %.1f ms (%d samples total)", parts_dir(self.path), 1e3 * dt,
+                     self._n_time)
+        if self._unmerged >= self.merge_every:
+            try:
+                self.merge()
+            except ResultsWriteError as exc:  # the parts keep the data; retried at the next merge and on close
+                logger.warning("%s; the flushed samples stay in %s", exc, parts_dir(self.path))
 
-    def _write_rows(self, ds: Any) -> None:
-        if not self._rows:
-            return
-        n = len(self._rows)
-        i0 = self._n_time
-        sl = slice(i0, i0 + n)
-        ds["time"][sl] = np.array([r[0] for r in self._rows])
-        ds["step"][sl] = np.array([r[1] for r in self._rows], dtype=np.int64)
-        for name in list(self.vehicle_outputs) + list(self.scalar_series) + sorted(self._probe_vars):
-            ds[name][sl] = np.array([r[2].get(name, np.nan) for r in self._rows])
-        nc = len(self.contact_names)
-        if nc:
-            for name in self.contact_series:
-                block = np.full((n, nc), np.nan)
-                for j, r in enumerate(self._rows):
-                    if name in r[2]:
-                        block[j] = r[2][name]
-                ds[name][sl, :] = block
-        self._n_time += n
-        self._rows.clear()
+    def merge(self) -> None:
+        """Merge the pending parts into the results file now (copy-on-write, atomic rename)."""
+        t0 = _time.perf_counter()
+        merge_parts(self.path, fsync=self.fsync)
+        self._unmerged = 0
+        self.merge_count += 1
+        self.merge_wall_seconds += _time.perf_counter() - t0
 
-    def _write_energy(self, ds: Any) -> None:
-        if not self._energy_rows:
-            return
-        n = len(self._energy_rows)
-        sl = slice(self._n_energy, self._n_energy + n)
-        ds["energy_time"][sl] = np.array([r[0] for r in self._energy_rows])
-        for e in self.energies:
-            ds[f"energy_{e}"][sl] = np.array([r[1].get(e, np.nan) for r in self._energy_rows])
-        self._n_energy += n
-        self._energy_rows.clear()
-
-    def _write_snaps(self, ds: Any) -> None:
-        if not self._snaps:
-            return
-        for plane, t, field, a in self._snaps:
-            idx = next((i for i, ts in enumerate(self._snap_times)
-                        if abs(ts - t) <= 1e-9 * max(1.0, abs(t))), None)
-            if idx is None:
-                idx = len(self._snap_times)
-                ds["snapshot_time"][idx] = t
-                self._snap_times.append(t)
-            name = self._snap_var(ds, plane, field)
-            ds[name][idx, :, :] = a
-        self._snaps.clear()
+    def _part_members(self) -> dict[str, np.ndarray]:
+        """The buffered records as the arrays of one part (``r__``: samples, ``e__``: energies, ``s__``: snapshots)."""
+        m: dict[str, np.ndarray] = {}
+        if self._rows:
+            n = len(self._rows)
+            m["r__time"] = np.array([r[0] for r in self._rows], dtype=np.float64)
+            m["r__step"] = np.array([r[1] for r in self._rows], dtype=np.int64)
+            for name in list(self.vehicle_outputs) + list(self.scalar_series) + sorted(self._probe_vars):
+                m["r__" + name] = np.array([r[2].get(name, np.nan) for r in self._rows], dtype=np.float64)
+            nc = len(self.contact_names)
+            if nc:
+                for name in self.contact_series:
+                    block = np.full((n, nc), np.nan)
+                    for j, r in enumerate(self._rows):
+                        if name in r[2]:
+                            block[j] = r[2][name]
+                    m["r__" + name] = block
+        if self._energy_rows:
+            m["e__energy_time"] = np.array([r[0] for r in self._energy_rows], dtype=np.float64)
+            for e in self.energies:
+                m[f"e__energy_{e}"] = np.array([r[1].get(e, np.nan) for r in self._energy_rows], dtype=np.float64)
+        if self._snaps:
+            index = [(plane, t, field) for plane, t, field, _ in self._snaps]
+            m["s__index"] = np.frombuffer(json.dumps(index).encode("utf-8"), dtype=np.uint8)
+            for i, (_, _, _, a) in enumerate(self._snaps):
+                m[f"s__{i}"] = a
+        return m
 
     def close(self) -> None:
-        """Flush and close (idempotent)."""
+        """Flush, merge the parts into the file and close (idempotent).
+
+        Raises
+        ------
+        ResultsWriteError
+            The last part or the merge could not be written; what was flushed stays
+            readable (:func:`read_results`) and ``cosim resume`` can finish the file.
+        """
         if self._closed:
             return
         try:
             self.flush()
+            self.merge()
         finally:
             self._closed = True
 
@@ -785,13 +1003,28 @@ def truncate_results(path: str | os.PathLike, t: float) -> None:
 
     NetCDF cannot shrink an unlimited dimension in place, so the file is
     copied (records up to ``t``) to a temporary file that atomically replaces
-    it.
+    it. Pending parts are merged first.
     """
-    import netCDF4
-
     path = Path(path)
+    merge_parts(path)
     tol = 1e-12 * max(1.0, abs(t))
     tmp = path.with_name(path.name + ".truncating")
+    try:
+        _copy_until(path, tmp, t, tol)
+        _fsync_path(tmp)
+        os.replace(tmp, path)
+    except Exception as exc:
+        tmp.unlink(missing_ok=True)
+        if isinstance(exc, OSError) or "HDF" in str(exc) or "NetCDF" in str(exc):
+            raise write_error(tmp, exc, "results: cannot rewrite") from exc
+        raise
+    _fsync_dir(path.parent)
+
+
+def _copy_until(path: Path, tmp: Path, t: float, tol: float) -> None:
+    """Copy a results file to ``tmp`` keeping the records with time <= ``t + tol`` on every time axis."""
+    import netCDF4
+
     with netCDF4.Dataset(path, "r") as src:
         keep: dict[str, int] = {}
         for dim in ("time", "energy_time", "snapshot_time"):
@@ -826,19 +1059,26 @@ def truncate_results(path: str | os.PathLike, t: float) -> None:
                     continue
                 if all(s.stop > 0 for s in sl) or not sl:
                     nv[sl] = v[sl]
-    _fsync_path(tmp)
-    os.replace(tmp, path)
-    _fsync_dir(path.parent)
 
 
 def read_results(path: str | os.PathLike, *, lazy: bool = False):
     """Open a results file as an :class:`xarray.Dataset`.
 
     With ``lazy=False`` (default) the data are loaded and the file closed at
-    once, so a running simulation can keep flushing into it.
+    once, so a running simulation can keep flushing into it. Pending parts
+    (flushed, not merged yet: a running or killed run) are merged into a
+    temporary copy first, so the dataset holds every flushed record; the data
+    are then always loaded.
     """
+    import tempfile
+
     import xarray as xr
 
+    if pending_parts(path):
+        with tempfile.TemporaryDirectory(prefix="vpcosim_read_") as tmpd:
+            merged = merge_parts(path, Path(tmpd) / Path(path).name, fsync=False)
+            with xr.open_dataset(merged, engine="netcdf4", decode_timedelta=False) as ds:
+                return ds.load()
     ds = xr.open_dataset(path, engine="netcdf4", decode_timedelta=False)
     if lazy:
         return ds

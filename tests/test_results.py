@@ -1,8 +1,9 @@
 """Results files: layout and metadata, incremental flushing, crash safety, truncation for resume.
 
-The crash tests kill a writer process with SIGKILL and reopen the file with
-xarray: the reference is the data the child reported as flushed (exact
-equality; nothing is computed, so no tolerance).
+The crash tests kill a writer process with SIGKILL (or make its writes fail
+with a file-size limit) and read the file back with :func:`read_results`
+(the file plus its pending parts): the reference is the data the child
+reported as flushed (exact equality; nothing is computed, so no tolerance).
 """
 
 from __future__ import annotations
@@ -259,7 +260,8 @@ def test_sigkill_keeps_everything_up_to_the_last_flush(tmp_path):
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=30)
     assert proc.returncode == -signal.SIGKILL
-    ds = xr.open_dataset(nc)
+    xr.open_dataset(nc).close()                         # the file itself is a valid NetCDF file
+    ds = read_results(nc)                               # with its parts: everything flushed
     try:
         assert ds.sizes["time"] == 1000                 # everything flushed, nothing of the buffer
         np.testing.assert_array_equal(ds["cg_z"].values, np.arange(1000.0))
@@ -285,7 +287,8 @@ def test_sigkill_during_continuous_flushing_leaves_a_readable_file(tmp_path):
         finally:
             proc.send_signal(signal.SIGKILL)
             proc.wait(timeout=30)
-        ds = xr.open_dataset(nc)
+        xr.open_dataset(nc).close()
+        ds = read_results(nc)
         try:
             n = ds.sizes["time"]
             assert n > 0
@@ -326,3 +329,104 @@ def test_declared_extra_series_and_non_strict_mode(tmp_path, caplog):
         w2.append(4.0, {"not_declared": 1.0})
     w2.close()
     assert read_results(p).sizes["time"] == 4
+
+
+FSIZE_CHILD = textwrap.dedent(
+    """
+    import resource, signal, sys
+    import numpy as np
+    sys.path.insert(0, {root!r})
+    sys.path.insert(0, {tests!r})
+    from test_results import make_writer, sample
+    from cosim.results import ResultsWriteError
+    signal.signal(signal.SIGXFSZ, signal.SIG_IGN)   # writes past the limit fail with EFBIG instead of killing us
+    path, mode, limit = sys.argv[1], sys.argv[2], int(sys.argv[3])
+    w = make_writer(path, merge_every=1000)
+    for i in range(300):
+        w.append(1e-3 * i, sample(i), step=i)
+        if i % 50 == 0:
+            w.append_energy(1e-3 * i, {{"kinetic": float(i)}})
+        if i % 100 == 99:
+            w.flush()
+    w.write_snapshot("surface", 0.25, "uz", np.full((5, 9), 0.25))
+    w.flush()
+    if mode == "merge":
+        w.merge()                          # results.nc now holds everything so far: the limit hits the next merge
+    print("flushed", w.n_samples, flush=True)
+    resource.setrlimit(resource.RLIMIT_FSIZE, (limit, resource.RLIM_INFINITY))
+    for i in range(300, 400):
+        w.append(1e-3 * i, sample(i), step=i)
+    try:
+        if mode == "part":
+            w.flush()
+        else:
+            w.close()
+        print("no error", flush=True)
+    except ResultsWriteError as exc:
+        print("error", exc, flush=True)
+    """
+)
+
+
+def _write_all(w, lo, hi):
+    for i in range(lo, hi):
+        w.append(1e-3 * i, sample(i), step=i)
+        if i % 50 == 0:
+            w.append_energy(1e-3 * i, {"kinetic": float(i)})
+        if i == 299:
+            w.write_snapshot("surface", 0.25, "uz", np.full((5, 9), 0.25))
+
+
+@pytest.mark.parametrize("mode", ["part", "merge"])
+def test_file_size_limit_during_a_flush_keeps_every_flushed_sample(tmp_path, mode):
+    """A real failing write: a child process under RLIMIT_FSIZE (SIGXFSZ ignored, so writes fail with EFBIG).
+
+    ``part``: the limit (4 kB) is below the size of the part being written (~60 kB), so the flush fails
+    half-way. ``merge``: the limit (600 kB, above a part, below the copy of the ~750 kB file) makes the
+    copy-on-write merge of ``close`` fail. Either way the error names the path and "file too large", the
+    file plus its parts hold exactly the samples (and energies, snapshot) flushed before, and a
+    reopen without the limit (``cosim resume``) completes a file equal, variable by variable, to one
+    written without a fault.
+    """
+    limit = 4000 if mode == "part" else 600_000
+    script = tmp_path / "child.py"
+    script.write_text(FSIZE_CHILD.format(root=str(ROOT), tests=str(ROOT / "tests")), encoding="utf-8")
+    nc = tmp_path / "r.nc"
+    r = subprocess.run([sys.executable, str(script), str(nc), mode, str(limit)], capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 0, r.stderr
+    lines = r.stdout.splitlines()
+    assert lines[0] == "flushed 300"
+    assert lines[1].startswith("error") and "file too large" in lines[1], lines[1]
+    assert (str(tmp_path / "r.nc.parts") if mode == "part" else str(tmp_path / "r.nc.merging")) in lines[1]
+    assert not list(tmp_path.glob("*.merging")) and not list((tmp_path / "r.nc.parts").glob(".tmp_*"))
+    xr.open_dataset(nc).close()
+    ds = read_results(nc)
+    n = 300 if mode == "part" else 400                 # close() flushed its last 100 rows as a part, then the merge failed
+    np.testing.assert_array_equal(ds["time"].values, 1e-3 * np.arange(n))
+    np.testing.assert_array_equal(ds["cg_z"].values, -1e-3 * np.arange(n))
+    np.testing.assert_array_equal(ds["contact_force"].values[:, 2], 3.0 * np.arange(n))
+    np.testing.assert_array_equal(ds["energy_kinetic"].values, np.arange(0.0, 300, 50))
+    np.testing.assert_array_equal(ds["snap_surface_uz"].values, np.full((1, 5, 9), 0.25))
+    # resume after the space is back: reopen cut at the last flushed time, write the rest
+    w = ResultsWriter.reopen(nc, truncate_after=0.299)
+    _write_all(w, 300, 400)
+    w.close()
+    ref_path = tmp_path / "ref.nc"
+    with make_writer(ref_path) as ref:
+        _write_all(ref, 0, 400)
+    a, b = read_results(nc), read_results(ref_path)
+    assert set(a.variables) == set(b.variables)
+    for v in a.variables:
+        np.testing.assert_array_equal(a[v].values, b[v].values, err_msg=v)
+    assert not (tmp_path / "r.nc.parts").exists() or not list((tmp_path / "r.nc.parts").iterdir())
+
+
+def test_stale_parts_of_an_old_file_are_not_merged_into_a_new_one(tmp_path):
+    p = tmp_path / "r.nc"
+    w = make_writer(p)
+    w.append(0.0, sample(0))
+    w.flush()                                          # a part, never merged (the process "died")
+    with make_writer(p) as w2:                         # a new file of the same name
+        w2.append(5.0, sample(5))
+    np.testing.assert_array_equal(read_results(p)["time"].values, [5.0])
