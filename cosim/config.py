@@ -926,6 +926,8 @@ class RunConfig:
     x_start: float = _f(_Num(unit="m"), 0.0)
     lateral_offset: float = _f(_Num(unit="m"), 0.0)
     approach: float = _f(_Num(lo=0.0, unit="m"), 0.0)
+    max_hours: float = _f(_Num(lo=0.0, lo_open=True, unit="h"), 24.0,
+                          doc="refuse runs whose estimated wall time exceeds this [h] (cosim.runner.check_wall_time)")
 
     @classmethod
     def _resolve(cls, vals: dict, key: str, ctx: _Ctx) -> None:

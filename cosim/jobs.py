@@ -117,7 +117,7 @@ def _plan(sim: Simulation) -> RecordPlan:
     )
 
 
-def _callbacks(sim: Simulation, writer, out_dir: Path):
+def _callbacks(sim: Simulation, writer, out_dir: Path, ident=None):
     samplers = _plane_samplers(sim) if sim.scenario.output.snapshot_times else {}
 
     def snapshot(coupling, n):
@@ -136,7 +136,8 @@ def _callbacks(sim: Simulation, writer, out_dir: Path):
 
         state = _run_state(sim, coupling, n)
         state["vehicle"] = coupling.vehicle.get_state()
-        save_checkpoint(out_dir / CHECKPOINTS, n, state, keep=sim.scenario.checkpoint.keep)
+        save_checkpoint(out_dir / CHECKPOINTS, n, state, keep=sim.scenario.checkpoint.keep,
+                        run_id=getattr(ident, "run_id", None), key=getattr(ident, "key", None))
 
     return snapshot, checkpoint
 
@@ -150,9 +151,9 @@ def _run_state(sim: Simulation, coupling, n: int) -> dict:
     }
 
 
-def _simulate_into(sim: Simulation, out: Path, writer, n_end: int, progress: bool) -> RunSummary:
+def _simulate_into(sim: Simulation, out: Path, writer, n_end: int, progress: bool, ident=None) -> RunSummary:
     """Step the coupled model to step ``n_end`` recording into ``writer`` (closed afterwards), guarded."""
-    snapshot, checkpoint = _callbacks(sim, writer, out)
+    snapshot, checkpoint = _callbacks(sim, writer, out, ident)
     try:
         return _guarded(sim, out, lambda: simulate(sim.coupling, n_end, writer=writer, probes=sim.probes,
                                                    plan=_plan(sim), snapshot=snapshot,
@@ -182,7 +183,7 @@ def _finish(sim: Simulation, summary: RunSummary, out_dir: Path, static_info: di
 
 
 def run_scenario(scn: Scenario | str | os.PathLike, out_dir: str | os.PathLike, *, progress: bool = True,
-                 stop_after_steps: int | None = None) -> RunSummary:
+                 stop_after_steps: int | None = None, overwrite: bool = False) -> RunSummary:
     """Run a coupled simulation and write ``results.nc``, ``scenario.toml`` and ``summary.json`` in ``out_dir``.
 
     Parameters
@@ -190,18 +191,26 @@ def run_scenario(scn: Scenario | str | os.PathLike, out_dir: str | os.PathLike, 
     scn : Scenario or path
         The scenario (validated) or its TOML file.
     out_dir : path
-        Output folder (created).
+        Output folder (created; refused when not empty, see :mod:`cosim.outdir`).
     progress : bool
         Progress bar on stderr.
     stop_after_steps : int, optional
         Stop early after this many steps (tests of interruption/resume).
+    overwrite : bool
+        Move the old contents of a non-empty ``out_dir`` aside instead of refusing it.
     """
+    from cosim.outdir import check_out_dir, start_run_dir
+    from cosim.runner import check_run_budget  # before the static solve: endless runs are refused at once
+
+    source = None if isinstance(scn, Scenario) else scn
     if not isinstance(scn, Scenario):
         scn = load_scenario(scn)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    check_out_dir(out_dir, overwrite=overwrite, scenario_path=source)
     sim = build_simulation(scn)
-    save_resolved(scn, out / SCENARIO)
+    check_run_budget(sim)
+    out = Path(out_dir)
+    ident = start_run_dir(out, fingerprint=scenario_fingerprint(scn), overwrite=overwrite, scenario_path=source)
+    save_resolved(scn, out / ident.scenario_file)
     static_info = None
     if scn.static.enabled:
         t0 = _time.perf_counter()
@@ -216,7 +225,7 @@ def run_scenario(scn: Scenario | str | os.PathLike, out_dir: str | os.PathLike, 
         sim.coupling.f_prev[:] = forces
     writer = _open_writer(sim, out / RESULTS)
     n_end = sim.n_steps if stop_after_steps is None else min(sim.n_steps, int(stop_after_steps))
-    summary = _simulate_into(sim, out, writer, n_end, progress)
+    summary = _simulate_into(sim, out, writer, n_end, progress, ident)
     return _finish(sim, summary, out, static_info)
 
 
@@ -246,18 +255,11 @@ def resume_run(out_dir: str | os.PathLike, *, progress: bool = True) -> RunSumma
     The results file is cut back to the checkpoint's time and continued, so
     the finished file equals that of an uninterrupted run.
     """
-    from cosim.checkpoint import load_latest_checkpoint
     from cosim.results import ResultsWriter
+    from cosim.runner import load_run_checkpoint
 
     out = Path(out_dir)
-    scn_path = out / SCENARIO
-    if not scn_path.exists():
-        raise FileNotFoundError(f"{out}: no {SCENARIO} here; is this the output folder of a 'cosim run'?")
-    scn = load_scenario(scn_path)
-    step, state = load_latest_checkpoint(out / CHECKPOINTS)
-    if state["meta"]["fingerprint"] != scenario_fingerprint(scn):
-        raise ScenarioError([f"{scn_path}: the scenario changed since the checkpoint was written; cannot resume"], str(scn_path))
-    sim = build_simulation(scn)
+    sim, ident, step, state = load_run_checkpoint(out, lambda sim, c: _run_state(sim, c, 0))
     sim.pavement.set_state(state["pavement"])
     sim.vehicle.set_state(state["vehicle"])
     sim.coupling.set_state(state["coupling"])
@@ -265,7 +267,7 @@ def resume_run(out_dir: str | os.PathLike, *, progress: bool = True) -> RunSumma
     logger.info("resuming %s from step %d (t = %.6f s)", out, step, t_ckpt)
     # keep what was recorded strictly before the checkpoint; the resumed run records step `step` again
     writer = ResultsWriter.reopen(out / RESULTS, truncate_after=t_ckpt - 0.5 * sim.dt, flush_seconds=scn.output.flush_seconds)
-    summary = _simulate_into(sim, out, writer, sim.n_steps, progress)
+    summary = _simulate_into(sim, out, writer, sim.n_steps, progress, ident)
     return _finish(sim, summary, out, None)
 
 
@@ -309,11 +311,14 @@ def static_analysis(scn: Scenario | str | os.PathLike, out_dir: str | os.PathLik
     from pavement.layered_elastic import CircularLoad, ElasticLayer, layered_response
     from pavement.response import ProbeSet
 
+    from cosim.outdir import check_out_dir, resolved_scenario_name
+
+    source = None if isinstance(scn, Scenario) else scn
     if not isinstance(scn, Scenario):
         scn = load_scenario(scn)
-    out = Path(out_dir)
+    out = check_out_dir(out_dir, overwrite=True)  # names and files checked; static results are replaced
     out.mkdir(parents=True, exist_ok=True)
-    save_resolved(scn, out / SCENARIO)
+    save_resolved(scn, out / resolved_scenario_name(out, source))
     sim = build_simulation(scn)
     res = sim.coupling.static_equilibrium(_static_solver(sim, "static"), tol=scn.static.tolerance,
                                           max_iterations=scn.static.max_iterations)

@@ -42,7 +42,7 @@ from pathlib import Path
 logger = logging.getLogger(__name__)
 
 __all__ = ["RunIdentity", "OutDirError", "check_out_dir", "start_run_dir", "read_identity", "IDENTITY", "KEY",
-           "SCENARIO", "SCENARIO_RESOLVED"]
+           "SCENARIO", "SCENARIO_RESOLVED", "resolved_scenario_name"]
 
 IDENTITY = "run.json"
 KEY = "run.key"
@@ -144,6 +144,13 @@ def _same_file_in(d: Path, scenario_path: str | os.PathLike | None) -> Path | No
     return None
 
 
+def resolved_scenario_name(out: str | os.PathLike, scenario_path: str | os.PathLike | None) -> str:
+    """Name of the resolved scenario copy in ``out``: ``scenario.toml``, or ``scenario.resolved.toml`` when
+    ``out/scenario.toml`` is the user's scenario file (never overwritten)."""
+    user = _same_file_in(Path(out), scenario_path)
+    return SCENARIO_RESOLVED if user is not None and user.name == SCENARIO else SCENARIO
+
+
 def start_run_dir(out: str | os.PathLike, *, fingerprint: str, overwrite: bool = False,
                   scenario_path: str | os.PathLike | None = None) -> RunIdentity:
     """Prepare ``out`` for a new run and write its identity (``run.json``, ``run.key``).
@@ -158,7 +165,6 @@ def start_run_dir(out: str | os.PathLike, *, fingerprint: str, overwrite: bool =
     """
     d = check_out_dir(out, overwrite=overwrite, scenario_path=scenario_path)
     d.mkdir(parents=True, exist_ok=True)
-    user_scenario = _same_file_in(d, scenario_path)
     others = _contents(d, scenario_path)
     if others:
         stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%dT%H%M%S")
@@ -171,9 +177,8 @@ def start_run_dir(out: str | os.PathLike, *, fingerprint: str, overwrite: bool =
         for p in others:
             os.replace(p, aside / p.name)
         logger.warning("--overwrite: the previous contents of %s (%d entries) were moved to %s", d, len(others), aside)
-    scenario_file = SCENARIO
-    if user_scenario is not None and user_scenario.name == SCENARIO:
-        scenario_file = SCENARIO_RESOLVED
+    scenario_file = resolved_scenario_name(d, scenario_path)
+    if scenario_file == SCENARIO_RESOLVED:
         logger.info("%s is the scenario being run; the resolved copy goes to %s", d / SCENARIO, d / SCENARIO_RESOLVED)
     key = secrets.token_bytes(32)
     ident = RunIdentity(run_id=secrets.token_hex(16), fingerprint=fingerprint, scenario_file=scenario_file,

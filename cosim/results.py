@@ -467,8 +467,10 @@ def merge_parts(path: str | os.PathLike, dst: str | os.PathLike | None = None, *
     if dst is None:
         for q in parts:
             q.unlink(missing_ok=True)
-        if fsync:
-            _fsync_dir(parts_dir(path))
+        try:
+            parts_dir(path).rmdir()  # empty now (unless a part is being written by another writer)
+        except OSError:
+            pass
     return target
 
 

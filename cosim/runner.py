@@ -16,7 +16,17 @@ import numpy as np
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["RecordPlan", "RunSummary", "simulate", "record_row"]
+__all__ = ["RecordPlan", "RunSummary", "simulate", "record_row", "estimate_wall_seconds", "check_wall_time",
+           "checkpoint_validator", "check_run_budget", "load_run_checkpoint", "NOMINAL_ELEMENT_STEPS_PER_S", "NOMINAL_STEP_OVERHEAD_S"]
+
+#: Nominal pavement speed per thread [element-steps/s] for the wall-time estimate: the explicit
+#: solver measured 45 M (1 thread) and 93.5 M (2 threads) on a quiet 2-core EPYC and about half on a
+#: loaded one (docs PERFORMANCE.md); 30 M per thread sits between the two.
+NOMINAL_ELEMENT_STEPS_PER_S = 30e6
+#: Nominal cost per step outside the pavement [s]: vehicle (Exudyn 5-14 us, an FMU 30-50 us per
+#: doStep), exchange and recording.
+NOMINAL_STEP_OVERHEAD_S = {"fmu": 60e-6}
+_DEFAULT_OVERHEAD_S = 20e-6
 
 
 @dataclass(frozen=True)
@@ -147,13 +157,180 @@ def simulate(
     except KeyboardInterrupt:
         status = "interrupted"
         logger.warning("interrupted at step %d (t = %.6f s); results are kept up to this step", coupling.n, coupling.time)
+    except BaseException:
+        if writer is not None:  # keep what can be kept, but let the original error through
+            try:
+                writer.flush()
+            except Exception as exc:  # noqa: BLE001 - e.g. the disk that made the run fail is still full
+                logger.error("results not flushed after the failure: %s", exc)
+        raise
     finally:
         bar.update(coupling.n - bar.n)
         bar.close()
-        if writer is not None:
-            writer.flush()
+    if writer is not None:
+        writer.flush()
     wall = _time.perf_counter() - wall0
     return RunSummary(steps=coupling.n, time=coupling.time, wall=wall, status=status, timers=dict(coupling.timers))
+
+
+def estimate_wall_seconds(n_steps: int, n_elements: int, threads: int, vehicle_kind: str = "exudyn",
+                          vehicle_every: int = 1) -> float:
+    """Nominal wall time of a run [s]: ``n_steps * (n_elements / (rate * threads) + overhead / vehicle_every)``.
+
+    ``rate`` is :data:`NOMINAL_ELEMENT_STEPS_PER_S` per thread, ``overhead`` the
+    per-step vehicle and coupling cost (:data:`NOMINAL_STEP_OVERHEAD_S`).
+    """
+    overhead = NOMINAL_STEP_OVERHEAD_S.get(vehicle_kind, _DEFAULT_OVERHEAD_S) / max(1, int(vehicle_every))
+    return float(n_steps) * (n_elements / (NOMINAL_ELEMENT_STEPS_PER_S * max(1, int(threads))) + overhead)
+
+
+def _hours(seconds: float) -> str:
+    h = seconds / 3600.0
+    if h < 1e4:
+        return f"{h:.3g} h"
+    return f"{h:.3g} h ({h / 8766.0:.3g} years)"
+
+
+def check_wall_time(n_steps: int, n_elements: int, threads: int, max_hours: float, dt: float, *,
+                    vehicle_kind: str = "exudyn", vehicle_every: int = 1) -> float:
+    """Refuse a run whose estimated wall time exceeds ``max_hours``; warn above one hour.
+
+    Returns
+    -------
+    float
+        The estimate [s].
+
+    Raises
+    ------
+    cosim.config.ScenarioError
+        Naming ``run.max_hours`` and the estimate, with the number of steps, the
+        step and the nominal speed it rests on.
+    """
+    from cosim.config import ScenarioError
+
+    est = estimate_wall_seconds(n_steps, n_elements, threads, vehicle_kind, vehicle_every)
+    basis = (f"{float(n_steps):.4g} steps of dt = {dt:.4g} s on {n_elements} elements and {threads} thread(s), at a"
+             f" nominal {NOMINAL_ELEMENT_STEPS_PER_S / 1e6:.0f} M element-steps/s per thread")
+    if est > max_hours * 3600.0:
+        raise ScenarioError([f"run.max_hours: the run would take about {_hours(est)} ({basis}), more than"
+                             f" run.max_hours = {max_hours:g} h; shorten run.duration, raise solver.dt (0: the stable"
+                             " step) or coarsen the mesh, or raise run.max_hours if you mean it"], "scenario")
+    if est > 3600.0:
+        logger.warning("this run will take about %s (%s)", _hours(est), basis)
+    else:
+        logger.info("estimated wall time %.0f s (%s)", est, basis)
+    return est
+
+
+def check_run_budget(sim) -> float:
+    """:func:`check_wall_time` for a built :class:`cosim.build.Simulation` (its steps, mesh, threads, vehicle)."""
+    scn = sim.scenario
+    every = scn.vehicle.fmu.step_multiple if scn.vehicle.kind == "fmu" else 1
+    return check_wall_time(sim.n_steps, sim.mesh.n_elements, sim.pavement.threads, scn.run.max_hours, sim.dt,
+                           vehicle_kind=scn.vehicle.kind, vehicle_every=every)
+
+
+def load_run_checkpoint(out, run_state: Callable[[object, object], dict]):
+    """Build the run of an output folder and load its newest checkpoint that belongs to it and fits it.
+
+    Parameters
+    ----------
+    out : path
+        Output folder of a ``cosim run``.
+    run_state : callable ``(sim, coupling) -> dict``
+        The run's checkpoint state without the vehicle (a template of names, dtypes and shapes).
+
+    Returns
+    -------
+    sim, identity, step, state
+        The built simulation (not yet restored), the folder's :class:`cosim.outdir.RunIdentity`
+        (``None`` for a folder written before run identities existed), the step and the state.
+
+    Raises
+    ------
+    FileNotFoundError
+        ``out`` is not a run folder.
+    cosim.config.ScenarioError
+        The scenario file changed since the run started.
+    cosim.checkpoint.CheckpointError
+        No checkpoint of this run that verifies and fits.
+    """
+    from pathlib import Path
+
+    from cosim.build import build_simulation
+    from cosim.checkpoint import load_latest_checkpoint
+    from cosim.config import ScenarioError, load_scenario, scenario_fingerprint
+    from cosim.outdir import IDENTITY, SCENARIO, read_identity
+
+    out = Path(out)
+    ident = None
+    if (out / IDENTITY).exists() or not (out / SCENARIO).exists():
+        ident = read_identity(out)
+        scn_path = out / ident.scenario_file
+    else:  # a folder of an older version (no run.json): the fingerprint check only
+        scn_path = out / SCENARIO
+        logger.warning("%s has no %s (written by an older version): checkpoints are matched by the scenario"
+                       " fingerprint only", out, IDENTITY)
+    if not scn_path.exists():
+        raise FileNotFoundError(f"{out}: no {scn_path.name} here; is this the output folder of a 'cosim run'?")
+    scn = load_scenario(scn_path)
+    fp = scenario_fingerprint(scn)
+    if ident is not None and fp != ident.fingerprint:
+        raise ScenarioError([f"{scn_path}: the scenario changed since the run started; cannot resume"], str(scn_path))
+    sim = build_simulation(scn)
+    template = run_state(sim, sim.coupling)
+    try:
+        template["vehicle"] = sim.vehicle.get_state()
+    except Exception as exc:  # noqa: BLE001 - a vehicle without a state cannot have been checkpointed
+        logger.debug("no vehicle state template (%s)", exc)
+        template["vehicle"] = None
+    check_template = checkpoint_validator(template, sim.n_steps, sim.dt)
+
+    def validate(step: int, state: dict) -> None:
+        if state.get("meta", {}).get("fingerprint") != fp:
+            raise ValueError("written for another scenario (fingerprint differs)")
+        if template["vehicle"] is None:
+            state = {k: v for k, v in state.items() if k != "vehicle"}
+            check = checkpoint_validator({k: v for k, v in template.items() if k != "vehicle"}, sim.n_steps, sim.dt)
+            return check(step, state)
+        check_template(step, state)
+
+    step, state = load_latest_checkpoint(out / "checkpoints", run_id=None if ident is None else ident.run_id,
+                                         key=(ident.key or None) if ident is not None else None, validate=validate)
+    return sim, ident, step, state
+
+
+def checkpoint_validator(template: dict, n_steps: int, dt: float) -> Callable[[int, dict], None]:
+    """A ``validate(step, state)`` for :func:`cosim.checkpoint.load_latest_checkpoint` that checks a
+    checkpoint against the run loading it.
+
+    ``template`` is the run's own state (as a checkpoint would hold it, before
+    stepping). Checked: every entry's name, dtype and shape (the vehicle's byte
+    blobs may differ in length), finite numbers, the step in ``[0, n_steps]``
+    and equal to the coupling's and the metadata's step counter, the time step
+    equal to this run's ``dt`` and the time equal to ``t0 + step dt``.
+    """
+    from cosim.checkpoint import check_state_against
+
+    def validate(step: int, state: dict) -> None:
+        check_state_against(state, template, variable_length=lambda name: name.startswith("vehicle/"))
+        if not 0 <= step <= n_steps:
+            raise ValueError(f"step {step} is outside [0, {n_steps}], the steps of this run")
+        c = state["coupling"]
+        n = int(c["n"])
+        if n != step or int(state["meta"]["step"]) != step:
+            raise ValueError(f"step counters disagree: file {step}, coupling/n {n}, meta/step {state['meta']['step']}")
+        ps = int(state["pavement"]["n_steps"])
+        if not 0 <= ps <= n_steps:
+            raise ValueError(f"pavement/n_steps = {ps} is outside [0, {n_steps}]")
+        if float(c["dt"]) != dt:
+            raise ValueError(f"coupling/dt = {float(c['dt'])!r} s differs from this run's dt = {dt!r} s")
+        t = float(state["meta"]["time"])
+        expect = float(c["t0"]) + step * dt
+        if not abs(t - expect) <= 1e-9 * max(1.0, abs(expect)):
+            raise ValueError(f"meta/time = {t!r} s differs from t0 + step dt = {expect!r} s")
+
+    return validate
 
 
 def steps_for_times(times: Sequence[float], t0: float, dt: float) -> tuple[int, ...]:
