@@ -266,7 +266,8 @@ def resume_run(out_dir: str | os.PathLike, *, progress: bool = True) -> RunSumma
     t_ckpt = float(state["meta"]["time"])
     logger.info("resuming %s from step %d (t = %.6f s)", out, step, t_ckpt)
     # keep what was recorded strictly before the checkpoint; the resumed run records step `step` again
-    writer = ResultsWriter.reopen(out / RESULTS, truncate_after=t_ckpt - 0.5 * sim.dt, flush_seconds=scn.output.flush_seconds)
+    writer = ResultsWriter.reopen(out / RESULTS, truncate_after=t_ckpt - 0.5 * sim.dt,
+                                  flush_seconds=sim.scenario.output.flush_seconds)
     summary = _simulate_into(sim, out, writer, sim.n_steps, progress, ident)
     return _finish(sim, summary, out, None)
 

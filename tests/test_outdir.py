@@ -1,0 +1,200 @@
+"""Output folders and run identity: nothing of one run is mixed into another.
+
+Unit tests of :mod:`cosim.outdir` (fast), then the case of issue 12 end to end:
+a reused ``--out`` is refused, ``--overwrite`` moves the old run aside, and a
+run killed (SIGKILL) after its first checkpoint resumes to a results file equal,
+variable by variable and bit for bit, to an uninterrupted run. The reference
+is the uninterrupted run itself (same code, same machine): exact equality.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cosim.outdir import (
+    IDENTITY,
+    KEY,
+    SCENARIO_RESOLVED,
+    OutDirError,
+    check_out_dir,
+    read_identity,
+    start_run_dir,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+FP = "ab" * 32
+
+
+def test_empty_name_and_files_are_refused(tmp_path):
+    with pytest.raises(OutDirError, match="not a folder name"):
+        check_out_dir("")
+    with pytest.raises(OutDirError, match="not a folder name"):
+        check_out_dir("  ")
+    f = tmp_path / "file"
+    f.write_text("x")
+    with pytest.raises(OutDirError, match="is an existing file"):
+        check_out_dir(f)
+    with pytest.raises(OutDirError, match=r"lies below .*file, which is an existing file"):
+        check_out_dir(f / "sub" / "out")
+
+
+def test_non_empty_folder_is_refused_then_moved_aside_with_overwrite(tmp_path, caplog):
+    d = tmp_path / "out"
+    first = start_run_dir(d, fingerprint=FP)
+    (d / "results.nc").write_bytes(b"old results")
+    with pytest.raises(OutDirError, match=r"not empty .*--overwrite"):
+        start_run_dir(d, fingerprint=FP)
+    assert read_identity(d).run_id == first.run_id            # nothing changed by the refusal
+    with caplog.at_level("WARNING", logger="cosim.outdir"):
+        second = start_run_dir(d, fingerprint=FP, overwrite=True)
+    aside = [p for p in tmp_path.iterdir() if p.name.startswith("out.replaced-")]
+    assert len(aside) == 1 and str(aside[0]) in caplog.text
+    assert (aside[0] / "results.nc").read_bytes() == b"old results"
+    assert json.loads((aside[0] / IDENTITY).read_text())["run_id"] == first.run_id
+    assert sorted(p.name for p in d.iterdir()) == [IDENTITY, KEY]
+    assert second.run_id != first.run_id and len(second.key) == 32
+    assert read_identity(d) == second
+    assert (d / KEY).stat().st_mode & 0o077 == 0               # the key is private
+
+
+def test_the_users_scenario_file_in_out_is_kept(tmp_path):
+    d = tmp_path / "D"
+    d.mkdir()
+    user = d / "scenario.toml"
+    user.write_text("# my comments\n")
+    check_out_dir(d, scenario_path=user)                      # the scenario being run does not count
+    ident = start_run_dir(d, fingerprint=FP, scenario_path=user, overwrite=True)
+    assert ident.scenario_file == SCENARIO_RESOLVED
+    assert user.read_text() == "# my comments\n"
+    assert not [p for p in tmp_path.iterdir() if "replaced" in p.name]   # nothing else was there to move
+    other = tmp_path / "elsewhere.toml"
+    other.write_text("")
+    assert start_run_dir(tmp_path / "E", fingerprint=FP, scenario_path=other).scenario_file == "scenario.toml"
+
+
+def test_damaged_identity(tmp_path):
+    with pytest.raises(FileNotFoundError, match="no run.json"):
+        read_identity(tmp_path)
+    (tmp_path / IDENTITY).write_text("{not json")
+    with pytest.raises(OutDirError, match="damaged run identity"):
+        read_identity(tmp_path)
+
+
+# ---------------------------------------------------------------------------- end to end
+def _scenario_text(duration: float, x_start: float = 6.5) -> str:
+    sys.path.insert(0, str(ROOT / "tests"))
+    from test_coupling import SMALL_SCENARIO
+
+    return SMALL_SCENARIO.format(duration=duration, ckpt=40).replace("x_start = 6.5", f"x_start = {x_start}")
+
+
+def _cosim(*args, timeout=600):
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    return subprocess.run([sys.executable, "-m", "cosim", *map(str, args)], capture_output=True, text=True,
+                          timeout=timeout, env=env)
+
+
+def _run_and_kill_after_first_checkpoint(scenario: Path, out: Path, run_id_of_old: str | None) -> None:
+    """``cosim run --overwrite`` killed with SIGKILL as soon as it wrote a checkpoint of its own."""
+    from cosim.checkpoint import checkpoint_run_id, list_checkpoints
+
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.Popen([sys.executable, "-m", "cosim", "run", str(scenario), "--out", str(out), "-q",
+                             "--overwrite"], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 600
+        while time.monotonic() < deadline and proc.poll() is None:
+            ident = out / IDENTITY
+            mine = json.loads(ident.read_text())["run_id"] if ident.exists() else None
+            if mine is not None and mine != run_id_of_old:   # the new run has started (the old one moved aside)
+                if any(checkpoint_run_id(p) == mine for _, p in list_checkpoints(out / "checkpoints")):
+                    break
+            time.sleep(0.01)
+        assert proc.poll() is None, f"the run ended before it could be killed: {proc.stderr.read()}"
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=60)
+    assert not (out / "summary.json").exists()                 # killed before the end
+
+
+def _same_results(a: Path, b: Path) -> None:
+    from cosim.results import read_results
+
+    x, y = read_results(a), read_results(b)
+    assert set(x.variables) == set(y.variables)
+    for v in x.variables:
+        assert x[v].shape == y[v].shape and np.array_equal(x[v].values, y[v].values), v
+    assert x.sizes["time"] > 20
+
+
+@pytest.fixture(scope="module")
+def reference_run(tmp_path_factory):
+    """An uninterrupted ``cosim run`` of the small scenario (0.008 s, 203 steps, checkpoints every 40)."""
+    base = tmp_path_factory.mktemp("ref")
+    s1 = base / "s1.toml"
+    s1.write_text(_scenario_text(0.008))
+    r = _cosim("run", s1, "--out", base / "ref1", "-q")
+    assert r.returncode == 0, r.stderr
+    return s1, base / "ref1"
+
+
+@pytest.mark.integration
+def test_reused_out_kill_and_resume_is_complete_and_identical(tmp_path, reference_run):
+    """Issue 12, case 1. A finished run (checkpoints every 40 steps up to 200) fills D. A second run into D
+    is refused without --overwrite; with it the old run goes to D.replaced-*, the new run is killed after
+    its own first checkpoint, and ``cosim resume D`` finishes it: results equal to the uninterrupted
+    run of the same scenario (exact), status finished."""
+    s1, ref1 = reference_run
+    d = tmp_path / "D"
+    shutil.copytree(ref1, d)                                  # D holds a finished run of the same scenario
+    old_id = read_identity(d).run_id
+
+    r = _cosim("run", s1, "--out", d, "-q")                   # reused --out: refused, nothing touched
+    assert r.returncode == 2 and "not empty" in r.stderr and "--overwrite" in r.stderr
+    assert read_identity(d).run_id == old_id
+
+    _run_and_kill_after_first_checkpoint(s1, d, old_id)
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith("D.replaced-")]
+    r = _cosim("resume", d, "-q")
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.startswith("finished")
+    _same_results(d / "results.nc", ref1 / "results.nc")
+
+
+@pytest.mark.slow
+@pytest.mark.integration
+def test_different_scenario_in_reused_out_with_foreign_checkpoints(tmp_path, reference_run):
+    """Issue 12, case 1 with a *different* scenario whose file lies in D itself (``cosim run
+    D/scenario.toml --out D --overwrite``): the user's file is untouched, the run killed after its
+    first checkpoint resumes to results equal to an uninterrupted run of that scenario, although the
+    (later, valid, same-named) checkpoints of another run were copied into its checkpoint folder:
+    resume refuses them (signature of another run) and uses its own."""
+    s1, ref1 = reference_run
+    d = tmp_path / "D"
+    shutil.copytree(ref1, d)
+    user_text = "# the user's own comments\n" + _scenario_text(0.006, x_start=6.6)
+    ref2 = tmp_path / "ref2"
+    (tmp_path / "s2.toml").write_text(user_text)
+    r = _cosim("run", tmp_path / "s2.toml", "--out", ref2, "-q")
+    assert r.returncode == 0, r.stderr
+    (d / "scenario.toml").write_text(user_text)
+    _run_and_kill_after_first_checkpoint(d / "scenario.toml", d, read_identity(d).run_id)
+    assert (d / "scenario.toml").read_text() == user_text
+    assert read_identity(d).scenario_file == SCENARIO_RESOLVED
+    for p in (ref1 / "checkpoints").iterdir():
+        shutil.copy(p, d / "checkpoints" / p.name)
+    r = _cosim("resume", d, "-q")
+    assert r.returncode == 0, r.stderr
+    assert "signature" in r.stderr
+    assert (d / "scenario.toml").read_text() == user_text
+    _same_results(d / "results.nc", ref2 / "results.nc")
