@@ -69,7 +69,7 @@ import numpy as np
 logger = logging.getLogger(__name__)
 
 __all__ = ["save_checkpoint", "load_latest_checkpoint", "load_checkpoint", "list_checkpoints",
-           "CheckpointError", "check_state_against", "checkpoint_run_id"]
+           "CheckpointError", "CheckpointWriteError", "check_state_against", "checkpoint_run_id"]
 
 FORMAT_VERSION = 1
 _NAME = re.compile(r"^ckpt_(\d{12})_([0-9a-f]{64})\.npz$")
@@ -80,6 +80,10 @@ _HMAC = "__hmac__"
 
 class CheckpointError(RuntimeError):
     """No usable checkpoint (none found, or every one failed verification)."""
+
+
+class CheckpointWriteError(OSError):
+    """A checkpoint could not be written (disk full, file-size limit, ...); the message names the path."""
 
 
 # --------------------------------------------------------------------------- flatten
@@ -143,7 +147,7 @@ def _unflatten(arrays: Mapping[str, np.ndarray], kinds: Mapping[str, Any]) -> di
 
 
 # --------------------------------------------------------------------------- files
-from cosim.results import _fsync_dir  # noqa: E402  (one helper for both durable writers)
+from cosim.results import fsync_dir, write_error  # noqa: E402  (one helper for both durable writers)
 
 
 def _sha256_file(path: Path) -> str:
@@ -232,10 +236,12 @@ def save_checkpoint(directory: str | os.PathLike, step: int, state: Mapping[str,
         digest = _sha256_file(tmp)
         final = d / f"ckpt_{step:012d}_{digest}.npz"
         os.replace(tmp, final)
-    except BaseException:
+    except BaseException as exc:
         tmp.unlink(missing_ok=True)
+        if isinstance(exc, OSError) and not isinstance(exc, CheckpointWriteError):
+            raise write_error(tmp, exc, "checkpoint: cannot write", CheckpointWriteError) from exc
         raise
-    _fsync_dir(d)
+    fsync_dir(d)
     logger.info("checkpoint at step %d written to %s", step, final)
     _prune(d, final, keep, run_id)
     return final

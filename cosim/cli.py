@@ -174,16 +174,18 @@ def main(argv: list[str] | None = None) -> int:
     """Run the command line; returns the exit status (:data:`EXIT_CODES`)."""
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in argv
+    return _guarded(lambda: _dispatch([a for a in argv if a != "--debug"] if argv[:1] in (["layered"], ["--debug"])
+                                      else argv), debug)
+
+
+def _dispatch(argv: list[str]) -> int:
     if argv[:1] == ["layered"]:  # the Burmister CLI parses its own options
         from pavement.layered_elastic import main as le_main
 
-        return _guarded(lambda: int(le_main([a for a in argv[1:] if a != "--debug"]) or 0), debug)
-    if argv[:1] == ["--debug"]:
-        argv = argv[1:]
-    parser = build_parser()
-    args = parser.parse_args(argv)
+        return int(le_main(argv[1:]) or 0)
+    args = build_parser().parse_args(argv)
     _setup_logging(args)
-    return _guarded(lambda: args.execute(args), debug or getattr(args, "debug", False))
+    return args.execute(args)
 
 
 def _guarded(fn, debug: bool) -> int:

@@ -154,13 +154,18 @@ def _run_state(sim: Simulation, coupling, n: int) -> dict:
 def _simulate_into(sim: Simulation, out: Path, writer, n_end: int, progress: bool, ident=None) -> RunSummary:
     """Step the coupled model to step ``n_end`` recording into ``writer`` (closed afterwards), guarded."""
     snapshot, checkpoint = _callbacks(sim, writer, out, ident)
+    from cosim.runner import close_after_failure
+
     try:
-        return _guarded(sim, out, lambda: simulate(sim.coupling, n_end, writer=writer, probes=sim.probes,
-                                                   plan=_plan(sim), snapshot=snapshot,
-                                                   checkpoint=checkpoint if sim.scenario.checkpoint.every else None,
-                                                   progress=progress))
-    finally:
-        writer.close()
+        summary = _guarded(sim, out, lambda: simulate(sim.coupling, n_end, writer=writer, probes=sim.probes,
+                                                      plan=_plan(sim), snapshot=snapshot,
+                                                      checkpoint=checkpoint if sim.scenario.checkpoint.every else None,
+                                                      progress=progress))
+    except BaseException:
+        close_after_failure(writer)  # the run's own error goes up, not a second one from the closing
+        raise
+    writer.close()
+    return summary
 
 
 def _finish(sim: Simulation, summary: RunSummary, out_dir: Path, static_info: dict | None) -> RunSummary:
@@ -205,7 +210,7 @@ def run_scenario(scn: Scenario | str | os.PathLike, out_dir: str | os.PathLike, 
     source = None if isinstance(scn, Scenario) else scn
     if not isinstance(scn, Scenario):
         scn = load_scenario(scn)
-    check_out_dir(out_dir, overwrite=overwrite, scenario_path=source)
+    check_out_dir(out_dir, overwrite=overwrite, scenario_path=source, create=True)
     sim = build_simulation(scn)
     check_run_budget(sim)
     out = Path(out_dir)

@@ -80,8 +80,8 @@ class RunIdentity:
 
 
 def check_out_dir(out: str | os.PathLike, *, overwrite: bool = False, scenario_path: str | os.PathLike | None = None,
-                  ) -> Path:
-    """Check that ``out`` can receive a new run (nothing is changed).
+                  create: bool = False) -> Path:
+    """Check that ``out`` can receive a new run (nothing is changed, except that ``create`` makes the folder).
 
     Parameters
     ----------
@@ -91,6 +91,9 @@ def check_out_dir(out: str | os.PathLike, *, overwrite: bool = False, scenario_p
         Allow a non-empty folder (its contents will be moved aside by :func:`start_run_dir`).
     scenario_path : path, optional
         The scenario file being run; when it lies in ``out`` it does not count as contents.
+    create : bool
+        Create ``out`` (and its parents) now, so that a read-only or otherwise unusable
+        place fails before any long work (``OSError``).
 
     Returns
     -------
@@ -116,6 +119,8 @@ def check_out_dir(out: str | os.PathLike, *, overwrite: bool = False, scenario_p
             raise OutDirError(f"--out {d}: the folder is not empty ({len(others)} entries: {shown}); choose a new"
                               " folder, or pass --overwrite to move the old contents aside to"
                               f" {d.name}.replaced-<time>/")
+    if create:
+        d.mkdir(parents=True, exist_ok=True)
     return d
 
 

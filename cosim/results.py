@@ -111,6 +111,9 @@ logger = logging.getLogger(__name__)
 __all__ = [
     "ResultsWriter",
     "ResultsWriteError",
+    "write_error",
+    "fsync_dir",
+    "fsync_path",
     "merge_parts",
     "pending_parts",
     "ProbeInfo",
@@ -266,7 +269,7 @@ def _software_version() -> str:
         return "vpcosim (unknown version)"
 
 
-def _fsync_path(path: Path) -> None:
+def fsync_path(path: Path) -> None:
     fd = os.open(path, os.O_RDONLY)
     try:
         os.fsync(fd)
@@ -274,7 +277,7 @@ def _fsync_path(path: Path) -> None:
         os.close(fd)
 
 
-def _fsync_dir(path: Path) -> None:
+def fsync_dir(path: Path) -> None:
     try:
         fd = os.open(path, os.O_RDONLY)
     except OSError:
@@ -330,15 +333,44 @@ def _space_note(path: Path) -> str:
     return "; ".join(notes)
 
 
-def write_error(path: Path, exc: BaseException, what: str) -> ResultsWriteError:
-    """A :class:`ResultsWriteError` naming ``path`` and the cause of ``exc``."""
+def write_error(path: Path, exc: BaseException, what: str, cls: type = ResultsWriteError) -> OSError:
+    """An ``OSError`` of class ``cls`` (default :class:`ResultsWriteError`) naming ``path`` and the cause of ``exc``."""
     code = getattr(exc, "errno", None)
+    if code is None:  # HDF5 reports a failed write as "NetCDF: HDF error": find the likely cause
+        code = _likely_errno(path)
     cause = {errno.ENOSPC: "disk full", errno.EFBIG: "file too large (file-size limit)",
              errno.EDQUOT: "disk quota exceeded", errno.EACCES: "permission denied",
-             errno.EROFS: "read-only file system"}.get(code, f"{type(exc).__name__}: {exc}")
+             errno.EROFS: "read-only file system"}.get(code, "")
+    cause = f"{cause} ({type(exc).__name__}: {exc})" if cause and not isinstance(exc, OSError) else (
+        cause or f"{type(exc).__name__}: {exc}")
     note = _space_note(path)
-    err = ResultsWriteError(code or errno.EIO, f"{what} {path}: {cause}" + (f" ({note})" if note else ""))
+    err = cls(f"{what} {path}: {cause}" + (f" ({note})" if note else ""))
+    err.cause_errno = code  # (``errno``/``filename`` stay unset: they would change ``str(err)``)
     return err
+
+
+def _is_write_failure(exc: BaseException) -> bool:
+    """An OS error, or netCDF4's RuntimeError for a failed HDF5 write."""
+    return isinstance(exc, OSError) or (isinstance(exc, RuntimeError) and ("HDF" in str(exc) or "NetCDF" in str(exc)))
+
+
+def _likely_errno(path: Path) -> int | None:
+    """``EFBIG`` when ``path`` reached the file-size limit, ``ENOSPC`` when the device is (nearly) full."""
+    try:
+        import resource
+
+        soft, _ = resource.getrlimit(resource.RLIMIT_FSIZE)
+        if soft != resource.RLIM_INFINITY and path.exists() and path.stat().st_size >= soft - 2**20:
+            return errno.EFBIG
+    except (ImportError, OSError, ValueError):
+        pass
+    try:
+        st = os.statvfs(path.parent)
+        if st.f_bavail * st.f_frsize < 2**22:
+            return errno.ENOSPC
+    except OSError:
+        pass
+    return None
 
 
 def _write_part(path: Path, seq: int, members: Mapping[str, np.ndarray], fsync: bool) -> Path:
@@ -358,7 +390,7 @@ def _write_part(path: Path, seq: int, members: Mapping[str, np.ndarray], fsync: 
         tmp.unlink(missing_ok=True)
         raise
     if fsync:
-        _fsync_dir(d)
+        fsync_dir(d)
     return final
 
 
@@ -455,15 +487,16 @@ def merge_parts(path: str | os.PathLike, dst: str | os.PathLike | None = None, *
                 with np.load(q, allow_pickle=False) as z:
                     _append_part(ds, {k: z[k] for k in z.files})
         if fsync:
-            _fsync_path(tmp)
+            fsync_path(tmp)
         os.replace(tmp, target)
     except Exception as exc:
+        err = write_error(tmp, exc, "results: cannot merge into") if _is_write_failure(exc) else None
         tmp.unlink(missing_ok=True)
-        if isinstance(exc, OSError) or "HDF" in str(exc) or "NetCDF" in str(exc):
-            raise write_error(tmp, exc, "results: cannot merge into") from exc
+        if err is not None:
+            raise err from exc
         raise
     if fsync:
-        _fsync_dir(target.parent)
+        fsync_dir(target.parent)
     if dst is None:
         for q in parts:
             q.unlink(missing_ok=True)
@@ -690,8 +723,8 @@ class ResultsWriter:
             ds.close()
         os.replace(tmp, self.path)
         if self.fsync:
-            _fsync_path(self.path)
-            _fsync_dir(self.path.parent)
+            fsync_path(self.path)
+            fsync_dir(self.path.parent)
 
     @staticmethod
     def _var(ds: Any, name: str, dtype: str, dims: tuple, units: str, long_name: str, *,
@@ -1013,14 +1046,15 @@ def truncate_results(path: str | os.PathLike, t: float) -> None:
     tmp = path.with_name(path.name + ".truncating")
     try:
         _copy_until(path, tmp, t, tol)
-        _fsync_path(tmp)
+        fsync_path(tmp)
         os.replace(tmp, path)
     except Exception as exc:
+        err = write_error(tmp, exc, "results: cannot rewrite") if _is_write_failure(exc) else None
         tmp.unlink(missing_ok=True)
-        if isinstance(exc, OSError) or "HDF" in str(exc) or "NetCDF" in str(exc):
-            raise write_error(tmp, exc, "results: cannot rewrite") from exc
+        if err is not None:
+            raise err from exc
         raise
-    _fsync_dir(path.parent)
+    fsync_dir(path.parent)
 
 
 def _copy_until(path: Path, tmp: Path, t: float, tol: float) -> None:

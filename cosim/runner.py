@@ -17,7 +17,7 @@ import numpy as np
 logger = logging.getLogger(__name__)
 
 __all__ = ["RecordPlan", "RunSummary", "simulate", "record_row", "estimate_wall_seconds", "check_wall_time",
-           "checkpoint_validator", "check_run_budget", "load_run_checkpoint", "NOMINAL_ELEMENT_STEPS_PER_S", "NOMINAL_STEP_OVERHEAD_S"]
+           "checkpoint_validator", "check_run_budget", "load_run_checkpoint", "close_after_failure", "NOMINAL_ELEMENT_STEPS_PER_S", "NOMINAL_STEP_OVERHEAD_S"]
 
 #: Nominal pavement speed per thread [element-steps/s] for the wall-time estimate: the explicit
 #: solver measured 45 M (1 thread) and 93.5 M (2 threads) on a quiet 2-core EPYC and about half on a
@@ -171,6 +171,14 @@ def simulate(
         writer.flush()
     wall = _time.perf_counter() - wall0
     return RunSummary(steps=coupling.n, time=coupling.time, wall=wall, status=status, timers=dict(coupling.timers))
+
+
+def close_after_failure(writer) -> None:
+    """Close a results writer after the run failed; a failure to close is logged, not raised."""
+    try:
+        writer.close()
+    except Exception as exc:  # noqa: BLE001 - e.g. the disk that made the run fail is still full
+        logger.error("results file not completed: %s; what was flushed stays readable", exc)
 
 
 def estimate_wall_seconds(n_steps: int, n_elements: int, threads: int, vehicle_kind: str = "exudyn",

@@ -151,3 +151,79 @@ def test_bad_inputs(tmp_path):
     with pytest.raises(ValueError, match="keep"):
         save_checkpoint(tmp_path, 1, {}, keep=0)
     assert list_checkpoints(tmp_path) == []
+
+
+# ---------------------------------------------------------------------------- origin and validation
+KEY = bytes(range(32))
+
+
+def test_run_id_and_signature_select_the_runs_own_checkpoints(tmp_path, caplog):
+    """Checkpoints of another run (a later step, a valid checksum) are skipped by run id and by signature;
+    a hand-made file with a correct SHA-256 name but no signature is refused when a key is given."""
+    save_checkpoint(tmp_path, 100, state(1), run_id="mine", key=KEY)
+    save_checkpoint(tmp_path, 300, state(3), run_id="other", key=b"x" * 32)   # another run, newer
+    # pruning kept the other run's file (not ours to prune) and ours
+    assert sorted(s for s, _ in list_checkpoints(tmp_path)) == [100, 300]
+    with caplog.at_level(logging.WARNING, logger="cosim.checkpoint"):
+        step, back = load_latest_checkpoint(tmp_path, run_id="mine", key=KEY)
+    assert step == 100 and back["t"] == state(1)["t"]
+    assert "signature does not match" in caplog.text
+    step, _ = load_latest_checkpoint(tmp_path, run_id="mine")                  # by run id alone
+    assert step == 100
+    unsigned = save_checkpoint(tmp_path / "u", 500, state(5), run_id="mine")  # the right name, no HMAC
+    with pytest.raises(CheckpointError, match="not signed"):
+        load_checkpoint(unsigned, key=KEY)
+    with pytest.raises(CheckpointError, match="belongs to run 'mine'"):
+        load_checkpoint(unsigned, run_id="someone")
+    signed = save_checkpoint(tmp_path / "s", 500, state(5), run_id="mine", key=KEY)
+    assert load_checkpoint(signed, key=KEY)[0] == 500
+
+
+def test_tampered_member_with_recomputed_name_fails_the_signature(tmp_path):
+    """Rewriting a member and renaming the file to its new SHA-256 passes the checksum, not the HMAC."""
+    import hashlib
+    import zipfile
+
+    p = save_checkpoint(tmp_path, 100, state(1), run_id="r", key=KEY)
+    forged = tmp_path / "forged.npz"
+    with zipfile.ZipFile(p) as src, zipfile.ZipFile(forged, "w", compression=zipfile.ZIP_STORED) as dst:
+        for info in src.infolist():
+            data = src.read(info)
+            if info.filename == "t.npy":
+                import io
+
+                buf = io.BytesIO()
+                np.lib.format.write_array(buf, np.asarray(99.0))
+                data = buf.getvalue()
+            dst.writestr(info.filename, data)
+    digest = hashlib.sha256(forged.read_bytes()).hexdigest()
+    final = tmp_path / f"ckpt_{100:012d}_{digest}.npz"
+    forged.rename(final)
+    p.unlink()
+    assert load_checkpoint(final)[1]["t"] == 99.0                   # integrity alone is satisfied
+    with pytest.raises(CheckpointError, match="signature does not match"):
+        load_checkpoint(final, key=KEY)
+
+
+def test_check_state_against_names_the_entry():
+    from cosim.checkpoint import check_state_against
+
+    tmpl = {"pavement": {"u": np.zeros((3, 2, 2, 2)), "time": np.array(0.0)}, "meta": {"step": 0, "name": "a"},
+            "vehicle": {"blob": np.zeros(5, np.uint8)}}
+    good = {"pavement": {"u": np.ones((3, 2, 2, 2)), "time": np.array(1.0)}, "meta": {"step": 7, "name": "b"},
+            "vehicle": {"blob": np.zeros(9, np.uint8)}}
+    check_state_against(good, tmpl, variable_length=lambda n: n.startswith("vehicle/"))
+    cases = [
+        ({"pavement": {"u": np.ones((3, 2, 2, 2), np.float32), "time": np.array(1.0)}}, "'pavement/u' has dtype float32"),
+        ({"pavement": {"u": np.ones((3, 2, 2, 3)), "time": np.array(1.0)}}, "'pavement/u' has shape"),
+        ({"pavement": {"u": np.full((3, 2, 2, 2), np.nan), "time": np.array(1.0)}}, "non-finite"),
+        ({"pavement": {"u": np.ones((3, 2, 2, 2))}}, "'pavement/time' is missing"),
+        ({"extra": 1}, "'extra' is not part"),
+        ({"meta": {"step": 1.5, "name": "b"}}, "'meta/step' is a float"),
+    ]
+    for change, msg in cases:
+        bad = dict(good, **change)
+        with pytest.raises(ValueError, match=msg):
+            check_state_against(bad, tmpl, variable_length=lambda n: n.startswith("vehicle/"))
+    with pytest.raises(ValueError, match="'vehicle/blob' has shape"):
+        check_state_against(good, tmpl)                              # byte blobs fixed unless allowed

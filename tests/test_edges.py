@@ -198,3 +198,158 @@ def test_different_scenario_in_reused_out_with_foreign_checkpoints(tmp_path, ref
     assert "signature" in r.stderr
     assert (d / "scenario.toml").read_text() == user_text
     _same_results(d / "results.nc", ref2 / "results.nc")
+
+
+# ---------------------------------------------------------------------------- failing writes in a real run
+FSIZE_RUN = """
+import resource, signal, sys
+sys.path.insert(0, {root!r})
+signal.signal(signal.SIGXFSZ, signal.SIG_IGN)      # past the limit a write fails with EFBIG (no kill)
+import cosim.checkpoint as ck
+save = ck.save_checkpoint
+def hooked(directory, step, state, *a, **k):
+    p = save(directory, step, state, *a, **k)
+    if step == {after}:                            # the limit hits the next write of at least {limit} bytes
+        resource.setrlimit(resource.RLIMIT_FSIZE, ({limit}, resource.RLIM_INFINITY))
+    return p
+ck.save_checkpoint = hooked
+from cosim.cli import main
+sys.exit(main(["run", sys.argv[1], "--out", sys.argv[2], "-q"]))
+"""
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize("where", ["flush", "checkpoint"])
+def test_file_size_limit_in_a_run_then_resume_is_identical(tmp_path, reference_run, where):
+    """Issue 12, case 2, in a real run: after the checkpoint at step 80 a file-size limit (RLIMIT_FSIZE,
+    SIGXFSZ ignored) is set. ``flush``: 1 kB, below a results part (~8 kB), so the flush before the
+    checkpoint at step 120 fails. ``checkpoint``: 100 kB, above a part, below a checkpoint (~480 kB), so
+    the checkpoint at 120 fails. Either way: exit status 4, one message naming the file and "file too
+    large", no traceback; the results file (with its parts) holds every sample before step 80 equal to
+    the uninterrupted run; and ``cosim resume`` without the limit finishes it identically (exact)."""
+    from cosim.results import read_results
+
+    s1, ref1 = reference_run
+    limit = 1024 if where == "flush" else 100_000
+    script = tmp_path / "child.py"
+    script.write_text(FSIZE_RUN.format(root=str(ROOT), after=80, limit=limit))
+    out = tmp_path / "run"
+    r = subprocess.run([sys.executable, str(script), str(s1), str(out)], capture_output=True, text=True, timeout=600,
+                       env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    assert r.returncode == 4, r.stderr
+    assert "Traceback" not in r.stderr and "file too large" in r.stderr
+    named = str(out / "results.nc.parts") if where == "flush" else str(out / "checkpoints")
+    assert named in r.stderr, r.stderr
+    got, ref = read_results(out / "results.nc"), read_results(ref1 / "results.nc")
+    n = got.sizes["time"]
+    dt = float(json.loads((ref1 / "summary.json").read_text())["dt"])
+    assert float(got["time"][-1]) >= 75 * dt * (1 - 1e-9)   # the samples before the checkpoint at 80 (every 5 steps)
+    for v in ("time", "cg_z", "contact_force", "probe_defl"):
+        assert np.array_equal(got[v].values, ref[v].values[:n]), v
+    r = _cosim("resume", out, "-q")
+    assert r.returncode == 0, r.stderr
+    _same_results(out / "results.nc", ref1 / "results.nc")
+
+
+@pytest.mark.integration
+def test_hand_made_checkpoints_are_refused_with_the_entry_named(tmp_path, reference_run, capsys):
+    """Issue 12, case 7: checkpoints rewritten by hand (float32 ``u``; a step counter of 10^15; a valid
+    name and checksum but no signature) are refused by ``cosim resume`` with exit status 3 and a message
+    naming the entry, before any stepping; the run's own checkpoint is then accepted."""
+    from cosim.checkpoint import list_checkpoints, load_checkpoint, save_checkpoint
+    from cosim.cli import main
+
+    s1, ref1 = reference_run
+    d = tmp_path / "D"
+    shutil.copytree(ref1, d)
+    (d / "summary.json").unlink()
+    ident = read_identity(d)
+    (step, good), *_ = [load_checkpoint(p) for _, p in list_checkpoints(d / "checkpoints")]
+    own = list_checkpoints(d / "checkpoints")
+    for _, p in own:
+        shutil.move(p, tmp_path / p.name)
+
+    def attempt(state, key=ident.key, expect=""):
+        for q in (d / "checkpoints").iterdir():
+            q.unlink()
+        save_checkpoint(d / "checkpoints", step, state, run_id=ident.run_id, key=key)
+        capsys.readouterr()
+        rc = main(["resume", str(d), "-q"])
+        err = capsys.readouterr().err
+        assert rc == 3 and expect in err and "Traceback" not in err, err
+        return err
+
+    bad = dict(good, pavement=dict(good["pavement"], u=good["pavement"]["u"].astype(np.float32)))
+    attempt(bad, expect="'pavement/u' has dtype float32")
+    bad = dict(good, coupling=dict(good["coupling"], n=np.array(10**15)))
+    attempt(bad, expect="step counters disagree")
+    bad = dict(good, meta=dict(good["meta"], step=10**15))
+    attempt(bad, expect="meta/step")
+    attempt(good, key=None, expect="not signed")
+    for q in (d / "checkpoints").iterdir():
+        q.unlink()
+    for _, p in own:
+        shutil.move(tmp_path / p.name, p)
+    assert main(["resume", str(d), "-q"]) == 0
+    _same_results(d / "results.nc", ref1 / "results.nc")
+
+
+# ---------------------------------------------------------------------------- the CLI error boundary
+def test_cli_os_errors_give_one_line_and_exit_status(tmp_path, capsys):
+    """Issue 12, case 3: --out below a read-only place (sysfs refuses even root), --out an existing file
+    or below one, --out "": one message each, the documented exit status, no traceback; --debug adds it."""
+    from cosim.cli import EXIT_CODES, main
+
+    scn = tmp_path / "s.toml"
+    scn.write_text(_scenario_text(0.004))
+    f = tmp_path / "a_file"
+    f.write_text("x")
+    cases = [(["--out", "/sys/vpcosim_test/out"], 4, "file system error"),
+             (["--out", str(f)], 2, "is an existing file"),
+             (["--out", str(f / "below")], 2, "which is an existing file"),
+             (["--out", ""], 2, "not a folder name")]
+    for extra, code, msg in cases:
+        capsys.readouterr()
+        assert main(["run", str(scn), "-q", *extra]) == code, extra
+        err = capsys.readouterr().err
+        assert msg in err and "Traceback" not in err, err
+        assert code in EXIT_CODES
+    assert main(["run", str(scn), "-q", "--debug", "--out", "/sys/vpcosim_test/out"]) == 4
+    assert "Traceback" in capsys.readouterr().err
+
+
+def test_cli_memory_error_bad_fmu_and_broken_pipe(tmp_path, capsys):
+    """A real MemoryError (numpy refusing 2^62 bytes) -> exit 5; FMPy's bare Exception for an FMU with an
+    absolute-path entry -> exit 2 "invalid FMU"; ``cosim inspect-fmu x.fmu`` into a closed pipe -> quiet,
+    exit 141. Each a single message without a traceback."""
+    import zipfile
+
+    from cosim.cli import _guarded
+
+    assert _guarded(lambda: np.empty(2**62, dtype=np.uint8), False) == 5
+    err = capsys.readouterr().err
+    assert "out of memory" in err and err.count("\n") == 1
+    md = ('<?xml version="1.0" encoding="UTF-8"?><fmiModelDescription fmiVersion="2.0" modelName="m" guid="{1}">'
+          '<CoSimulation modelIdentifier="m"/><ModelVariables>'
+          + "".join(f'<ScalarVariable name="x{i}" valueReference="{i}" causality="output"><Real/></ScalarVariable>'
+                    for i in range(50))
+          + '</ModelVariables><ModelStructure/></fmiModelDescription>')
+    fmu = tmp_path / "abs.fmu"
+    with zipfile.ZipFile(fmu, "w") as z:
+        z.writestr("modelDescription.xml", md)
+        z.writestr("/tmp/vpcosim_absolute_entry", "x")
+
+    def extract():
+        from fmpy import extract as fx
+
+        fx(str(fmu), unzipdir=str(tmp_path / "x"))
+
+    assert _guarded(extract, False) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("cosim: invalid FMU:") and "Illegal path" in err and err.count("\n") == 1
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.Popen([sys.executable, "-m", "cosim", "inspect-fmu", str(fmu)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, env=env)
+    proc.stdout.close()                                        # like `| head` that has already exited
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=120) == 141 and err == "", err
