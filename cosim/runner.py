@@ -23,10 +23,12 @@ __all__ = ["RecordPlan", "RunSummary", "simulate", "record_row", "estimate_wall_
 #: solver measured 45 M (1 thread) and 93.5 M (2 threads) on a quiet 2-core EPYC and about half on a
 #: loaded one (docs PERFORMANCE.md); 30 M per thread sits between the two.
 NOMINAL_ELEMENT_STEPS_PER_S = 30e6
-#: Nominal cost per step outside the pavement [s]: vehicle (Exudyn 5-14 us, an FMU 30-50 us per
-#: doStep), exchange and recording.
-NOMINAL_STEP_OVERHEAD_S = {"fmu": 60e-6}
-_DEFAULT_OVERHEAD_S = 20e-6
+#: Nominal cost per step besides the pavement's element work [s]: the Python step loop, exchange,
+#: probes and recording, the vehicle (Exudyn 5-14 us; an FMU 30-50 us more per doStep). Measured on
+#: the 6480-element test mesh (2-core machine, loaded): 3.6 ms per step in total, of which 1.5 ms in
+#: the pavement; 1 ms is taken as nominal (on large meshes the element work dominates anyway).
+NOMINAL_STEP_OVERHEAD_S = {"fmu": 1.06e-3}
+_DEFAULT_OVERHEAD_S = 1.0e-3
 
 
 @dataclass(frozen=True)

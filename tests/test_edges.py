@@ -353,3 +353,50 @@ def test_cli_memory_error_bad_fmu_and_broken_pipe(tmp_path, capsys):
     proc.stdout.close()                                        # like `| head` that has already exited
     err = proc.stderr.read().decode()
     assert proc.wait(timeout=120) == 141 and err == "", err
+
+
+# ---------------------------------------------------------------------------- endless runs
+@pytest.mark.parametrize("changes, steps", [({"solver.dt": 1e-30}, "4e+27 steps"),
+                                            ({"run.speed_kmh": 0.0, "run.duration": 1e9}, "e+13 steps")])
+def test_endless_runs_are_refused_with_the_estimate(tmp_path, capsys, changes, steps):
+    """Issue 12, case 5: ``solver.dt = 1e-30`` (4e27 steps) and ``duration = 1e9`` s at speed 0 (2.5e13
+    steps) are refused before the static solve with exit status 2, naming run.max_hours and the estimate
+    (steps, dt, elements). The estimate is nominal: steps x (elements / (30 M element-steps/s per thread)
+    + 1 ms); raising run.max_hours lets the run pass the check (with a warning above 1 h)."""
+    from cosim.config import load_scenario, override, save_resolved
+    from cosim.build import build_simulation
+    from cosim.cli import main
+    from cosim.runner import check_run_budget, estimate_wall_seconds
+
+    p = tmp_path / "s.toml"
+    p.write_text(_scenario_text(0.004))
+    scn = override(load_scenario(p), changes)
+    save_resolved(scn, tmp_path / "endless.toml")
+    t0 = time.perf_counter()
+    assert main(["run", str(tmp_path / "endless.toml"), "--out", str(tmp_path / "o"), "-q"]) == 2
+    assert time.perf_counter() - t0 < 60                      # refused at once, not after a static solve
+    err = capsys.readouterr().err
+    assert "run.max_hours" in err and steps in err and "6480 elements" in err and "Traceback" not in err, err
+    assert not (tmp_path / "o" / "results.nc").exists()
+    sim = build_simulation(override(scn, {"run.max_hours": 1e30}))
+    est = check_run_budget(sim)
+    assert est == estimate_wall_seconds(sim.n_steps, 6480, sim.pavement.threads)
+    assert est > 1e6 * 3600
+
+
+def test_wall_time_estimate_closed_form(caplog):
+    """The estimate is the stated formula (exact), the refusal threshold is run.max_hours, 1 h warns."""
+    from cosim.config import ScenarioError
+    from cosim.runner import check_wall_time, estimate_wall_seconds
+
+    assert estimate_wall_seconds(1000, 3_000_000, 2) == 1000 * (3e6 / 60e6 + 1e-3)
+    assert estimate_wall_seconds(1000, 0, 1, "fmu", vehicle_every=2) == pytest.approx(1000 * 1.06e-3 / 2, rel=1e-15)
+    n = int(24 * 3600 / (1e6 / 30e6 + 1e-3))                  # just under 24 h on 1 thread, 1 M elements
+    with caplog.at_level("WARNING", logger="cosim.runner"):
+        check_wall_time(n, 1_000_000, 1, 24.0, 1e-5)
+        assert "will take about 24 h" in caplog.text
+        caplog.clear()
+        check_wall_time(n // 30, 1_000_000, 1, 24.0, 1e-5)  # 0.8 h: no warning
+        assert caplog.text == ""
+    with pytest.raises(ScenarioError, match="run.max_hours = 24 h"):
+        check_wall_time(n + 10, 1_000_000, 1, 24.0, 1e-5)
