@@ -400,3 +400,18 @@ def test_wall_time_estimate_closed_form(caplog):
         assert caplog.text == ""
     with pytest.raises(ScenarioError, match="run.max_hours = 24 h"):
         check_wall_time(n + 10, 1_000_000, 1, 24.0, 1e-5)
+
+
+def test_exit_codes_are_documented_in_the_readme_and_help(capsys):
+    """The README's exit-status table and ``cosim --help`` list exactly :data:`cosim.cli.EXIT_CODES`."""
+    import re
+
+    from cosim.cli import EXIT_CODES, main
+
+    rows = re.findall(r"^  \| (\d+) \| (.+) \|$", (ROOT / "README.md").read_text(), re.M)
+    assert [int(k) for k, _ in rows] == list(EXIT_CODES)
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    out = capsys.readouterr().out
+    for k, v in EXIT_CODES.items():
+        assert f"{k:>3}  {v}" in out
