@@ -208,8 +208,11 @@ def run_scenario(scn: Scenario | str | os.PathLike, out_dir: str | os.PathLike, 
     from cosim.runner import check_run_budget  # before the static solve: endless runs are refused at once
 
     source = None if isinstance(scn, Scenario) else scn
+    from cosim.ranges import check_physical_ranges
+
     if not isinstance(scn, Scenario):
         scn = load_scenario(scn)
+    check_physical_ranges(scn)
     check_out_dir(out_dir, overwrite=overwrite, scenario_path=source, create=True)
     sim = build_simulation(scn)
     check_run_budget(sim)
@@ -320,8 +323,11 @@ def static_analysis(scn: Scenario | str | os.PathLike, out_dir: str | os.PathLik
     from cosim.outdir import check_out_dir, resolved_scenario_name
 
     source = None if isinstance(scn, Scenario) else scn
+    from cosim.ranges import check_physical_ranges
+
     if not isinstance(scn, Scenario):
         scn = load_scenario(scn)
+    check_physical_ranges(scn)
     out = check_out_dir(out_dir, overwrite=True)  # names and files checked; static results are replaced
     out.mkdir(parents=True, exist_ok=True)
     save_resolved(scn, out / resolved_scenario_name(out, source))

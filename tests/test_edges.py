@@ -415,3 +415,46 @@ def test_exit_codes_are_documented_in_the_readme_and_help(capsys):
     out = capsys.readouterr().out
     for k, v in EXIT_CODES.items():
         assert f"{k:>3}  {v}" in out
+
+
+# ---------------------------------------------------------------------------- extreme material values
+@pytest.mark.parametrize("field, value, expect", [
+    ("E", 1e300, "pavement.layers[1].E = 1e+300 Pa is outside the physical range [10000, 1e+12] Pa"),
+    ("E", 1e-300, "pavement.layers[1].E = 1e-300 Pa is outside"),
+    ("rho", 1e-300, "pavement.layers[1].rho = 1e-300 kg/m^3 is outside the physical range [10, 30000]"),
+    ("nu", 0.4999999, "pavement.layers[1].nu = 0.4999999 is above 0.499"),
+])
+def test_extreme_material_values_are_refused_naming_the_field(tmp_path, capsys, field, value, expect):
+    """Issue 12, case 6: extreme but finite moduli, densities and a Poisson ratio near 1/2 give exit
+    status 2 and a message naming the dotted field before the build (not "dt=0.0", "dt=nan" or an AMG
+    failure after a minute). For nu the message states the consequence: the stable step ~1019x smaller
+    than at nu = 0.35 (closed form sqrt(((1-nu)/((1+nu)(1-2nu))) / ((0.65)/(1.35*0.3))) = 1019.0)."""
+    import dataclasses
+
+    from cosim.cli import main
+    from cosim.config import load_scenario, override, save_resolved
+
+    p = tmp_path / "s.toml"
+    p.write_text(_scenario_text(0.004))
+    scn = load_scenario(p)
+    layers = [{k: v for k, v in dataclasses.asdict(ly).items() if v is not None and v != ()}
+              for ly in scn.pavement.layer_list()]
+    layers[1][field] = value
+    if field == "E":
+        layers[1]["E_static"] = value
+    bad = override(scn, {"pavement.layers_preset": None, "pavement.layers": layers})
+    save_resolved(bad, tmp_path / "bad.toml")
+    t0 = time.perf_counter()
+    assert main(["run", str(tmp_path / "bad.toml"), "--out", str(tmp_path / "o"), "-q"]) == 2
+    assert time.perf_counter() - t0 < 30
+    err = capsys.readouterr().err
+    assert expect in err and "Traceback" not in err, err
+    if field == "nu":
+        assert "1019 x smaller than at nu = 0.35" in err
+    assert not (tmp_path / "o").exists()                      # refused before anything was written
+    good = override(scn, {"pavement.layers_preset": None, "pavement.layers": [dict(ly) for ly in layers[:1]]
+                          + [dict(layers[1], **{field: {"E": 3e9, "rho": 2000.0, "nu": 0.49}[field], "E_static": 1e9})]
+                          + layers[2:]})
+    from cosim.ranges import check_physical_ranges
+
+    check_physical_ranges(good)                               # in range: accepted
