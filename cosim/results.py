@@ -590,6 +590,7 @@ class ResultsWriter:
         if flush_seconds <= 0 or not math.isfinite(flush_seconds):
             raise ValueError(f"flush_seconds={flush_seconds!r} must be > 0 s")
         self._create(snapshot_fields, dict(attrs or {}), title, scenario_toml)
+        self._last_flush = _time.monotonic()  # the flush interval starts when the file is there
 
     # ------------------------------------------------------------------ set-up
     def _setup_runtime(self, flush_seconds: float, max_buffer_rows: int, fsync: bool, strict: bool = True,

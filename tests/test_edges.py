@@ -219,7 +219,7 @@ sys.exit(main(["run", sys.argv[1], "--out", sys.argv[2], "-q"]))
 
 
 @pytest.mark.integration
-@pytest.mark.parametrize("where", ["flush", "checkpoint"])
+@pytest.mark.parametrize("where", ["flush", pytest.param("checkpoint", marks=pytest.mark.slow)])
 def test_file_size_limit_in_a_run_then_resume_is_identical(tmp_path, reference_run, where):
     """Issue 12, case 2, in a real run: after the checkpoint at step 80 a file-size limit (RLIMIT_FSIZE,
     SIGXFSZ ignored) is set. ``flush``: 1 kB, below a results part (~8 kB), so the flush before the
