@@ -417,26 +417,24 @@ def _last(ds: Any, dim: str) -> float:
     return float(ds[dim][n - 1]) if n else -math.inf
 
 
+def _append_axis(ds: Any, z: Mapping[str, np.ndarray], prefix: str, dim: str) -> None:
+    """Append the records of one time axis (members ``<prefix><variable>``) newer than the file's last time."""
+    t = z.get(prefix + dim)
+    if t is None:
+        return
+    keep = t > _last(ds, dim)
+    if keep.any():
+        i0 = len(ds.dimensions[dim])
+        sl = slice(i0, i0 + int(keep.sum()))
+        for key in z:
+            if key.startswith(prefix):
+                ds[key[len(prefix):]][sl, ...] = z[key][keep]
+
+
 def _append_part(ds: Any, z: Mapping[str, np.ndarray]) -> None:
     """Append one part's records to an open dataset, skipping records already there (by time)."""
-    if "r__time" in z:
-        t = z["r__time"]
-        keep = t > _last(ds, "time")
-        if keep.any():
-            i0 = len(ds.dimensions["time"])
-            sl = slice(i0, i0 + int(keep.sum()))
-            for key in z:
-                if key.startswith("r__"):
-                    ds[key[3:]][sl, ...] = z[key][keep]
-    if "e__energy_time" in z:
-        t = z["e__energy_time"]
-        keep = t > _last(ds, "energy_time")
-        if keep.any():
-            i0 = len(ds.dimensions["energy_time"])
-            sl = slice(i0, i0 + int(keep.sum()))
-            for key in z:
-                if key.startswith("e__"):
-                    ds[key[3:]][sl] = z[key][keep]
+    _append_axis(ds, z, "r__", "time")
+    _append_axis(ds, z, "e__", "energy_time")
     if "s__index" in z:
         index = json.loads(bytes(z["s__index"]).decode("utf-8"))
         times = [float(x) for x in np.asarray(ds["snapshot_time"][:])] if len(ds.dimensions["snapshot_time"]) else []
@@ -447,6 +445,24 @@ def _append_part(ds: Any, z: Mapping[str, np.ndarray]) -> None:
                 ds["snapshot_time"][idx] = t
                 times.append(t)
             ds[_ensure_snap_var(ds, plane, field)][idx, :, :] = z[f"s__{i}"]
+
+
+def _replace_atomically(target: Path, tmp: Path, write, what: str, fsync: bool) -> None:
+    """``write(tmp)``, fsync, rename over ``target``: on failure ``target`` is untouched, ``tmp`` removed and
+    a write failure raised as :class:`ResultsWriteError` naming ``tmp`` and the cause."""
+    try:
+        write(tmp)
+        if fsync:
+            fsync_path(tmp)
+        os.replace(tmp, target)
+    except Exception as exc:
+        err = write_error(tmp, exc, what) if _is_write_failure(exc) else None
+        tmp.unlink(missing_ok=True)
+        if err is not None:
+            raise err from exc
+        raise
+    if fsync:
+        fsync_dir(target.parent)
 
 
 def merge_parts(path: str | os.PathLike, dst: str | os.PathLike | None = None, *, fsync: bool = True) -> Path:
@@ -479,24 +495,15 @@ def merge_parts(path: str | os.PathLike, dst: str | os.PathLike | None = None, *
     if not parts and dst is None:
         return path
     target = Path(dst) if dst is not None else path
-    tmp = target.with_name(target.name + ".merging")
-    try:
+
+    def write(tmp: Path) -> None:
         shutil.copyfile(path, tmp)
         with netCDF4.Dataset(tmp, "a") as ds:
             for q in parts:
                 with np.load(q, allow_pickle=False) as z:
                     _append_part(ds, {k: z[k] for k in z.files})
-        if fsync:
-            fsync_path(tmp)
-        os.replace(tmp, target)
-    except Exception as exc:
-        err = write_error(tmp, exc, "results: cannot merge into") if _is_write_failure(exc) else None
-        tmp.unlink(missing_ok=True)
-        if err is not None:
-            raise err from exc
-        raise
-    if fsync:
-        fsync_dir(target.parent)
+
+    _replace_atomically(target, target.with_name(target.name + ".merging"), write, "results: cannot merge into", fsync)
     if dst is None:
         for q in parts:
             q.unlink(missing_ok=True)
@@ -1044,18 +1051,8 @@ def truncate_results(path: str | os.PathLike, t: float) -> None:
     path = Path(path)
     merge_parts(path)
     tol = 1e-12 * max(1.0, abs(t))
-    tmp = path.with_name(path.name + ".truncating")
-    try:
-        _copy_until(path, tmp, t, tol)
-        fsync_path(tmp)
-        os.replace(tmp, path)
-    except Exception as exc:
-        err = write_error(tmp, exc, "results: cannot rewrite") if _is_write_failure(exc) else None
-        tmp.unlink(missing_ok=True)
-        if err is not None:
-            raise err from exc
-        raise
-    fsync_dir(path.parent)
+    _replace_atomically(path, path.with_name(path.name + ".truncating"), lambda tmp: _copy_until(path, tmp, t, tol),
+                        "results: cannot rewrite", True)
 
 
 def _copy_until(path: Path, tmp: Path, t: float, tol: float) -> None:
