@@ -507,6 +507,8 @@ def merge_parts(path: str | os.PathLike, dst: str | os.PathLike | None = None, *
     if dst is None:
         for q in parts:
             q.unlink(missing_ok=True)
+        for q in parts_dir(path).glob(".tmp_*.npz"):  # a part whose writer was killed before its rename
+            q.unlink(missing_ok=True)
         try:
             parts_dir(path).rmdir()  # empty now (unless a part is being written by another writer)
         except OSError:

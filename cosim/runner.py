@@ -17,7 +17,7 @@ import numpy as np
 logger = logging.getLogger(__name__)
 
 __all__ = ["RecordPlan", "RunSummary", "simulate", "record_row", "estimate_wall_seconds", "check_wall_time",
-           "checkpoint_validator", "check_run_budget", "load_run_checkpoint", "close_after_failure", "NOMINAL_ELEMENT_STEPS_PER_S", "NOMINAL_STEP_OVERHEAD_S"]
+           "checkpoint_validator", "check_run_budget", "check_static_memory", "load_run_checkpoint", "close_after_failure", "NOMINAL_ELEMENT_STEPS_PER_S", "NOMINAL_STEP_OVERHEAD_S"]
 
 #: Nominal pavement speed per thread [element-steps/s] for the wall-time estimate: the explicit
 #: solver measured 45 M (1 thread) and 93.5 M (2 threads) on a quiet 2-core EPYC and about half on a
@@ -232,12 +232,52 @@ def check_wall_time(n_steps: int, n_elements: int, threads: int, max_hours: floa
     return est
 
 
-def check_run_budget(sim) -> float:
-    """:func:`check_wall_time` for a built :class:`cosim.build.Simulation` (its steps, mesh, threads, vehicle)."""
+def check_run_budget(sim, available: int | None = None) -> float:
+    """:func:`check_wall_time` and :func:`check_static_memory` for a built :class:`cosim.build.Simulation`."""
     scn = sim.scenario
     every = scn.vehicle.fmu.step_multiple if scn.vehicle.kind == "fmu" else 1
-    return check_wall_time(sim.n_steps, sim.mesh.n_elements, sim.pavement.threads, scn.run.max_hours, sim.dt,
-                           vehicle_kind=scn.vehicle.kind, vehicle_every=every)
+    est = check_wall_time(sim.n_steps, sim.mesh.n_elements, sim.pavement.threads, scn.run.max_hours, sim.dt,
+                          vehicle_kind=scn.vehicle.kind, vehicle_every=every)
+    if scn.static.enabled:
+        check_static_memory(sim.mesh, available)
+    return est
+
+
+def check_static_memory(mesh, available: int | None = None) -> int:
+    """Refuse a mesh whose static solve (the coupled static start) would not fit in the memory left.
+
+    Called after the build, so ``available`` (default: MemAvailable now) is what is left beside the
+    explicit solver's arrays. The estimate is :func:`pavement.static.estimate_memory` of the method
+    the static solver will use (direct up to ``DIRECT_MAX_DOFS`` dofs, AMG-CG with its hierarchy
+    above; the anisotropic direct choice is only made when it fits, so AMG-CG bounds it).
+
+    Returns
+    -------
+    int
+        The estimate [bytes].
+
+    Raises
+    ------
+    cosim.config.ScenarioError
+        Naming ``pavement.mesh`` (and ``static.enabled``) with the estimate and the memory available,
+        when the estimate exceeds 90 % of it (the static solver's own threshold).
+    """
+    from cosim.build import available_memory
+    from cosim.config import ScenarioError
+    from pavement.static import DIRECT_MAX_DOFS, estimate_memory
+
+    n = 3 * mesh.n_nodes
+    method = "direct" if n <= DIRECT_MAX_DOFS else "amg-cg"
+    need = estimate_memory(mesh, method)
+    have = available_memory() if available is None else int(available)
+    if need > 0.9 * have:
+        raise ScenarioError([f"pavement.mesh: the static solve of the {mesh.n_elements} elements ({n} dofs, {method}"
+                             f" with its {'factors' if method == 'direct' else 'AMG hierarchy'}) needs about"
+                             f" {need / 2**30:.2f} GiB, more than 90 % of the {have / 2**30:.2f} GiB left beside the"
+                             " explicit solver; coarsen the mesh (h_fine, h_max, growth) or set static.enabled ="
+                             " false"], "scenario")
+    logger.info("static solve memory estimate %.2f GiB of %.2f GiB available", need / 2**30, have / 2**30)
+    return need
 
 
 def load_run_checkpoint(out, run_state: Callable[[object, object], dict]):

@@ -458,3 +458,25 @@ def test_extreme_material_values_are_refused_naming_the_field(tmp_path, capsys, 
     from cosim.ranges import check_physical_ranges
 
     check_physical_ranges(good)                               # in range: accepted
+
+
+def test_static_solve_memory_is_checked_before_it_starts(tmp_path):
+    """The coupled static start's memory (pavement.static.estimate_memory of the method it will use:
+    AMG-CG above 8000 dofs, hierarchy included) is compared with the memory left after the build:
+    refused naming pavement.mesh when above 90 % of it, accepted below (the estimate itself is
+    validated against measured peak RSS in pavement.static)."""
+    from cosim.build import build_simulation
+    from cosim.config import ScenarioError, load_scenario
+    from cosim.runner import check_run_budget, check_static_memory
+    from pavement.static import estimate_memory
+
+    p = tmp_path / "s.toml"
+    p.write_text(_scenario_text(0.004))
+    sim = build_simulation(load_scenario(p))
+    need = estimate_memory(sim.mesh, "amg-cg")
+    assert 3 * sim.mesh.n_nodes > 8000 and need > 0
+    assert check_static_memory(sim.mesh, available=int(need / 0.9) + 1) == need
+    with pytest.raises(ScenarioError, match=r"pavement\.mesh: the static solve of the 6480 elements .*AMG hierarchy"):
+        check_static_memory(sim.mesh, available=int(need / 0.9) - 1)
+    with pytest.raises(ScenarioError, match="static.enabled"):
+        check_run_budget(sim, available=need)
