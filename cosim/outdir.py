@@ -172,6 +172,9 @@ def start_run_dir(out: str | os.PathLike, *, fingerprint: str, overwrite: bool =
     d.mkdir(parents=True, exist_ok=True)
     others = _contents(d, scenario_path)
     if others:
+        d = d.resolve()  # "--out ." has no name to put ".replaced-..." after
+        if not d.name:
+            raise OutDirError(f"--out {out}: cannot move the contents of {d} aside (no parent); choose a new folder")
         stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%dT%H%M%S")
         aside = d.with_name(f"{d.name}.replaced-{stamp}")
         k = 1

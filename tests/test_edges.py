@@ -67,6 +67,19 @@ def test_non_empty_folder_is_refused_then_moved_aside_with_overwrite(tmp_path, c
     assert (d / KEY).stat().st_mode & 0o077 == 0               # the key is private
 
 
+def test_overwrite_of_the_current_folder(tmp_path, monkeypatch):
+    """``--out . --overwrite`` moves the contents to a sibling ``<name>.replaced-*`` of the resolved folder."""
+    d = tmp_path / "here"
+    d.mkdir()
+    (d / "old.txt").write_text("old")
+    monkeypatch.chdir(d)
+    with pytest.raises(OutDirError, match="not empty"):
+        check_out_dir(".")
+    start_run_dir(".", fingerprint=FP, overwrite=True)
+    (aside,) = [p for p in tmp_path.iterdir() if p.name.startswith("here.replaced-")]
+    assert (aside / "old.txt").read_text() == "old" and (d / IDENTITY).exists()
+
+
 def test_the_users_scenario_file_in_out_is_kept(tmp_path):
     d = tmp_path / "D"
     d.mkdir()
