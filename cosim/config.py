@@ -628,6 +628,8 @@ class RunConfig:
     x_start: float = spec_field(Num(unit="m"), 0.0)
     lateral_offset: float = spec_field(Num(unit="m"), 0.0)
     approach: float = spec_field(Num(lo=0.0, unit="m"), 0.0)
+    max_hours: float = spec_field(Num(lo=0.0, lo_open=True, unit="h"), 24.0,
+                                  doc="refuse runs whose estimated wall time exceeds this [h] (cosim.runner.check_wall_time)")
 
     @classmethod
     def resolve_fields(cls, vals: dict, key: str, ctx: ParseContext) -> None:
