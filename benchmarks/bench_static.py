@@ -26,7 +26,7 @@ runs first.
   of the tyre load 0.1 % heavier (what a coupled static iteration does);
 * the coupled static start of a run (``Coupling.static_equilibrium``, the EQ1168G1 truck of the
   demo scenario parked on this mesh, dynamic moduli): "before" with a fresh ``solve_static`` per
-  call (assembly and setup every time), "after" with ``cosim.jobs._static_solver`` (one setup,
+  call (assembly and setup every time), "after" with ``cosim.jobs.static_solver`` (one setup,
   warm starts), and the largest differences of their results.
 """
 
@@ -123,7 +123,7 @@ def bench_coupled_start(name: str, repeat: int = 1) -> dict:
     """
     from cosim.build import build_simulation
     from cosim.config import load_builtin, override
-    from cosim.jobs import _static_solver
+    from cosim.jobs import static_solver
 
     mesh = preset_mesh(name)
     (x0, x1), _, _ = mesh.bounds
@@ -141,7 +141,7 @@ def bench_coupled_start(name: str, repeat: int = 1) -> dict:
         return solve
 
     def reused(sim, log):
-        inner = _static_solver(sim, "dynamic")
+        inner = static_solver(sim, "dynamic")
         solver_solve = inner.solver.solve
 
         def logged(f, x0=None):

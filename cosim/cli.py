@@ -1,4 +1,8 @@
-"""Command line: ``cosim run | resume | static | demo | plot | inspect-fmu | export-fmu | layered``."""
+"""Command line: ``cosim run | resume | static | demo | presets | plot | inspect-fmu | export-fmu | layered``.
+
+Exit codes: 0 success; 2 invalid input (scenario, arguments, missing file, nothing to plot); 3 a run
+that failed (instability, damaged checkpoint); 130 interrupted (Ctrl-C) or stopped early.
+"""
 
 from __future__ import annotations
 
@@ -10,6 +14,61 @@ from pathlib import Path
 logger = logging.getLogger("cosim")
 
 
+EXIT_CODES = """\
+exit codes:
+  0    success
+  2    invalid input: scenario errors (every problem listed, with its dotted key), bad arguments,
+       missing files, nothing to plot
+  3    a run that failed: numerical instability (state saved in OUT/unstable), damaged checkpoints
+  130  interrupted (Ctrl-C) or stopped before the end; the results are kept up to that step
+
+options that take a value starting with "-" (negative coordinates) need "=": --load=-0.16,0,26160,0.7e6
+"""
+
+
+def parse_set(items: list[str] | None) -> dict:
+    """``["run.speed_kmh=80", 'title="x"']`` -> ``{"run.speed_kmh": 80, "title": "x"}``.
+
+    Each value is read as a TOML value (numbers, booleans, arrays, quoted strings); a value that is
+    not valid TOML is taken as a plain string, so ``--set road.roughness=C`` works unquoted. The
+    scenario is then re-validated as a whole, so a bad key or value is reported like one in the file.
+    """
+    import tomllib
+
+    out: dict = {}
+    for item in items or ():
+        key, sep, text = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise ValueError(f"--set {item!r}: expected KEY=VALUE with a dotted scenario key, e.g. run.speed_kmh=80")
+        try:
+            value = tomllib.loads(f"v = {text.strip()}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = text.strip()
+        out[key] = value
+    return out
+
+
+def load_with_overrides(source, items: list[str] | None):
+    """A scenario (or its TOML path) with ``--set`` overrides applied and the whole re-validated."""
+    from cosim.config import Scenario, load_scenario, override
+
+    changes = parse_set(items)
+    if isinstance(source, Scenario):
+        scn, base = source, None
+    else:
+        scn, base = load_scenario(source), Path(source).resolve().parent
+    if not changes:
+        return scn
+    # speed/duration come in exclusive pairs: setting one removes the other
+    for a, b in (("run.speed", "run.speed_kmh"), ("run.duration", "run.distance")):
+        if a in changes and b not in changes:
+            changes[b] = None
+        elif b in changes and a not in changes:
+            changes[a] = None
+    return override(scn, changes, base_dir=base)
+
+
 def _setup_logging(args) -> None:
     level = logging.WARNING if getattr(args, "quiet", False) else (logging.DEBUG if getattr(args, "verbose", False) else logging.INFO)
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s", stream=sys.stderr)
@@ -18,16 +77,17 @@ def _setup_logging(args) -> None:
 def _cmd_run(args) -> int:
     from cosim.jobs import run_scenario
 
-    s = run_scenario(args.scenario, args.out, progress=not args.quiet)
+    s = run_scenario(load_with_overrides(args.scenario, args.set), args.out, progress=not args.quiet)
     print(f"{s.status}: {s.steps} steps, t = {s.time:.5f} s, wall {s.wall:.1f} s -> {Path(args.out) / 'results.nc'}")
     return 0 if s.status == "finished" else 130
 
 
 def _cmd_demo(args) -> int:
-    from cosim.config import load_builtin
     from cosim.jobs import run_scenario
 
-    scn = load_builtin("demo")
+    from cosim.config import load_builtin
+
+    scn = load_with_overrides(load_builtin("demo"), args.set)
     s = run_scenario(scn, args.out, progress=not args.quiet)
     print(f"{s.status}: {s.steps} steps, t = {s.time:.5f} s, wall {s.wall:.1f} s -> {Path(args.out) / 'results.nc'}")
     if s.status == "finished" and not args.no_plot:
@@ -47,10 +107,22 @@ def _cmd_resume(args) -> int:
 
 
 def _cmd_static(args) -> int:
-    from cosim.jobs import static_analysis
+    from cosim.static_report import STATIC_FILE, static_analysis
 
-    rep = static_analysis(args.scenario, args.out)
+    rep = static_analysis(load_with_overrides(args.scenario, args.set), args.out)
     print(rep.table())
+    if not args.no_plot:
+        from cosim.plot import plot_static
+
+        files = plot_static(Path(args.out) / STATIC_FILE, Path(args.out) / "figures")
+        print(f"{len(files)} figures in {Path(args.out) / 'figures'}")
+    return 0
+
+
+def _cmd_presets(args) -> int:
+    from cosim.placement import preset_table
+
+    print(preset_table(args.speed_kmh))
     return 0
 
 
@@ -58,10 +130,17 @@ def _cmd_plot(args) -> int:
     from cosim.plot import plot_results
 
     d = Path(args.dir)
-    path = d / "results.nc" if d.is_dir() else d
+    path = d
+    if d.is_dir():
+        path = next((d / n for n in ("results.nc", "static.nc") if (d / n).exists()), d / "results.nc")
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: no such file (a folder of 'cosim run' or 'cosim static', or a .nc file)")
     files = plot_results(path, Path(args.out) if args.out else path.parent / "figures")
     for f in files:
         print(f)
+    if not files:
+        print(f"cosim: error: {path} holds nothing to draw (see the log for what was skipped)", file=sys.stderr)
+        return 2
     return 0
 
 
@@ -83,27 +162,39 @@ def _cmd_export(args) -> int:
 def _cmd_layered(args) -> int:
     from pavement.layered_elastic import main as le_main
 
-    return int(le_main(args.rest) or 0)
+    return int(le_main(args.rest, prog="cosim layered") or 0)
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="cosim", description="Direct vehicle-pavement coupled dynamic simulation (vpcosim)")
+    p = argparse.ArgumentParser(prog="cosim", description="Direct vehicle-pavement coupled dynamic simulation (vpcosim)",
+                                epilog=EXIT_CODES, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--version", action="version", version=f"vpcosim {__import__('cosim').__version__}")
-    sub = p.add_subparsers(dest="command", required=True)
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar, warnings only (also after the command)")
+    p.add_argument("-v", "--verbose", action="store_true", help="debug logging (also after the command)")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     def common(sp):
-        sp.add_argument("-q", "--quiet", action="store_true", help="no progress bar, warnings only")
-        sp.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+        # SUPPRESS: given after the command they set the flag, absent they keep "cosim -q ..."'s value
+        sp.add_argument("-q", "--quiet", action="store_true", default=argparse.SUPPRESS, help="no progress bar, warnings only")
+        sp.add_argument("-v", "--verbose", action="store_true", default=argparse.SUPPRESS, help="debug logging")
 
-    r = sub.add_parser("run", help="run a scenario file")
-    r.add_argument("scenario", help="scenario TOML file")
-    r.add_argument("--out", required=True, help="output folder")
+    def overrides(sp):
+        sp.add_argument("--set", action="append", metavar="KEY=VALUE",
+                        help="override a scenario value by its dotted key (repeatable), validated like the file, e.g."
+                        " --set run.speed_kmh=80 --set road.roughness=C")
+
+    r = sub.add_parser("run", help="run a scenario file", epilog=EXIT_CODES,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    r.add_argument("scenario", help="scenario TOML file (see cosim/scenarios/demo.toml)")
+    r.add_argument("--out", required=True, help="output folder (created once the scenario passed every check)")
+    overrides(r)
     common(r)
     r.set_defaults(execute=_cmd_run)
 
     d = sub.add_parser("demo", help="run the built-in default scenario (EQ1168G1 at 60 km/h, Table 1 pavement)")
     d.add_argument("--out", default="demo-results", help="output folder [demo-results]")
     d.add_argument("--no-plot", action="store_true", help="skip the figures")
+    overrides(d)
     common(d)
     d.set_defaults(execute=_cmd_demo)
 
@@ -112,14 +203,22 @@ def build_parser() -> argparse.ArgumentParser:
     common(rs)
     rs.set_defaults(execute=_cmd_resume)
 
-    st = sub.add_parser("static", help="the vehicle at rest: deflection basin and layered-elastic comparison")
-    st.add_argument("scenario")
-    st.add_argument("--out", required=True)
+    st = sub.add_parser("static", help="the vehicle at rest: deflections, critical strains and probes against"
+                        " layered elastic theory")
+    st.add_argument("scenario", help="scenario TOML file (run.duration is irrelevant at rest)")
+    st.add_argument("--out", required=True, help="output folder: static.nc, static_table.txt, figures/")
+    st.add_argument("--no-plot", action="store_true", help="skip the figures")
+    overrides(st)
     common(st)
     st.set_defaults(execute=_cmd_static)
 
-    pl = sub.add_parser("plot", help="paper-style figures from a results file or folder")
-    pl.add_argument("dir")
+    ps = sub.add_parser("presets", help="the mesh presets: size, elements, nodes, longest run for the default truck")
+    ps.add_argument("--speed-kmh", type=float, default=60.0, help="speed for the longest-run column [km/h] (default 60)")
+    common(ps)
+    ps.set_defaults(execute=_cmd_presets)
+
+    pl = sub.add_parser("plot", help="paper-style figures from a results file or folder (cosim run or cosim static)")
+    pl.add_argument("dir", help="output folder of cosim run / cosim static, or a results.nc / static.nc file")
     pl.add_argument("--out", default=None, help="figure folder [DIR/figures]")
     common(pl)
     pl.set_defaults(execute=_cmd_plot)
@@ -136,7 +235,8 @@ def build_parser() -> argparse.ArgumentParser:
     common(fe)
     fe.set_defaults(execute=_cmd_export)
 
-    le = sub.add_parser("layered", help="multilayer linear elastic (Burmister) responses", add_help=False)
+    le = sub.add_parser("layered", help="multilayer linear elastic (Burmister) responses (cosim layered --help)",
+                        add_help=False)
     le.add_argument("rest", nargs=argparse.REMAINDER)
     le.set_defaults(execute=_cmd_layered)
     return p
@@ -147,7 +247,7 @@ def main(argv: list[str] | None = None) -> int:
     if argv[:1] == ["layered"]:  # the Burmister CLI parses its own options
         from pavement.layered_elastic import main as le_main
 
-        return int(le_main(argv[1:]) or 0)
+        return int(le_main(argv[1:], prog="cosim layered") or 0)
     parser = build_parser()
     args = parser.parse_args(argv)
     _setup_logging(args)

@@ -11,10 +11,8 @@ from __future__ import annotations
 
 import json
 import logging
-import math
 import os
 import time as _time
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -22,10 +20,11 @@ import numpy as np
 from cosim.build import Simulation, build_simulation
 from cosim.config import Scenario, ScenarioError, load_scenario, save_resolved, scenario_fingerprint
 from cosim.runner import RecordPlan, RunSummary, simulate, steps_for_times
+from cosim.static_report import StaticReport, static_analysis  # noqa: F401 - re-exported (cosim static)
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["run_scenario", "resume_run", "static_analysis", "StaticReport"]
+__all__ = ["run_scenario", "resume_run", "static_analysis", "StaticReport", "static_solver", "plane_layer"]
 
 ENERGY_NAMES = ("kinetic", "strain", "external_work", "damping", "absorbed", "balance_error")
 RESULTS = "results.nc"
@@ -34,7 +33,7 @@ CHECKPOINTS = "checkpoints"
 SUMMARY = "summary.json"
 
 
-def _static_solver(sim: Simulation, analysis: str):
+def static_solver(sim: Simulation, analysis: str):
     """``f_surface -> (u, reactions)`` for the coupled static iteration.
 
     One :class:`pavement.static.StaticSolver` serves every call: the stiffness and the AMG
@@ -67,7 +66,7 @@ def _plane_grid(sim: Simulation, plane: str):
     return (np.asarray(sim.mesh.x, float), np.asarray(sim.mesh.y, float), float(sim.scenario.pavement.plane_z(plane)))
 
 
-def _plane_layer(sim: Simulation, plane: str) -> str | None:
+def plane_layer(sim: Simulation, plane: str) -> str | None:
     """The layer whose side of an interface a plane samples (``base_top`` -> the base)."""
     if plane == "surface":
         return sim.mesh.layer_names[0]
@@ -78,7 +77,7 @@ def _plane_layer(sim: Simulation, plane: str) -> str | None:
 def _plane_samplers(sim: Simulation) -> dict:
     from cosim.build import PlaneSampler
 
-    return {p: PlaneSampler(sim.mesh, sim.layers, sim.scenario.pavement.plane_z(p), _plane_layer(sim, p),
+    return {p: PlaneSampler(sim.mesh, sim.layers, sim.scenario.pavement.plane_z(p), plane_layer(sim, p),
                             formulation=sim.scenario.solver.formulation)
             for p in sim.scenario.output.snapshot_planes}
 
@@ -190,22 +189,26 @@ def run_scenario(scn: Scenario | str | os.PathLike, out_dir: str | os.PathLike, 
     scn : Scenario or path
         The scenario (validated) or its TOML file.
     out_dir : path
-        Output folder (created).
+        Output folder, created once the scenario has passed every check of
+        :func:`cosim.build.build_simulation` (a refused run creates nothing).
     progress : bool
         Progress bar on stderr.
     stop_after_steps : int, optional
         Stop early after this many steps (tests of interruption/resume).
     """
+    from cosim.placement import edge_warnings
+
     if not isinstance(scn, Scenario):
         scn = load_scenario(scn)
     out = Path(out_dir)
+    sim = build_simulation(scn)  # every check before the output folder exists: a refused run leaves nothing behind
+    edge_warnings(sim)
     out.mkdir(parents=True, exist_ok=True)
-    sim = build_simulation(scn)
     save_resolved(scn, out / SCENARIO)
     static_info = None
     if scn.static.enabled:
         t0 = _time.perf_counter()
-        res = sim.coupling.static_equilibrium(_static_solver(sim, "dynamic"), tol=scn.static.tolerance,
+        res = sim.coupling.static_equilibrium(static_solver(sim, "dynamic"), tol=scn.static.tolerance,
                                               max_iterations=scn.static.max_iterations)
         static_info = {"iterations": res.iterations, "change": res.change, "forces": res.forces.tolist(),
                        "wall_s": _time.perf_counter() - t0}
@@ -268,82 +271,3 @@ def resume_run(out_dir: str | os.PathLike, *, progress: bool = True) -> RunSumma
     summary = _simulate_into(sim, out, writer, sim.n_steps, progress)
     return _finish(sim, summary, out, None)
 
-
-@dataclass
-class StaticReport:
-    """The truck at rest: FE deflections at each tyre centre against layered elastic theory."""
-
-    contact_names: tuple[str, ...]
-    forces: np.ndarray
-    fe_deflection: np.ndarray
-    let_deflection: np.ndarray
-    let_rigid_deflection: np.ndarray
-    max_deflection: float
-    iterations: int
-    depth: float
-
-    def table(self) -> str:
-        lines = [f"{'tyre':<18}{'force [kN]':>11}{'FE [mm]':>10}{'LET rigid [mm]':>16}{'diff [%]':>9}"
-                 f"{'LET half-space [mm]':>21}{'diff [%]':>9}"]
-        for i, n in enumerate(self.contact_names):
-            fe, lr, le = self.fe_deflection[i] * 1e3, self.let_rigid_deflection[i] * 1e3, self.let_deflection[i] * 1e3
-            d1 = 100 * (fe - lr) / lr if lr else math.nan
-            d2 = 100 * (fe - le) / le if le else math.nan
-            lines.append(f"{n:<18}{self.forces[i] / 1e3:>11.2f}{fe:>10.4f}{lr:>16.4f}{d1:>9.2f}{le:>21.4f}{d2:>9.2f}")
-        lines.append(f"maximum surface deflection (FE): {self.max_deflection * 1e3:.4f} mm")
-        lines.append(f"LET rigid: the same layers on a (1000x stiffer) base at the mesh depth {self.depth:g} m, like the FE's"
-                     " fixed bottom; LET half-space: the bottom layer continues to infinite depth")
-        return "\n".join(lines)
-
-
-def static_analysis(scn: Scenario | str | os.PathLike, out_dir: str | os.PathLike) -> StaticReport:
-    """The vehicle at rest on the pavement (implicit static, Table 1 compressive moduli).
-
-    Writes ``static.nc`` (surface deflection basin and plane fields) and
-    ``static_table.txt`` (FE vs layered elastic theory at each tyre centre,
-    the same six loads as equal-area circles on the same layers over a
-    half-space of the bottom layer's material) in ``out_dir``.
-    """
-    import xarray as xr
-
-    from pavement.layered_elastic import CircularLoad, ElasticLayer, layered_response
-    from pavement.response import ProbeSet
-
-    if not isinstance(scn, Scenario):
-        scn = load_scenario(scn)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    save_resolved(scn, out / SCENARIO)
-    sim = build_simulation(scn)
-    res = sim.coupling.static_equilibrium(_static_solver(sim, "static"), tol=scn.static.tolerance,
-                                          max_iterations=scn.static.max_iterations)
-    u = sim.pavement.u
-    xy = np.asarray(sim.vehicle.contact_xy(0.0), float)
-    pts = np.column_stack([xy, np.zeros(len(xy))])
-    fe = -ProbeSet(sim.mesh, sim.layers, pts, analysis="static").displacement(u)[:, 2]
-    tyres = sim.vehicle.tyres()
-    layers = [ElasticLayer(ly.E_static, ly.nu, ly.thickness) for ly in sim.layers[:-1]]
-    bottom = sim.layers[-1]
-    layers.append(ElasticLayer(bottom.E_static, bottom.nu, None))
-    loads = [CircularLoad.from_force(x, y, f, p) for (x, y), f, p in zip(xy, res.forces, tyres.pressure) if f > 0]
-    let = -layered_response(layers, loads, pts).displacement[:, 2]
-    rigid = [ElasticLayer(ly.E_static, ly.nu, ly.thickness) for ly in sim.layers]
-    rigid.append(ElasticLayer(1000 * bottom.E_static, bottom.nu, None))
-    let_rigid = -layered_response(rigid, loads, pts).displacement[:, 2]
-    report = StaticReport(tuple(sim.vehicle.contact_names), res.forces, fe, let, let_rigid, float(-u[2, -1].min()),
-                          res.iterations, float(sim.mesh.depth))
-    ds = xr.Dataset(
-        {
-            "deflection": (("y", "x"), -u[2, -1], {"units": "m", "long_name": "surface deflection (positive down)"}),
-            "contact_force": (("contact",), res.forces, {"units": "N", "long_name": "static contact force"}),
-            "fe_deflection": (("contact",), fe, {"units": "m", "long_name": "FE deflection at the tyre centre"}),
-            "let_deflection": (("contact",), let, {"units": "m", "long_name": "layered elastic deflection at the tyre centre (half-space)"}),
-            "let_rigid_deflection": (("contact",), let_rigid, {"units": "m", "long_name": "layered elastic deflection, rigid base at the mesh depth"}),
-        },
-        coords={"x": ("x", sim.mesh.x, {"units": "m"}), "y": ("y", sim.mesh.y, {"units": "m"}),
-                "contact": ("contact", list(sim.vehicle.contact_names))},
-        attrs={"title": scn.title, "analysis": "static (Table 1 compressive moduli)", "iterations": res.iterations},
-    )
-    ds.to_netcdf(out / "static.nc")
-    (out / "static_table.txt").write_text(report.table() + "\n")
-    return report

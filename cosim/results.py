@@ -100,6 +100,7 @@ __all__ = [
     "read_results",
     "truncate_results",
     "quantity_units",
+    "quantity_long_name",
     "SIGN_CONVENTION",
     "DEFAULT_ENERGIES",
 ]
@@ -115,11 +116,19 @@ DEFAULT_ENERGIES = ("kinetic", "strain", "external_work", "damping", "absorbed",
 
 _ENERGY_LONG_NAMES = {
     "kinetic": "kinetic energy of the pavement",
-    "strain": "strain energy of the pavement",
-    "external_work": "work done by the contact loads on the pavement",
-    "damping": "energy dissipated by material (Rayleigh) damping",
+    "strain": "strain energy of the pavement (long-term part in viscoelastic layers)",
+    "external_work": "work done on the pavement by the contact loads, applied forces and boundary reactions",
+    "damping": "energy dissipated by material damping (Rayleigh and viscoelastic creep)",
+    "damping_alpha": "energy dissipated by mass-proportional Rayleigh damping",
+    "damping_beta": "energy dissipated by stiffness-proportional Rayleigh damping",
+    "damping_viscoelastic": "energy dissipated by viscoelastic creep of the Prony branches",
+    "viscoelastic_stored": "energy stored in the viscoelastic Prony branches",
     "absorbed": "energy absorbed by the boundary dashpots",
-    "balance_error": "external_work - (kinetic + strain + damping + absorbed)",
+    "internal_work": "work of the internal and boundary-spring forces",
+    "initial": "energy of the reference (static) state",
+    "total": "total energy: kinetic + strain + viscoelastic stored + damping + absorbed",
+    "balance_error": "energy balance error: total - external_work - initial",
+    "balance_error_rel": "energy balance error relative to the largest energy so far",
 }
 
 _VEHICLE_OUTPUTS = {
@@ -128,6 +137,11 @@ _VEHICLE_OUTPUTS = {
     "cg_az": ("m s-2", "vertical acceleration of the vehicle body mass centre"),
     "pitch": ("rad", "body pitch angle about +y from its static equilibrium (positive nose down)"),
     "roll": ("rad", "body roll angle about +x from its static equilibrium (positive left side up)"),
+    "unsprung_z": ("m", "vertical displacement of the unsprung mass from its static equilibrium"),
+    "front_axle_z": ("m", "vertical displacement of the front axle from its static equilibrium"),
+    "rear_axle_z": ("m", "vertical displacement of the rear axle from its static equilibrium"),
+    "front_axle_roll": ("rad", "front axle roll angle about +x from its static equilibrium (positive left side up)"),
+    "rear_axle_roll": ("rad", "rear axle roll angle about +x from its static equilibrium (positive left side up)"),
 }
 
 _CONTACT_SERIES = {
@@ -142,12 +156,18 @@ _CONTACT_SERIES = {
 }
 
 _SCALAR_SERIES = {
-    "pavement_load": ("N", "total vertical load on the pavement surface, positive down"),
+    "pavement_load": ("N", "total vertical force of the tyres on the pavement surface, positive up "
+                           "(= -sum of contact_force; a truck's weight gives a negative value)"),
     "wall_time": ("s", "wall-clock time since the start of the run"),
 }
 
 _QUANTITY_LONG = {
     "u": "displacement", "v": "velocity", "e": "strain", "s": "stress",
+}
+_COMPONENT_WORDS = {
+    "x": "along x", "y": "along y", "z": "vertical (z)",
+    "xx": "normal xx (longitudinal)", "yy": "normal yy (lateral)", "zz": "normal zz (vertical)",
+    "xy": "shear xy", "xz": "shear xz", "yz": "shear yz",
 }
 
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
@@ -168,10 +188,20 @@ def quantity_units(quantity: str) -> str:
     return "1"
 
 
-def _quantity_long_name(quantity: str) -> str:
-    kind = _QUANTITY_LONG.get(quantity[:1].lower(), quantity)
-    comp = quantity[1:]
-    return f"{kind} {comp}" if comp else kind
+def quantity_long_name(quantity: str) -> str:
+    """Words for a probe/snapshot quantity: ``uz`` -> "vertical (z) displacement u_z", ``exz`` -> "shear xz
+    strain e_xz (tensor, tension positive)"."""
+    q = quantity.lower()
+    kind = _QUANTITY_LONG.get(q[:1])
+    comp = q[1:]
+    if kind is None or comp not in _COMPONENT_WORDS:
+        return quantity
+    text = f"{_COMPONENT_WORDS[comp]} {kind} {q[0]}_{comp}"
+    if kind == "strain":
+        text += " (tensor, tension positive)"
+    elif kind == "stress":
+        text += " (tension positive)"
+    return text
 
 
 @dataclass(frozen=True)
@@ -434,7 +464,7 @@ class ResultsWriter:
                               role="contact_series")
             for p in self.probes:
                 v = self._var(ds, f"probe_{p.name}", "f8", ("time",), p.units or quantity_units(p.quantity),
-                              f"{_quantity_long_name(p.quantity)} at probe {p.name}", role="probe")
+                              f"{quantity_long_name(p.quantity)} at probe {p.name}", role="probe")
                 v.probe_name = p.name
                 v.quantity = p.quantity
                 v.x, v.y, v.z = float(p.x), float(p.y), float(p.z)
@@ -445,7 +475,8 @@ class ResultsWriter:
                 for e in self.energies:
                     rel = e.endswith("_rel")
                     self._var(ds, f"energy_{e}", "f8", ("energy_time",), "1" if rel else "J",
-                              _ENERGY_LONG_NAMES.get(e, f"{'relative ' if rel else ''}energy {e}"), role="energy")
+                              _ENERGY_LONG_NAMES.get(e, f"{'relative ' if rel else ''}energy term {e.replace('_', ' ')}"),
+                              role="energy")
             if self.planes:
                 ds.createDimension("snapshot_time", None)
                 self._var(ds, "snapshot_time", "f8", ("snapshot_time",), "s", "time of the field snapshot",
@@ -497,7 +528,7 @@ class ResultsWriter:
         ydim, xdim = self._dims_of_plane[plane]
         g = self.planes[plane]
         v = self._var(ds, name, "f8", ("snapshot_time", ydim, xdim), quantity_units(field),
-                      f"{_quantity_long_name(field)} on plane {plane}", chunks=(1, g.y.size, g.x.size),
+                      f"{quantity_long_name(field)} on plane {plane}", chunks=(1, g.y.size, g.x.size),
                       role="snapshot")
         v.plane = plane
         v.field = field

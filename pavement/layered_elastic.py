@@ -148,6 +148,13 @@ INTERFACE_TOL = 1e-9
 # --------------------------------------------------------------------------------------
 # Input types
 # --------------------------------------------------------------------------------------
+def _num(x: object) -> str:
+    """A value for an error message: plain Python repr for numbers (``3.0``, not ``np.float64(3.0)``)."""
+    if isinstance(x, (np.integer, np.floating)):
+        return repr(x.item())
+    return repr(x)
+
+
 def _is_real(x: object) -> bool:
     return isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, bool)
 
@@ -173,14 +180,14 @@ class ElasticLayer:
 
     def __post_init__(self) -> None:
         if not _is_real(self.E) or not (math.isfinite(self.E) and self.E > 0):
-            raise ValueError(f"ElasticLayer.E={self.E!r} must be a finite modulus > 0 Pa")
+            raise ValueError(f"ElasticLayer.E={_num(self.E)} must be a finite modulus > 0 Pa")
         if not _is_real(self.nu) or not (-1.0 < self.nu <= 0.5):
-            raise ValueError(f"ElasticLayer.nu={self.nu!r} must satisfy -1 < nu <= 0.5")
+            raise ValueError(f"ElasticLayer.nu={_num(self.nu)} must satisfy -1 < nu <= 0.5")
         t = self.thickness
         if t is not None:
             if not _is_real(t) or math.isnan(t) or not t > 0:
                 raise ValueError(
-                    f"ElasticLayer.thickness={t!r} must be > 0 m (or None / inf for the bottom half-space)"
+                    f"ElasticLayer.thickness={_num(t)} must be > 0 m (or None / inf for the bottom half-space)"
                 )
 
     @property
@@ -213,19 +220,19 @@ class CircularLoad:
         for name in ("x", "y"):
             v = getattr(self, name)
             if not _is_real(v) or not math.isfinite(v):
-                raise ValueError(f"CircularLoad.{name}={v!r} must be a finite coordinate [m]")
+                raise ValueError(f"CircularLoad.{name}={_num(v)} must be a finite coordinate [m]")
         if not _is_real(self.radius) or not (math.isfinite(self.radius) and self.radius > 0):
-            raise ValueError(f"CircularLoad.radius={self.radius!r} must be a finite radius > 0 m")
+            raise ValueError(f"CircularLoad.radius={_num(self.radius)} must be a finite radius > 0 m")
         if not _is_real(self.pressure) or not math.isfinite(self.pressure):
-            raise ValueError(f"CircularLoad.pressure={self.pressure!r} must be a finite pressure [Pa] (> 0 downward)")
+            raise ValueError(f"CircularLoad.pressure={_num(self.pressure)} must be a finite pressure [Pa] (> 0 downward)")
 
     @classmethod
     def from_force(cls, x: float, y: float, force: float, pressure: float) -> "CircularLoad":
         """Load of total ``force`` [N] > 0 at ``pressure`` [Pa] > 0; ``radius = sqrt(F / (pi p))``."""
         if not _is_real(force) or not (math.isfinite(force) and force > 0):
-            raise ValueError(f"force={force!r} must be a finite force > 0 N")
+            raise ValueError(f"force={_num(force)} must be a finite force > 0 N")
         if not _is_real(pressure) or not (math.isfinite(pressure) and pressure > 0):
-            raise ValueError(f"pressure={pressure!r} must be a finite pressure > 0 Pa")
+            raise ValueError(f"pressure={_num(pressure)} must be a finite pressure > 0 Pa")
         return cls(float(x), float(y), math.sqrt(force / (math.pi * pressure)), float(pressure))
 
     @property
@@ -589,11 +596,11 @@ def _validate_layers(layers: Sequence[ElasticLayer]) -> None:
         last = i == len(layers) - 1
         if last and not ly.is_halfspace:
             raise ValueError(
-                f"layers[{i}].thickness={ly.thickness!r}: the last layer must be the half-space (thickness None)"
+                f"layers[{i}].thickness={_num(ly.thickness)}: the last layer must be the half-space (thickness None)"
             )
         if not last and ly.is_halfspace:
             raise ValueError(
-                f"layers[{i}].thickness={ly.thickness!r}: only the last layer may be a half-space; "
+                f"layers[{i}].thickness={_num(ly.thickness)}: only the last layer may be a half-space; "
                 "upper layers need a finite thickness > 0 m"
             )
 
@@ -668,15 +675,15 @@ def layered_response(
         raise ValueError("points must be finite [m]")
     if np.any(pts[:, 2] > 0):
         bad = int(np.argmax(pts[:, 2] > 0))
-        raise ValueError(f"points[:, 2] (z) must be <= 0 (z up, surface at 0); points[{bad}] has z={pts[bad, 2]!r}")
+        raise ValueError(f"points[:, 2] (z) must be <= 0 (z up, surface at 0); points[{bad}] has z={_num(pts[bad, 2])}")
     if interface_side not in ("below", "above"):
         raise ValueError(f"interface_side={interface_side!r} must be 'below' or 'above'")
     if not (isinstance(n_gauss, (int, np.integer)) and 2 <= n_gauss <= 200):
-        raise ValueError(f"n_gauss={n_gauss!r} must be an integer in [2, 200]")
+        raise ValueError(f"n_gauss={_num(n_gauss)} must be an integer in [2, 200]")
     if not (math.isfinite(panel_fraction) and 0 < panel_fraction <= 4):
-        raise ValueError(f"panel_fraction={panel_fraction!r} must be in (0, 4]")
+        raise ValueError(f"panel_fraction={_num(panel_fraction)} must be in (0, 4]")
     if not (math.isfinite(tail) and 5 <= tail <= 200):
-        raise ValueError(f"tail={tail!r} must be in [5, 200]")
+        raise ValueError(f"tail={_num(tail)} must be in [5, 200]")
 
     n_layers = len(layers)
     if isinstance(bonded, (bool, np.bool_)):
@@ -851,22 +858,52 @@ def _parse_layers(text: str) -> list[ElasticLayer]:
     return out
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Command-line entry: print the response table.
+LAYERED_COLUMNS = ("x", "y", "z", "ux", "uy", "uz", "sxx", "syy", "szz", "syz", "sxz", "sxy",
+                   "exx", "eyy", "ezz", "eyz", "exz", "exy")
+"""Columns of the command-line output: point [m], displacement [m], stress [Pa], tensor strain [-]."""
 
-    ``python -m pavement.layered_elastic --layers "E,nu,h;...;E,nu" --load x,y,force,pressure
-    [--load ...] --points "x,y,z;..."`` (use ``--load=-0.16,0,...`` for negative x).
+_EPILOG = """\
+units and signs: SI (m, N, Pa); z up, the surface is z = 0, points below it have z < 0;
+stresses and strains positive in tension; tensor shear strains (e_xz = gamma_xz / 2).
+
+negative numbers: an option value that starts with "-" must be attached with "=",
+e.g. --load=-0.16,0,26160,0.7e6 or --points="-0.16,0,-0.15" (otherwise it reads as an option).
+
+example (Table 1 asphalt on a 80 MPa half-space, one 26.16 kN tyre at 0.7 MPa):
+  %(prog)s --layers "3e9,0.35,0.15;80e6,0.4" --load 0,0,26160,0.7e6 --points "0,0,0;0,0,-0.15" --format csv
+"""
+
+
+def main(argv: Sequence[str] | None = None, prog: str = "python -m pavement.layered_elastic") -> int:
+    """Command-line entry: print the response at the points as a table, CSV or JSON.
+
+    ``PROG --layers "E,nu,h;...;E,nu" --load x,y,force,pressure [--load ...] --points "x,y,z;..."
+    [--format table|csv|json]`` (use ``--load=-0.16,0,...`` for negative x).
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        Arguments (default ``sys.argv[1:]``).
+    prog : str
+        Program name shown in the usage line (``cosim layered`` from the cosim CLI).
     """
     ap = argparse.ArgumentParser(
-        prog="python -m pavement.layered_elastic",
-        description="Multilayer linear-elastic (Burmister) response to uniform circular loads (SI units, z up, "
-        "tension positive, tensor shear strains).",
+        prog=prog,
+        description="Multilayer linear-elastic (Burmister) response to uniform circular loads.",
+        epilog=_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    ap.add_argument("--layers", required=True, help='"E,nu,h;E,nu,h;...;E,nu" [Pa, -, m]; last = half-space')
-    ap.add_argument("--load", action="append", required=True, help="x,y,force,pressure [m, m, N, Pa]; repeatable")
-    ap.add_argument("--points", required=True, help='"x,y,z;x,y,z;..." [m], z <= 0')
-    ap.add_argument("--unbonded", action="store_true", help="frictionless interfaces")
-    ap.add_argument("--interface-side", choices=("below", "above"), default="below")
+    ap.add_argument("--layers", required=True, help='"E,nu,h;E,nu,h;...;E,nu" [Pa, -, m], top first; the last layer'
+                    " has no thickness (half-space)")
+    ap.add_argument("--load", action="append", required=True,
+                    help="x,y,force,pressure [m, m, N, Pa] of one circular load (radius from force/pressure); repeatable")
+    ap.add_argument("--points", required=True, help='"x,y,z;x,y,z;..." evaluation points [m], z <= 0')
+    ap.add_argument("--unbonded", action="store_true", help="frictionless interfaces (default: fully bonded)")
+    ap.add_argument("--interface-side", choices=("below", "above"), default="below",
+                    help="for a point on a layer interface: take the material (strains, horizontal stresses) of the"
+                    " layer below (default) or above")
+    ap.add_argument("--format", choices=("table", "csv", "json"), default="table",
+                    help="output format: aligned table (default), CSV with a header row, or JSON records")
     args = ap.parse_args(argv)
     try:
         layers = _parse_layers(args.layers)
@@ -879,13 +916,24 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValueError as exc:
         ap.error(str(exc))
         return 2  # pragma: no cover
-    cols = ["x", "y", "z", "ux", "uy", "uz", "sxx", "syy", "szz", "syz", "sxz", "sxy",
-            "exx", "eyy", "ezz", "eyz", "exz", "exy"]
-    print("# displacement [m], stress [Pa] (tension +), tensor strain [-]; layer index = material used")
-    print(" ".join(f"{c:>13s}" for c in cols) + "  layer")
-    for i in range(res.points.shape[0]):
-        row = np.concatenate([res.points[i], res.displacement[i], res.stress[i], res.strain[i]])
-        print(" ".join(f"{v:13.5e}" for v in row) + f"  {int(res.layer_index[i]):5d}")
+    rows = [np.concatenate([res.points[i], res.displacement[i], res.stress[i], res.strain[i]])
+            for i in range(res.points.shape[0])]
+    if args.format == "csv":
+        print(",".join(LAYERED_COLUMNS) + ",layer")
+        for i, row in enumerate(rows):
+            print(",".join(f"{v:.10g}" for v in row) + f",{int(res.layer_index[i])}")
+    elif args.format == "json":
+        import json
+
+        recs = [{**{c: float(v) for c, v in zip(LAYERED_COLUMNS, row)}, "layer": int(res.layer_index[i])}
+                for i, row in enumerate(rows)]
+        print(json.dumps({"units": {"x,y,z,u*": "m", "s*": "Pa", "e*": "1 (tensor, tension positive)"},
+                          "points": recs}, indent=1))
+    else:
+        print("# displacement [m], stress [Pa] (tension +), tensor strain [-]; layer index = material used")
+        print(" ".join(f"{c:>13s}" for c in LAYERED_COLUMNS) + "  layer")
+        for i, row in enumerate(rows):
+            print(" ".join(f"{v:13.5e}" for v in row) + f"  {int(res.layer_index[i]):5d}")
     return 0
 
 

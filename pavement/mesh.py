@@ -81,11 +81,11 @@ def graded_axis(
         Strictly increasing node coordinates including both ends.
     """
     if not stop > start:
-        raise ValueError(f"axis needs start < stop, got {start!r}, {stop!r}")
+        raise ValueError(f"axis needs start < stop, got start={float(start):g}, stop={float(stop):g}")
     if not (0 < h_min <= h_max):
-        raise ValueError(f"element sizes need 0 < h_min <= h_max, got h_min={h_min!r}, h_max={h_max!r}")
+        raise ValueError(f"element sizes need 0 < h_min <= h_max, got h_min={float(h_min):g}, h_max={float(h_max):g}")
     if growth < 1.0:
-        raise ValueError(f"growth={growth!r} must be >= 1")
+        raise ValueError(f"growth={float(growth):g} must be >= 1")
     pts = sorted({start, stop, *[b for b in breakpoints if start < b < stop]})
     nodes = [np.array([start])]
     for p, q in zip(pts[:-1], pts[1:]):
@@ -257,7 +257,7 @@ def layered_mesh(
         raise ValueError("thicknesses must list at least one layer")
     for i, t in enumerate(thicknesses):
         if not (t > 0 and math.isfinite(t)):
-            raise ValueError(f"thicknesses[{i}]={t!r} must be > 0 m")
+            raise ValueError(f"thicknesses[{i}]={float(t):g} must be > 0 m")
     xr = (0.0, float(length)) if np.isscalar(length) else (float(length[0]), float(length[1]))
     yr = (-0.5 * float(width), 0.5 * float(width)) if np.isscalar(width) else (float(width[0]), float(width[1]))
     depth = float(sum(thicknesses))

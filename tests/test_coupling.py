@@ -372,7 +372,7 @@ def test_unstable_run_stops_with_diagnosis_and_saved_state(tmp_path, monkeypatch
 
 @pytest.mark.integration
 def test_coupled_static_state_reuses_one_solver_setup(tmp_path, monkeypatch):
-    """The coupled static iteration of `cosim run` (cosim.jobs._static_solver: one StaticSolver,
+    """The coupled static iteration of `cosim run` (cosim.jobs.static_solver: one StaticSolver,
     warm-started CG) gives the state of a fresh solve_static per call (the former behaviour) to the
     CG tolerance: contact forces to 1e-9 relative (measured 1e-12), displacement and reactions to
     1e-7 of their largest values (measured 2e-9 and 9e-9; rtol 1e-8). It assembles the stiffness
@@ -417,7 +417,7 @@ def test_coupled_static_state_reuses_one_solver_setup(tmp_path, monkeypatch):
     monkeypatch.setattr(pyamg, "smoothed_aggregation_solver", counted_sa)
     monkeypatch.setattr(st.StaticSolver, "solve", recorded_solve)
     sim = build_simulation(scn)
-    res = sim.coupling.static_equilibrium(jobs._static_solver(sim, "dynamic"), tol=scn.static.tolerance,
+    res = sim.coupling.static_equilibrium(jobs.static_solver(sim, "dynamic"), tol=scn.static.tolerance,
                                           max_iterations=scn.static.max_iterations)
     its = [n for _, n in calls["iterations"]]
     assert len(its) == res.iterations + 1 >= 3

@@ -277,7 +277,7 @@ def test_coupled_run_starts_relaxed_without_transient(tmp_path):
 
     from cosim.build import build_simulation
     from cosim.config import load_builtin, override
-    from cosim.jobs import _static_solver, run_scenario
+    from cosim.jobs import static_solver, run_scenario
 
     changes = {"pavement.layers_preset": "table1_viscoelastic", "pavement.damping_ratio": 0.0,
                "pavement.mesh": {"length": 9.0, "width": 4.0, "h_fine": 0.2, "h_max": 0.6, "growth": 1.4,
@@ -288,7 +288,7 @@ def test_coupled_run_starts_relaxed_without_transient(tmp_path):
 
     def kinetic_after(relaxed: bool) -> float:
         sim = build_simulation(override(scn, {"run.speed_kmh": 0.01}))
-        solve = _static_solver(sim, "dynamic")
+        solve = static_solver(sim, "dynamic")
         if not relaxed:
             from pavement.static import solve_static
 
