@@ -218,7 +218,10 @@ def build_simulation(scn: Scenario, *, check_memory: bool = True, static_analysi
     layers = scn.pavement.build_layers()
     need = ExplicitSolver.estimate_memory(mesh, layers=layers)
     have = available_memory()
-    logger.info("mesh: %s; explicit solver memory estimate %.1f MiB", mesh.summary_dict(), need / 2**20)
+    logger.info("mesh: %d elements, %d nodes, %g x %g x %g m; explicit solver memory estimate %.1f MiB", mesh.n_elements,
+                mesh.n_nodes, mesh.bounds[0][1] - mesh.bounds[0][0], mesh.bounds[1][1] - mesh.bounds[1][0], mesh.depth,
+                need / 2**20)
+    logger.debug("mesh: %s", mesh.summary_dict())
     if check_memory and need > 0.8 * have:
         raise ScenarioError([f"pavement.mesh: the mesh of {mesh.n_elements} elements needs about {need / 2**30:.2f} GiB,"
                              f" more than 80 % of the {have / 2**30:.2f} GiB available; coarsen it (h_fine, h_max, growth)"],

@@ -51,7 +51,7 @@ def parse_set(items: list[str] | None) -> dict:
 
 def load_with_overrides(source, items: list[str] | None):
     """A scenario (or its TOML path) with ``--set`` overrides applied and the whole re-validated."""
-    from cosim.config import Scenario, load_scenario, override
+    from cosim.config import Scenario, ScenarioError, load_scenario, override
 
     changes = parse_set(items)
     if isinstance(source, Scenario):
@@ -66,7 +66,10 @@ def load_with_overrides(source, items: list[str] | None):
             changes[b] = None
         elif b in changes and a not in changes:
             changes[a] = None
-    return override(scn, changes, base_dir=base)
+    try:
+        return override(scn, changes, base_dir=base)
+    except ScenarioError as exc:
+        raise ScenarioError(exc.errors, f"{'the scenario' if base is None else source} with --set") from None
 
 
 def _setup_logging(args) -> None:

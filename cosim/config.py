@@ -79,7 +79,8 @@ Schema (SI units; defaults in brackets; "req." = required)
                 layer (optional: picks the side of an interface; z must lie in it)
     [output]    sample_every = 10 (>= 1), snapshot_times = [] [s] (within the run), snapshot_planes =
                 ["surface"] ("surface", "<layer>_top", "<layer>_bottom"), snapshot_fields = ["uz", "sxz"],
-                vtk = false, flush_seconds = 5.0 (> 0)
+                vtk = false (true: ParaView files fields_<step>.vtu + fields.pvd at the snapshot times, which
+                must then be given), flush_seconds = 5.0 (> 0)
     [checkpoint] every = 0 (steps; 0 => off), keep = 2 (>= 1)
 
 The resolved scenario (every default filled in) is written next to the
@@ -1068,6 +1069,9 @@ class Scenario:
                             ctx.error(f"{k}.z", p.z, f"must lie in layer {p.layer!r}, z in [{lo:g}, {hi:g}] m")
         # output
         if out is not INVALID:
+            if out.vtk and not out.snapshot_times:
+                ctx.error("output.vtk", True, "writes the fields at output.snapshot_times, which is empty; give the"
+                          " times [s] of the fields, e.g. snapshot_times = [0.1, 0.2]")
             if planes is not None:
                 for i, pl in enumerate(out.snapshot_planes):
                     if pl not in planes:

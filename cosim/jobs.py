@@ -55,7 +55,7 @@ def static_solver(sim: Simulation, analysis: str):
     def solve(f_surface):
         res = solver.solve(f_surface, x0=last[0])
         last[0] = res.u
-        logger.info("static solve: %s", {k: v for k, v in res.info.items() if isinstance(v, (int, float, str))})
+        logger.debug("static solve: %s", {k: v for k, v in res.info.items() if isinstance(v, (int, float, str))})
         return res.u, res.reactions
 
     solve.solver = solver
@@ -118,6 +118,11 @@ def _plan(sim: Simulation) -> RecordPlan:
 
 def _callbacks(sim: Simulation, writer, out_dir: Path):
     samplers = _plane_samplers(sim) if sim.scenario.output.snapshot_times else {}
+    series = None
+    if sim.scenario.output.vtk:
+        from cosim.vtk import VtkSeries
+
+        series = VtkSeries(out_dir, sim.mesh, sim.layers)
 
     def snapshot(coupling, n):
         ve = coupling.pavement.viscoelastic
@@ -125,10 +130,8 @@ def _callbacks(sim: Simulation, writer, out_dir: Path):
             for f, arr in ps.fields(coupling.pavement.u, coupling.pavement.v, sim.scenario.output.snapshot_fields,
                                     None if ve is None else ve.Q).items():
                 writer.write_snapshot(plane, coupling.time, f, arr)
-        if sim.scenario.output.vtk:
-            from cosim.vtk import write_vtk
-
-            write_vtk(out_dir / f"field_{n:09d}.vtu", sim.mesh, coupling.pavement.u, coupling.pavement.v)
+        if series is not None:
+            series.write(n, coupling.time, coupling.pavement.u, coupling.pavement.v, None if ve is None else ve.Q)
 
     def checkpoint(coupling, n):
         from cosim.checkpoint import save_checkpoint
@@ -212,7 +215,8 @@ def run_scenario(scn: Scenario | str | os.PathLike, out_dir: str | os.PathLike, 
                                               max_iterations=scn.static.max_iterations)
         static_info = {"iterations": res.iterations, "change": res.change, "forces": res.forces.tolist(),
                        "wall_s": _time.perf_counter() - t0}
-        logger.info("coupled static state: %d iterations, contact forces %s N", res.iterations, np.round(res.forces, 1))
+        logger.info("coupled static state: %d iterations, contact forces %.1f to %.1f N (sum %.1f N)", res.iterations,
+                    float(np.min(res.forces)), float(np.max(res.forces)), float(np.sum(res.forces)))
     else:
         forces = np.asarray(sim.vehicle.static_equilibrium(np.zeros(len(sim.vehicle.contact_names))), float)
         sim.coupling.f_now[:] = forces
@@ -220,6 +224,8 @@ def run_scenario(scn: Scenario | str | os.PathLike, out_dir: str | os.PathLike, 
     writer = _open_writer(sim, out / RESULTS)
     n_end = sim.n_steps if stop_after_steps is None else min(sim.n_steps, int(stop_after_steps))
     summary = _simulate_into(sim, out, writer, n_end, progress)
+    if summary.status == "finished" and summary.steps < sim.n_steps:
+        summary.status = "stopped"  # stop_after_steps: not the end of the scenario (cosim resume continues it)
     return _finish(sim, summary, out, static_info)
 
 
@@ -243,6 +249,21 @@ def _guarded(sim: Simulation, out: Path, fn):
         raise
 
 
+def _finished_summary(out: Path) -> RunSummary | None:
+    """The summary of a run in ``out`` that reached its end (``summary.json`` with status "finished"), else None."""
+    path = out / SUMMARY
+    if not path.exists():
+        return None
+    try:
+        info = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    if info.get("status") != "finished":
+        return None
+    return RunSummary(steps=int(info["steps"]), time=float(info["time"]), wall=0.0, status="finished",
+                      timers=dict(info.get("timers_s") or {}))
+
+
 def resume_run(out_dir: str | os.PathLike, *, progress: bool = True) -> RunSummary:
     """Continue a killed or interrupted run from its newest valid checkpoint.
 
@@ -257,6 +278,10 @@ def resume_run(out_dir: str | os.PathLike, *, progress: bool = True) -> RunSumma
     if not scn_path.exists():
         raise FileNotFoundError(f"{out}: no {SCENARIO} here; is this the output folder of a 'cosim run'?")
     scn = load_scenario(scn_path)
+    done = _finished_summary(out)
+    if done is not None:
+        logger.info("%s: the run already finished (%d steps to t = %.6f s); nothing to resume", out, done.steps, done.time)
+        return done
     step, state = load_latest_checkpoint(out / CHECKPOINTS)
     if state["meta"]["fingerprint"] != scenario_fingerprint(scn):
         raise ScenarioError([f"{scn_path}: the scenario changed since the checkpoint was written; cannot resume"], str(scn_path))

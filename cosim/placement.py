@@ -24,12 +24,29 @@ patch edge to mesh end [m]  axle centre to end [m]  FE deflection above theory
 
 Beyond about 1.3 m the differences (-6 to +4 % between the tyres and
 positions) are the mesh's own discretisation error, which depends on where the
-patch sits on the 0.1 m element grid. A tyre whose patch comes within
-:data:`EDGE_WARN_DISTANCE` (1.25 m, where the table gives +5 %) of an end at rest
-(the static start) or during the run is reported with the error that distance
-implies (interpolated in :data:`EDGE_ERROR_TABLE`); the sides are rollers too
-and are checked against the same distance (see :data:`SIDE_ERROR_TABLE` for
-what was measured there). The error concerns responses near that tyre; probes
+patch sits on the 0.1 m element grid.
+
+The sides (also rollers) matter less. Measured the same way, the truck at
+mid-length (front axle at x = 10.8 m) and moved sideways with
+``run.lateral_offset`` on the 4 m wide ``demo`` mesh, or the mesh widened to
+6 and 8 m (right rear outer tyre; patch half-width 0.080 m):
+
+=====================================  ==========================
+patch edge to mesh side [m]            FE deflection above theory
+=====================================  ==========================
+0.43 (offset -0.4 m)                   +16 %
+0.63 (offset -0.2 m)                   +12 %
+0.83 (``demo`` as is)                  +4 %
+1.83 (6 m wide)                        -6 %
+2.83 (8 m wide)                        +2 %
+=====================================  ==========================
+
+(closer than 0.3 m is refused: ``cosim.build.SIDE_MARGIN``). A tyre whose patch
+comes within :data:`EDGE_WARN_DISTANCE` (1.25 m, where the first table gives
++5 %) of an end, or within :data:`SIDE_WARN_DISTANCE` (0.75 m, +7 %) of a side,
+at rest (the static start) or during the run is reported with the error that
+distance implies (interpolated in :data:`EDGE_ERROR_TABLE` /
+:data:`SIDE_ERROR_TABLE`). The error concerns responses near that tyre; probes
 far from the edge are not affected.
 
 >>> from cosim.placement import preset_table                 # doctest: +SKIP
@@ -46,22 +63,33 @@ import numpy as np
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["EDGE_ERROR_TABLE", "EDGE_WARN_DISTANCE", "edge_error", "edge_warnings", "preset_rows", "preset_table",
-           "PresetRow"]
+__all__ = ["EDGE_ERROR_TABLE", "SIDE_ERROR_TABLE", "EDGE_WARN_DISTANCE", "SIDE_WARN_DISTANCE", "edge_error", "edge_warnings", "preset_rows", "preset_table",
+           "PresetRow", "truck_footprint"]
 
 EDGE_ERROR_TABLE: tuple[tuple[float, float], ...] = (
     (0.083, 67.2), (0.283, 52.0), (0.583, 30.7), (0.883, 14.7), (1.383, 1.0), (1.883, -1.6), (2.883, 2.2), (5.083, 4.2))
 """Measured ``(gap [m], excess deflection [%])`` pairs, gap = patch edge to the mesh end, rear tyres (worst of
 outer/inner); see the module docstring for how they were measured."""
 
+SIDE_ERROR_TABLE: tuple[tuple[float, float], ...] = (
+    (0.425, 15.9), (0.625, 12.3), (0.825, 4.2), (1.825, -6.3), (2.825, 2.3))
+"""Measured ``(gap [m], excess deflection [%])`` pairs, gap = patch edge to the mesh side (right rear outer tyre)."""
+
 EDGE_WARN_DISTANCE = 1.25
-"""Gap [m] from a patch edge to the mesh boundary below which a warning is logged."""
+"""Gap [m] from a patch edge to a mesh end (x) below which a warning is logged."""
+
+SIDE_WARN_DISTANCE = 0.75
+"""Gap [m] from a patch edge to a mesh side (y) below which a warning is logged."""
 
 
-def edge_error(gap: float) -> float:
-    """Deflection error [%] measured at a patch-edge-to-boundary ``gap`` [m] (linear interpolation, clipped)."""
-    g = np.array([p[0] for p in EDGE_ERROR_TABLE])
-    e = np.array([p[1] for p in EDGE_ERROR_TABLE])
+def edge_error(gap: float, side: bool = False) -> float:
+    """Deflection error [%] measured at a patch-edge-to-boundary ``gap`` [m] (linear interpolation, clipped).
+
+    ``side``: the gap is to a side (y) of the mesh rather than an end (x).
+    """
+    table = SIDE_ERROR_TABLE if side else EDGE_ERROR_TABLE
+    g = np.array([p[0] for p in table])
+    e = np.array([p[1] for p in table])
     return float(np.interp(gap, g, e))
 
 
@@ -102,7 +130,7 @@ def edge_warnings(sim, *, at_rest_only: bool = False) -> list[str]:
     xy0 = np.asarray(sim.vehicle.contact_xy(0.0), float)
     xy1 = np.asarray(sim.vehicle.contact_xy(t_end), float)
     rest = "at rest" if at_rest_only else "at rest (the static start)"
-    out: list[str] = []
+    found: dict[tuple, list[str]] = {}
     for i, name in enumerate(sim.vehicle.contact_names):
         x_a, x_b = sorted((float(xy0[i, 0]), float(xy1[i, 0])))
         y = float(xy0[i, 1])
@@ -110,17 +138,24 @@ def edge_warnings(sim, *, at_rest_only: bool = False) -> list[str]:
             continue
         gap_start = x_a - hl[i] - x_lo
         checks = [
-            (f"start x = {x_lo:g} m", max(gap_start, 0.0), rest if gap_start >= 0 else "when it enters from the approach"),
-            (f"end x = {x_hi:g} m", x_hi - (x_b + hl[i]), rest if at_rest_only else f"at the end of the run (t = {t_end:g} s)"),
-            (f"side y = {y_lo:g} m", y - hw[i] - y_lo, "at rest and during the run"),
-            (f"side y = {y_hi:g} m", y_hi - (y + hw[i]), "at rest and during the run"),
+            (f"start x = {x_lo:g} m", max(gap_start, 0.0), rest if gap_start >= 0 else "when it enters from the approach",
+             False),
+            (f"end x = {x_hi:g} m", x_hi - (x_b + hl[i]), rest if at_rest_only else f"at the end of the run (t = {t_end:g} s)",
+             False),
+            (f"side y = {y_lo:g} m", y - hw[i] - y_lo, "all along", True),
+            (f"side y = {y_hi:g} m", y_hi - (y + hw[i]), "all along", True),
         ]
-        for where, gap, when in checks:
-            if gap < EDGE_WARN_DISTANCE:
-                out.append(f"tyre {name!r}: its patch comes within {max(gap, 0.0):.2f} m of the mesh {where} {when}"
-                           f" (warning below {EDGE_WARN_DISTANCE:g} m): measured deflection error near that tyre about"
-                           f" +{edge_error(max(gap, 0.0)):.0f} % (cosim.placement); keep tyres farther from the edges"
-                           f" (run.x_start, run.duration) or use a longer mesh")
+        for where, gap, when, side in checks:
+            if gap < (SIDE_WARN_DISTANCE if side else EDGE_WARN_DISTANCE):
+                found.setdefault((where, when, side, round(max(gap, 0.0), 2)), []).append(name)
+    out: list[str] = []
+    for (where, when, side, gap), names in found.items():
+        limit = SIDE_WARN_DISTANCE if side else EDGE_WARN_DISTANCE
+        fix = "run.lateral_offset or a wider mesh" if side else "run.x_start / run.duration or a longer mesh"
+        who = f"tyre {names[0]!r} is" if len(names) == 1 else f"tyres {', '.join(repr(n) for n in names)} are"
+        out.append(f"{who} {gap:.2f} m from the mesh {where} {when} (warned below {limit:g} m): deflections near"
+                   f" {'it' if len(names) == 1 else 'them'} are about +{edge_error(gap, side):.0f} % too large"
+                   f" (measured, cosim.placement); change {fix}")
     for w in out:
         logger.warning("%s", w)
     return out
@@ -141,9 +176,10 @@ class PresetRow:
     travel_clear: float
 
 
-def _truck_footprint() -> tuple[float, float]:
-    """(span [m] from the rear patch's back edge to the front patch's front edge, largest patch half-width [m])
-    of the default truck (EQ1168G1, standard load, the default PCA rectangle patch)."""
+def truck_footprint() -> tuple[float, float]:
+    """(span [m] from the rear patch's back edge to the front patch's front edge, rear offset [m] of that edge
+    behind the reference point) of the default truck (EQ1168G1, standard load, the default PCA rectangle patch,
+    sized at twice the static load like the path check)."""
     from cosim.config import load_builtin
     from cosim.build import build_vehicle
     from cosim.tyre import PatchModel
@@ -154,10 +190,12 @@ def _truck_footprint() -> tuple[float, float]:
     pm = PatchModel(shape=t.patch_shape, length_rule=t.length_rule, aspect=t.aspect, profile=t.profile,
                     bowl_peak_ratio=t.bowl_peak_ratio, bowl_radius=t.bowl_radius)
     tyres = v.tyres()
-    fz = np.asarray(v.static_equilibrium(np.zeros(len(v.contact_names))), float)
+    # the patch at twice the static load, as the path check of cosim.build (a run that fits passes it)
+    fz = 2.0 * np.asarray(v.static_equilibrium(np.zeros(len(v.contact_names))), float)
     length, width = pm.dimensions(fz, tyres.pressure, tyres.width)
-    x = np.asarray(v.contact_xy(0.0), float)[:, 0]
-    return float(np.max(x + 0.5 * length) - np.min(x - 0.5 * length)), float(0.5 * np.max(width))
+    x = np.asarray(v.contact_xy(0.0), float)[:, 0] - scn.run.x_start
+    back = float(np.min(x - 0.5 * length))
+    return float(np.max(x + 0.5 * length)) - back, -back
 
 
 def preset_rows() -> list[PresetRow]:
@@ -169,7 +207,7 @@ def preset_rows() -> list[PresetRow]:
     """
     from pavement.mesh import PRESETS, preset_mesh
 
-    span, _ = _truck_footprint()
+    span, _ = truck_footprint()
     rows = []
     for name in PRESETS:
         m = preset_mesh(name)
@@ -185,9 +223,9 @@ def preset_table(speed_kmh: float = 60.0) -> str:
     if not (speed_kmh > 0 and math.isfinite(speed_kmh)):
         raise ValueError(f"speed_kmh={speed_kmh:g} must be a finite speed > 0 km/h")
     v = speed_kmh / 3.6
-    span, _ = _truck_footprint()
+    span, back = truck_footprint()
     lines = [f"mesh presets (pavement.mesh.preset); default truck EQ1168G1: {span:.2f} m from the rear patch's back"
-             f" edge to the front patch's front edge",
+             f" edge to the front patch's front edge (patches at twice the static load, as the path check)",
              f"{'preset':<8}{'size L x W x D [m]':>22}{'elements':>11}{'nodes':>11}{'h_min [m]':>10}"
              f"{'longest run at ' + format(speed_kmh, 'g') + ' km/h [s]':>30}{'clear of edges [s]':>20}"]
     for r in preset_rows():
@@ -195,8 +233,10 @@ def preset_table(speed_kmh: float = 60.0) -> str:
         clear = f"{r.travel_clear / v:.3f}" if r.travel_clear > 0 else "-"
         lines.append(f"{r.name:<8}{f'{r.length:g} x {r.width:g} x {r.depth:g}':>22}{r.elements:>11,d}{r.nodes:>11,d}"
                      f"{r.h_min:>10.3f}{fit:>30}{clear:>20}")
-    lines.append(f"longest run: every patch stays on the mesh (start with the rear patch at the mesh start); clear of edges:"
-                 f" every patch at least {EDGE_WARN_DISTANCE:g} m from both ends (run.x_start = rear offset +"
-                 f" {EDGE_WARN_DISTANCE:g} m), below which cosim warns (deflection error about"
-                 f" +{edge_error(EDGE_WARN_DISTANCE):.0f} % at {EDGE_WARN_DISTANCE:g} m, +{edge_error(0.1):.0f} % at 0.1 m)")
+    lines.append(f"longest run: every patch stays on the mesh, starting with run.x_start = mesh start + {back:.3f} m"
+                 f" (the rear patch at the mesh start); clear of edges: every patch at least {EDGE_WARN_DISTANCE:g} m from"
+                 f" both ends (run.x_start = mesh start + {back + EDGE_WARN_DISTANCE:.3f} m). Closer than"
+                 f" {EDGE_WARN_DISTANCE:g} m to an end or {SIDE_WARN_DISTANCE:g} m to a side cosim warns: deflections"
+                 f" there are too large by about +{edge_error(EDGE_WARN_DISTANCE):.0f} % at {EDGE_WARN_DISTANCE:g} m and"
+                 f" +{edge_error(0.1):.0f} % at 0.1 m from an end (measured, cosim.placement)")
     return "\n".join(lines)

@@ -49,7 +49,7 @@ class RunSummary:
     steps: int
     time: float
     wall: float
-    status: str  # "finished", "interrupted"
+    status: str  # "finished", "interrupted", "stopped" (step_callback or stop_after_steps)
     timers: dict[str, float] = field(default_factory=dict)
 
 
@@ -98,16 +98,17 @@ def simulate(
     checkpoint : callable ``(coupling, step)``, optional
         Called every ``plan.checkpoint_every`` steps (after the writer flushed).
     progress : bool
-        Show a progress bar with elapsed time and ETA on stderr.
+        Show the progress in simulated time (:class:`cosim.progress.SimProgress`): a bar with elapsed
+        time and ETA when stderr is a terminal, an INFO log line every 10 % otherwise.
     step_callback : callable, optional
         Called after every sample with the coupling; returning ``False`` stops the run.
     """
-    from tqdm import tqdm
+    from cosim.progress import SimProgress
 
     wall0 = _time.perf_counter()
     start = coupling.n
     snaps = set(int(s) for s in plan.snapshot_steps)
-    bar = tqdm(total=n_steps, initial=start, disable=not progress, unit="step", dynamic_ncols=True, mininterval=0.5)
+    bar = SimProgress(coupling.t0 + n_steps * coupling.dt, coupling.time, enabled=progress)
     status = "finished"
     last_sampled = [start - 1]  # a resumed run's results were cut back to before step `start`
 
@@ -143,12 +144,12 @@ def simulate(
                     writer.flush()
                 checkpoint(coupling, n)
             if n % 200 == 0:
-                bar.update(n - bar.n)
+                bar.update(coupling.time, n)
     except KeyboardInterrupt:
         status = "interrupted"
         logger.warning("interrupted at step %d (t = %.6f s); results are kept up to this step", coupling.n, coupling.time)
     finally:
-        bar.update(coupling.n - bar.n)
+        bar.update(coupling.time, coupling.n)
         bar.close()
         if writer is not None:
             writer.flush()

@@ -48,7 +48,7 @@ from cosim.config import Scenario, load_scenario, save_resolved
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["StaticReport", "ResponseRow", "static_analysis", "STATIC_FILE", "STATIC_TABLE", "VOIGT"]
+__all__ = ["StaticReport", "ResponseRow", "static_analysis", "at_rest_scenario", "display_scale", "STATIC_FILE", "STATIC_TABLE", "VOIGT"]
 
 STATIC_FILE = "static.nc"
 STATIC_TABLE = "static_table.txt"
@@ -214,7 +214,7 @@ def _critical_points(sim, xy: np.ndarray) -> list[tuple[str, str, float, str]]:
     return pts
 
 
-def _static_scenario(scn: Scenario) -> Scenario:
+def at_rest_scenario(scn: Scenario) -> Scenario:
     """The scenario with a run too short to matter: at rest only the start position is checked."""
     return dataclasses.replace(scn, run=dataclasses.replace(scn.run, duration=1e-12, distance=None))
 
@@ -241,7 +241,7 @@ def static_analysis(scn: Scenario | str | os.PathLike, out_dir: str | os.PathLik
 
     if not isinstance(scn, Scenario):
         scn = load_scenario(scn)
-    sim = build_simulation(_static_scenario(scn))
+    sim = build_simulation(at_rest_scenario(scn))
     warnings = edge_warnings(sim, at_rest_only=True)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
