@@ -53,7 +53,7 @@ __all__ = ["plot_results", "plot_static", "is_static_file", "line_style", "math_
 
 _STRAIN_LABEL = r"$\mu\varepsilon$"
 _SIGN_NOTE = "tension +, compression −"
-_DEFLECTION_LABEL = r"deflection $w = -u_z$ [mm] (positive down, drawn downward)"
+_DEFLECTION_LABEL = r"deflection $w = -u_z$ [mm] (down +)"
 _COLOURS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#17becf", "#8c564b", "#e377c2",
             "#7f7f7f", "#bcbd22", "#000000", "#aec7e8", "#98df8a", "#ff9896")
 _STYLES = ("-", "--", "-.", ":")
@@ -78,10 +78,14 @@ def math_symbol(quantity: str) -> str:
     return f"${base}_{{{comp}}}$"
 
 
-def _legend_outside(ax: Any, fontsize: str = "small", ncol: int = 1) -> None:
-    """Legend to the right of the axes: it covers no line, peak or note."""
-    ax.legend(fontsize=fontsize, ncol=ncol, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0,
-              frameon=False)
+def _legend_outside(ax: Any, fontsize: str = "small", ncol: int | None = None) -> None:
+    """Legend below the axes, outside them: it covers no line, peak or note."""
+    handles, labels = ax.get_legend_handles_labels()
+    if not handles:
+        return
+    n = len(handles)
+    ncol = ncol or (n if n <= 3 else (3 if n <= 9 else 4))
+    ax.figure.legend(handles, labels, loc="outside lower center", ncol=ncol, fontsize=fontsize, frameon=False)
 
 
 def _new_figure(size: tuple[float, float] = (7.0, 4.0)):
@@ -130,7 +134,7 @@ def _time_series(ds: Any, probes: list[dict], scale: float, ylabel: str, title: 
         ax.plot(t, scale * np.asarray(ds[p["var"]].values, float), label=_probe_label(p), **line_style(i, t.size))
     ax.set_xlabel(r"time $t$ [s]")
     ax.set_ylabel(ylabel)
-    ax.set_title(title + (f" ({note})" if note else ""))
+    fig.suptitle(title + (f" ({note})" if note else ""))
     if downward:
         ax.invert_yaxis()
     ax.grid(True, alpha=0.3)
@@ -208,28 +212,50 @@ _ENERGY_WORDS = {
 }
 
 
+_ENERGY_BOOKKEEPING = ("initial", "total", "internal_work")
+
+
 def _energy_figure(ds: Any, energies: list, out: Path, written: list[Path]) -> None:
-    """Energy terms [J]; terms that are zero throughout are left out and named in a note."""
+    """Energy terms [J] (upper panel) and the balance error [J] (lower panel, its own scale).
+
+    Each physical term is drawn once, in its own colour, style and marker; ``damping`` (total) is left
+    out when its mass- and stiffness-proportional parts are there; the bookkeeping terms (initial,
+    total, internal work) and terms that are zero throughout (e.g. the energy absorbed by a fixed
+    boundary) are not drawn but named, with the initial energy's value, in the panel title.
+    """
     te = np.asarray(ds["energy_time"].values, float)
     series = {str(v)[7:]: np.asarray(ds[v].values, float) for v in energies}
     series = {k: a for k, a in series.items() if np.any(np.isfinite(a))}
-    top = max((float(np.nanmax(np.abs(a))) for a in series.values()), default=0.0)
-    zero = [k for k, a in series.items() if not np.nanmax(np.abs(a)) > 1e-12 * top]
-    fig = _new_figure((8.0, 4.2))
-    ax = fig.add_subplot()
-    for i, (k, a) in enumerate((k, a) for k, a in series.items() if k not in zero):
-        st = line_style(i, te.size)
-        if k == "balance_error":
-            st.update(color="k", linestyle=":", marker="none")
-        ax.plot(te, a, label=_ENERGY_WORDS.get(k, k.replace("_", " ")), **st)
-    ax.set_xlabel(r"time $t$ [s]")
+    err = series.pop("balance_error", None)
+    skipped = [k for k in _ENERGY_BOOKKEEPING if k in series]
+    if "damping_alpha" in series or "damping_beta" in series:
+        skipped.append("damping") if "damping" in series else None
+    terms = {k: a for k, a in series.items() if k not in skipped}
+    top = max((float(np.nanmax(np.abs(a))) for a in terms.values()), default=0.0)
+    zero = [k for k, a in terms.items() if not np.nanmax(np.abs(a)) > 1e-12 * top]
+    fig = _new_figure((8.0, 5.2))
+    ax, ax2 = fig.subplots(2, 1, sharex=True, height_ratios=[2.2, 1.0])
+    for i, (k, a) in enumerate((k, a) for k, a in terms.items() if k not in zero):
+        ax.plot(te, a, label=_ENERGY_WORDS.get(k, k.replace("_", " ")), **line_style(i, te.size))
     ax.set_ylabel("energy [J]")
-    ax.set_title("Pavement energy balance [J]")
     ax.grid(True, alpha=0.3)
-    _legend_outside(ax)
+    notes = []
+    if "initial" in series:
+        notes.append(f"initial (static state) {float(series['initial'][0]):.4g} J")
     if zero:
-        fig.text(0.01, 0.005, "zero throughout (not drawn): " + ", ".join(_ENERGY_WORDS.get(k, k) for k in zero),
-                 fontsize="small", color="0.3", ha="left", va="bottom")
+        notes.append("zero throughout: " + ", ".join(_ENERGY_WORDS.get(k, k) for k in zero))
+    if notes:
+        ax.set_title("; ".join(notes), fontsize="small", color="0.3")
+    if err is not None:
+        ax2.plot(te, err, color="k", linestyle="-", marker=".", markersize=3)
+        ax2.set_ylabel("balance error [J]")
+        ax2.set_title("balance error = total − external work − initial", fontsize="small", color="0.3")
+        ax2.grid(True, alpha=0.3)
+    else:
+        ax2.set_visible(False)
+    ax2.set_xlabel(r"time $t$ [s]")
+    fig.suptitle("Pavement energy balance [J]")
+    _legend_outside(ax)
     _save(fig, out, "energy_balance.png", written)
 
 
@@ -354,7 +380,7 @@ def plot_results(results_path: str | os.PathLike, out_dir: str | os.PathLike) ->
     deep_ezz = [p for p in by_q.get("ezz", []) if not at_surface(p)]
     if deep_ezz:
         _time_series(ds, deep_ezz, 1e6, rf"vertical strain $\varepsilon_{{zz}}$ [{_STRAIN_LABEL}]",
-                     r"Vertical strain $\varepsilon_{zz}$ below the surface (base top)", out,
+                     rf"Vertical strain $\varepsilon_{{zz}}$ [{_STRAIN_LABEL}] below the surface (base top)", out,
                      "fig10_base_top_vertical_strain.png", written, note=_SIGN_NOTE)
     else:
         logger.info("plot: no ezz probe below the surface; Fig. 10 skipped")
@@ -362,8 +388,8 @@ def plot_results(results_path: str | os.PathLike, out_dir: str | os.PathLike) ->
     # Fig. 11: surface deflection history
     surf_uz = [p for p in by_q.get("uz", []) if at_surface(p)]
     if surf_uz:
-        _time_series(ds, surf_uz, -1e3, _DEFLECTION_LABEL, r"Surface deflection $w$ [mm]",
-                     out, "fig11_surface_deflection.png", written, downward=True)
+        _time_series(ds, surf_uz, -1e3, _DEFLECTION_LABEL, r"Surface deflection $w = -u_z$ [mm]",
+                     out, "fig11_surface_deflection.png", written, note="positive down, drawn downward", downward=True)
     else:
         logger.info("plot: no uz probe at the surface; Fig. 11 skipped")
 
@@ -371,7 +397,7 @@ def plot_results(results_path: str | os.PathLike, out_dir: str | os.PathLike) ->
     surf_ezz = [p for p in by_q.get("ezz", []) if at_surface(p)]
     if surf_ezz:
         _time_series(ds, surf_ezz, 1e6, rf"vertical strain $\varepsilon_{{zz}}$ [{_STRAIN_LABEL}]",
-                     r"Vertical strain $\varepsilon_{zz}$ at the surface", out, "fig12_surface_vertical_strain.png",
+                     rf"Vertical strain $\varepsilon_{{zz}}$ [{_STRAIN_LABEL}] at the surface", out, "fig12_surface_vertical_strain.png",
                      written, note=_SIGN_NOTE)
     else:
         logger.info("plot: no ezz probe at the surface; Fig. 12 skipped")
@@ -399,7 +425,7 @@ def plot_results(results_path: str | os.PathLike, out_dir: str | os.PathLike) ->
             ax.plot(t, scale * np.asarray(ds[var].values, float), "k-")
             ax.set_xlabel(r"time $t$ [s]")
             ax.set_ylabel(ylabel)
-            ax.set_title(title)
+            fig.suptitle(title)
             ax.grid(True, alpha=0.3)
             _save(fig, out, fname, written)
         else:
@@ -415,7 +441,7 @@ def plot_results(results_path: str | os.PathLike, out_dir: str | os.PathLike) ->
             ax.plot(t, 1e-3 * f[:, i], label=n, **line_style(i, t.size))
         ax.set_xlabel(r"time $t$ [s]")
         ax.set_ylabel(r"contact force $F_z$ on the tyre [kN] (up +)")
-        ax.set_title("Tyre contact forces [kN]")
+        fig.suptitle("Tyre contact forces [kN]")
         ax.grid(True, alpha=0.3)
         _legend_outside(ax)
         _save(fig, out, "contact_forces.png", written)

@@ -84,3 +84,74 @@ def test_absent_variables_are_skipped(tmp_path, caplog):
         files = plot_results(nc, tmp_path / "fig")
     assert [p.name for p in files] == ["fig15_cg_displacement.png"]
     assert "snap_surface_uz" in caplog.text and "Fig. 11 skipped" in caplog.text
+
+
+def _captured_figures(monkeypatch, nc, out):
+    """Run plot_results keeping every Figure it saves: {file name: Figure}."""
+    import cosim.plot as cp
+
+    figs = {}
+    real = cp._save
+
+    def keep(fig, out_dir, name, written):
+        figs[name] = fig
+        real(fig, out_dir, name, written)
+
+    monkeypatch.setattr(cp, "_save", keep)
+    plot_results(nc, out)
+    return figs
+
+
+def test_figures_as_a_reviewer_reads_them(tmp_path, monkeypatch):
+    """What a journal reviewer checks, on every figure: no text outside the figure (clipped labels), no
+    legend over an axes (over data, notes or peaks), every pair of lines in an axes distinguishable by at
+    least two of colour / line style / marker, units in every title, math text for symbols, deflection
+    drawn downward wherever it appears, and no energy term that is zero throughout drawn as a line."""
+    nc = tmp_path / "results.nc"
+    synthetic(nc)
+    figs = _captured_figures(monkeypatch, nc, tmp_path / "fig")
+    assert set(figs) == EXPECTED
+    for name, fig in figs.items():
+        fig.canvas.draw()
+        r = fig.canvas.get_renderer()
+        fb = fig.bbox
+        tb = fig.get_tightbbox(r).transformed(fig.dpi_scale_trans)  # every drawn artist, in pixels
+        assert tb.x0 >= fb.x0 - 1 and tb.x1 <= fb.x1 + 1 and tb.y0 >= fb.y0 - 1 and tb.y1 <= fb.y1 + 1, (name, tb, fb)
+        axes = [a for a in fig.axes if a.get_visible() and a.get_label() != "<colorbar>"]
+        for leg in fig.legends + [a.get_legend() for a in axes if a.get_legend()]:
+            lb = leg.get_window_extent(r)
+            for a in axes:
+                assert not lb.overlaps(a.get_window_extent(r)), (name, "legend over an axes")
+        for a in axes:
+            styles = [(ln.get_color(), ln.get_linestyle(), ln.get_marker()) for ln in a.get_lines()
+                      if not ln.get_label().startswith("_")]
+            for i in range(len(styles)):
+                for j in range(i + 1, len(styles)):
+                    same = sum(p == q for p, q in zip(styles[i], styles[j]))
+                    assert same <= 1, (name, styles[i], styles[j])
+            assert "$" in a.get_ylabel() or a.get_ylabel() in ("energy [J]", "balance error [J]"), (name, a.get_ylabel())
+        title = fig.get_suptitle() or axes[0].get_title()
+        assert "[" in title and "]" in title, (name, title)
+    for name, k in (("fig08_deflection_nephogram.png", 1), ("fig11_surface_deflection.png", 0)):
+        assert figs[name].axes[k].yaxis_inverted(), name
+    six = [ln for ln in figs["contact_forces.png"].axes[0].get_lines()]
+    assert len(six) == 6
+
+
+def test_energy_figure_leaves_out_zero_and_bookkeeping_terms(tmp_path, monkeypatch):
+    """A fixed boundary absorbs nothing: 'absorbed' is not drawn but named; the bookkeeping terms are
+    not drawn; the balance error has its own panel."""
+    nc = tmp_path / "results.nc"
+    with ResultsWriter(nc, vehicle_outputs=["cg_z"], energies=list(DEFAULT_ENERGIES) + ["initial", "total"]) as w:
+        for i in range(5):
+            t = 0.01 * i
+            w.append(t, {"cg_z": 0.0})
+            w.append_energy(t, {"external_work": 10.0 * t, "kinetic": 2.0 * t, "strain": 7.0 * t + 3.0, "damping": t,
+                                "absorbed": 0.0, "balance_error": 1e-9 * t, "initial": 3.0, "total": 10 * t + 3.0})
+    figs = _captured_figures(monkeypatch, nc, tmp_path / "fig")
+    fig = figs["energy_balance.png"]
+    top, bottom = fig.axes[:2]
+    labels = [ln.get_label() for ln in top.get_lines()]
+    assert labels == ["kinetic", "strain", "external work", "damping (total)"]
+    assert "absorbed by the boundary" in top.get_title() and "initial (static state) 3 J" in top.get_title()
+    assert bottom.get_ylabel() == "balance error [J]" and len(bottom.get_lines()) == 1
