@@ -344,7 +344,8 @@ def plot_results(results_path: str | os.PathLike, out_dir: str | os.PathLike) ->
     Parameters
     ----------
     results_path : path
-        A file written by :class:`cosim.results.ResultsWriter`.
+        A file written by :class:`cosim.results.ResultsWriter`, or a ``static.nc`` of
+        ``cosim static`` (then :func:`plot_static` draws its two figures).
     out_dir : path
         Folder for the PNG files (created if needed).
 

@@ -302,7 +302,22 @@ PRESETS: dict[str, dict] = {
 
 
 def preset_mesh(name: str, **overrides) -> LayeredMesh:
-    """Mesh of a named preset (``tiny``, ``small``, ``demo``, ``model1``, ``model2``, ``model3``)."""
+    """Mesh of a named preset, with keyword overrides of :data:`PRESETS` (``layered_mesh`` arguments).
+
+    =========  ====================  ==========  ===================================================
+    preset     L x W x D [m]         elements    use
+    =========  ====================  ==========  ===================================================
+    ``tiny``   4 x 3 x 2.69          560         unit tests; shorter than the EQ1168G1's 5.6 m wheelbase
+    ``small``  8 x 4 x 2.69          25 200      quick coupled runs (the truck fits for ~2 m of travel)
+    ``demo``   16 x 4 x 2.69         67 200      ``cosim demo`` (0.55 s at 60 km/h)
+    ``model1`` 15 x 10 x 2.69        59 904      the paper's static Model 1 (truck parked at x = 0..5.6 m)
+    ``model2`` 80 x 5 x 2.69         1 017 600   the paper's Model 2
+    ``model3`` 200 x 10 x 2.69       644 000     the paper's Model 3 (11.6 s at 60 km/h fit)
+    =========  ====================  ==========  ===================================================
+
+    ``cosim presets [--speed-kmh V]`` lists them with the longest run of the default truck
+    (:func:`cosim.placement.preset_table`).
+    """
     if name not in PRESETS:
         raise ValueError(f"mesh preset {name!r} unknown; choose one of {sorted(PRESETS)}")
     kw = dict(PRESETS[name])
