@@ -9,6 +9,7 @@ import sys
 
 import numpy as np
 import pytest
+from scenario_text import coarse_truck
 
 from cosim.master import Coupling, CouplingOptions
 from cosim.road import RoadProfile
@@ -166,20 +167,7 @@ def test_exchange_is_second_order_with_a_second_order_pavement():
 # ---------------------------------------------------------------------------- scenario level
 SMALL_SCENARIO = """
 title = "small test run"
-[pavement]
-layers_preset = "table1"
-boundary = "absorbing"
-[pavement.mesh]
-length = 9.0
-width = 4.0
-h_fine = 0.2
-h_max = 0.6
-growth = 1.4
-fine_y = [[-1.4, 1.4]]
-[vehicle]
-kind = "exudyn"
-model = "truck"
-[run]
+""" + coarse_truck("absorbing") + """[run]
 speed_kmh = 60.0
 duration = {duration}
 x_start = 6.5

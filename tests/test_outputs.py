@@ -18,25 +18,13 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 import pytest
+from scenario_text import coarse_truck
 
 from cosim.config import ScenarioError, load_scenario, scenario_from_dict
 
 RUN_SCENARIO = """
 title = "labels run"
-[pavement]
-layers_preset = "table1"
-boundary = "absorbing"
-[pavement.mesh]
-length = 9.0
-width = 4.0
-h_fine = 0.2
-h_max = 0.6
-growth = 1.4
-fine_y = [[-1.4, 1.4]]
-[vehicle]
-kind = "exudyn"
-model = "truck"
-[run]
+""" + coarse_truck("absorbing") + """[run]
 speed_kmh = 60.0
 duration = 0.004
 x_start = 7.0

@@ -14,25 +14,13 @@ import sys
 
 import numpy as np
 import pytest
+from scenario_text import coarse_truck
 
 from cosim.config import ScenarioError, load_builtin, load_scenario, override
 
 STATIC_SCENARIO = """
 title = "coarse static"
-[pavement]
-layers_preset = "table1"
-boundary = "fixed"
-[pavement.mesh]
-length = 9.0
-width = 4.0
-h_fine = 0.2
-h_max = 0.6
-growth = 1.4
-fine_y = [[-1.4, 1.4]]
-[vehicle]
-kind = "exudyn"
-model = "truck"
-[run]
+""" + coarse_truck("fixed") + """[run]
 speed_kmh = 60.0
 duration = 5.0          # far beyond the mesh end: irrelevant at rest
 x_start = 7.0
