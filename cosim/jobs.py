@@ -11,10 +11,8 @@ from __future__ import annotations
 
 import json
 import logging
-import math
 import os
 import time as _time
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -22,16 +20,25 @@ import numpy as np
 from cosim.build import Simulation, build_simulation, static_solver
 from cosim.config import Scenario, ScenarioError, load_scenario, save_resolved, scenario_fingerprint
 from cosim.runner import RunSummary, simulate
+from cosim.static_report import StaticReport, static_analysis  # noqa: F401 - re-exported (cosim static)
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["run_scenario", "resume_run", "static_analysis", "StaticReport"]
+__all__ = ["run_scenario", "resume_run", "static_analysis", "StaticReport", "static_solver", "plane_layer"]
 
 ENERGY_NAMES = ("kinetic", "strain", "external_work", "damping", "absorbed", "balance_error")
 RESULTS = "results.nc"
 SCENARIO = "scenario.toml"
 CHECKPOINTS = "checkpoints"
 SUMMARY = "summary.json"
+
+
+def plane_layer(sim: Simulation, plane: str) -> str | None:
+    """The layer whose side of an interface a plane samples (``base_top`` -> the base)."""
+    if plane == "surface":
+        return sim.mesh.layer_names[0]
+    name, side = plane.rsplit("_", 1)
+    return name if name in sim.mesh.layer_names else None
 
 
 def _plane_samplers(sim: Simulation) -> dict:
@@ -65,6 +72,11 @@ def _open_writer(sim: Simulation, path: Path):
 
 def _callbacks(sim: Simulation, writer, out_dir: Path, ident=None):
     samplers = _plane_samplers(sim) if sim.plan.snapshot_steps else {}
+    series = None
+    if sim.output.vtk:
+        from cosim.vtk import VtkSeries
+
+        series = VtkSeries(out_dir, sim.mesh, sim.layers)
 
     def snapshot(coupling, n):
         ve = coupling.pavement.viscoelastic
@@ -72,10 +84,8 @@ def _callbacks(sim: Simulation, writer, out_dir: Path, ident=None):
             for f, arr in ps.fields(coupling.pavement.u, coupling.pavement.v, sim.output.snapshot_fields,
                                     None if ve is None else ve.Q).items():
                 writer.write_snapshot(plane, coupling.time, f, arr)
-        if sim.output.vtk:
-            from cosim.vtk import write_vtk
-
-            write_vtk(out_dir / f"field_{n:09d}.vtu", sim.mesh, coupling.pavement.u, coupling.pavement.v)
+        if series is not None:
+            series.write(n, coupling.time, coupling.pavement.u, coupling.pavement.v, None if ve is None else ve.Q)
 
     def checkpoint(coupling, n):
         from cosim.checkpoint import save_checkpoint
@@ -142,7 +152,8 @@ def run_scenario(scn: Scenario | str | os.PathLike, out_dir: str | os.PathLike, 
     scn : Scenario or path
         The scenario (validated) or its TOML file.
     out_dir : path
-        Output folder (created; refused when not empty, see :mod:`cosim.outdir`).
+        Output folder (refused when not empty, see :mod:`cosim.outdir`), created once the scenario has
+        passed every check of :func:`cosim.build.build_simulation` (a refused run creates nothing).
     progress : bool
         Progress bar on stderr.
     stop_after_steps : int, optional
@@ -151,17 +162,18 @@ def run_scenario(scn: Scenario | str | os.PathLike, out_dir: str | os.PathLike, 
         Move the old contents of a non-empty ``out_dir`` aside instead of refusing it.
     """
     from cosim.outdir import check_out_dir, start_run_dir
+    from cosim.placement import edge_warnings
+    from cosim.ranges import check_physical_ranges
     from cosim.runner import check_run_budget  # before the static solve: endless runs are refused at once
 
     source = None if isinstance(scn, Scenario) else scn
-    from cosim.ranges import check_physical_ranges
-
     if not isinstance(scn, Scenario):
         scn = load_scenario(scn)
     check_physical_ranges(scn)
-    check_out_dir(out_dir, overwrite=overwrite, scenario_path=source, create=True)
-    sim = build_simulation(scn)
+    check_out_dir(out_dir, overwrite=overwrite, scenario_path=source)
+    sim = build_simulation(scn)  # every check before the output folder exists: a refused run leaves nothing behind
     check_run_budget(sim)
+    edge_warnings(sim)
     out = Path(out_dir)
     ident = start_run_dir(out, fingerprint=scenario_fingerprint(scn), overwrite=overwrite, scenario_path=source)
     save_resolved(scn, out / ident.scenario_file)
@@ -172,7 +184,8 @@ def run_scenario(scn: Scenario | str | os.PathLike, out_dir: str | os.PathLike, 
                                               max_iterations=sim.static.max_iterations)
         static_info = {"iterations": res.iterations, "change": res.change, "forces": res.forces.tolist(),
                        "wall_s": _time.perf_counter() - t0}
-        logger.info("coupled static state: %d iterations, contact forces %s N", res.iterations, np.round(res.forces, 1))
+        logger.info("coupled static state: %d iterations, contact forces %.1f to %.1f N (sum %.1f N)", res.iterations,
+                    float(np.min(res.forces)), float(np.max(res.forces)), float(np.sum(res.forces)))
     else:
         forces = np.asarray(sim.vehicle.static_equilibrium(np.zeros(len(sim.vehicle.contact_names))), float)
         sim.coupling.f_now[:] = forces
@@ -180,6 +193,8 @@ def run_scenario(scn: Scenario | str | os.PathLike, out_dir: str | os.PathLike, 
     writer = _open_writer(sim, out / RESULTS)
     n_end = sim.n_steps if stop_after_steps is None else min(sim.n_steps, int(stop_after_steps))
     summary = _simulate_into(sim, out, writer, n_end, progress, ident)
+    if summary.status == "finished" and summary.steps < sim.n_steps:
+        summary.status = "stopped"  # stop_after_steps: not the end of the scenario (cosim resume continues it)
     return _finish(sim, summary, out, static_info)
 
 
@@ -203,6 +218,21 @@ def _guarded(sim: Simulation, out: Path, fn):
         raise
 
 
+def _finished_summary(out: Path) -> RunSummary | None:
+    """The summary of a run in ``out`` that reached its end (``summary.json`` with status "finished"), else None."""
+    path = out / SUMMARY
+    if not path.exists():
+        return None
+    try:
+        info = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    if info.get("status") != "finished":
+        return None
+    return RunSummary(steps=int(info["steps"]), time=float(info["time"]), wall=0.0, status="finished",
+                      timers=dict(info.get("timers_s") or {}))
+
+
 def resume_run(out_dir: str | os.PathLike, *, progress: bool = True) -> RunSummary:
     """Continue a killed or interrupted run from its newest valid checkpoint.
 
@@ -213,6 +243,10 @@ def resume_run(out_dir: str | os.PathLike, *, progress: bool = True) -> RunSumma
     from cosim.runner import load_run_checkpoint
 
     out = Path(out_dir)
+    done = _finished_summary(out)
+    if done is not None:
+        logger.info("%s: the run already finished (%d steps to t = %.6f s); nothing to resume", out, done.steps, done.time)
+        return done
     sim, ident, step, state = load_run_checkpoint(out, lambda sim, c: _run_state(sim, c, 0))
     sim.pavement.set_state(state["pavement"])
     sim.vehicle.set_state(state["vehicle"])
@@ -225,88 +259,3 @@ def resume_run(out_dir: str | os.PathLike, *, progress: bool = True) -> RunSumma
     summary = _simulate_into(sim, out, writer, sim.n_steps, progress, ident)
     return _finish(sim, summary, out, None)
 
-
-@dataclass
-class StaticReport:
-    """The truck at rest: FE deflections at each tyre centre against layered elastic theory."""
-
-    contact_names: tuple[str, ...]
-    forces: np.ndarray
-    fe_deflection: np.ndarray
-    let_deflection: np.ndarray
-    let_rigid_deflection: np.ndarray
-    max_deflection: float
-    iterations: int
-    depth: float
-
-    def table(self) -> str:
-        lines = [f"{'tyre':<18}{'force [kN]':>11}{'FE [mm]':>10}{'LET rigid [mm]':>16}{'diff [%]':>9}"
-                 f"{'LET half-space [mm]':>21}{'diff [%]':>9}"]
-        for i, n in enumerate(self.contact_names):
-            fe, lr, le = self.fe_deflection[i] * 1e3, self.let_rigid_deflection[i] * 1e3, self.let_deflection[i] * 1e3
-            d1 = 100 * (fe - lr) / lr if lr else math.nan
-            d2 = 100 * (fe - le) / le if le else math.nan
-            lines.append(f"{n:<18}{self.forces[i] / 1e3:>11.2f}{fe:>10.4f}{lr:>16.4f}{d1:>9.2f}{le:>21.4f}{d2:>9.2f}")
-        lines.append(f"maximum surface deflection (FE): {self.max_deflection * 1e3:.4f} mm")
-        lines.append(f"LET rigid: the same layers on a (1000x stiffer) base at the mesh depth {self.depth:g} m, like the FE's"
-                     " fixed bottom; LET half-space: the bottom layer continues to infinite depth")
-        return "\n".join(lines)
-
-
-def static_analysis(scn: Scenario | str | os.PathLike, out_dir: str | os.PathLike) -> StaticReport:
-    """The vehicle at rest on the pavement (implicit static, Table 1 compressive moduli).
-
-    Writes ``static.nc`` (surface deflection basin and plane fields) and
-    ``static_table.txt`` (FE vs layered elastic theory at each tyre centre,
-    the same six loads as equal-area circles on the same layers over a
-    half-space of the bottom layer's material) in ``out_dir``.
-    """
-    import xarray as xr
-
-    from pavement.layered_elastic import CircularLoad, ElasticLayer, layered_response
-    from pavement.response import ProbeSet
-
-    from cosim.outdir import check_out_dir, resolved_scenario_name
-
-    source = None if isinstance(scn, Scenario) else scn
-    from cosim.ranges import check_physical_ranges
-
-    if not isinstance(scn, Scenario):
-        scn = load_scenario(scn)
-    check_physical_ranges(scn)
-    out = check_out_dir(out_dir, overwrite=True)  # names and files checked; static results are replaced
-    out.mkdir(parents=True, exist_ok=True)
-    save_resolved(scn, out / resolved_scenario_name(out, source))
-    sim = build_simulation(scn)
-    res = sim.coupling.static_equilibrium(static_solver(sim, "static"), tol=sim.static.tolerance,
-                                          max_iterations=sim.static.max_iterations)
-    u = sim.pavement.u
-    xy = np.asarray(sim.vehicle.contact_xy(0.0), float)
-    pts = np.column_stack([xy, np.zeros(len(xy))])
-    fe = -ProbeSet(sim.mesh, sim.layers, pts, analysis="static").displacement(u)[:, 2]
-    tyres = sim.vehicle.tyres()
-    layers = [ElasticLayer(ly.E_static, ly.nu, ly.thickness) for ly in sim.layers[:-1]]
-    bottom = sim.layers[-1]
-    layers.append(ElasticLayer(bottom.E_static, bottom.nu, None))
-    loads = [CircularLoad.from_force(x, y, f, p) for (x, y), f, p in zip(xy, res.forces, tyres.pressure) if f > 0]
-    let = -layered_response(layers, loads, pts).displacement[:, 2]
-    rigid = [ElasticLayer(ly.E_static, ly.nu, ly.thickness) for ly in sim.layers]
-    rigid.append(ElasticLayer(1000 * bottom.E_static, bottom.nu, None))
-    let_rigid = -layered_response(rigid, loads, pts).displacement[:, 2]
-    report = StaticReport(tuple(sim.vehicle.contact_names), res.forces, fe, let, let_rigid, float(-u[2, -1].min()),
-                          res.iterations, float(sim.mesh.depth))
-    ds = xr.Dataset(
-        {
-            "deflection": (("y", "x"), -u[2, -1], {"units": "m", "long_name": "surface deflection (positive down)"}),
-            "contact_force": (("contact",), res.forces, {"units": "N", "long_name": "static contact force"}),
-            "fe_deflection": (("contact",), fe, {"units": "m", "long_name": "FE deflection at the tyre centre"}),
-            "let_deflection": (("contact",), let, {"units": "m", "long_name": "layered elastic deflection at the tyre centre (half-space)"}),
-            "let_rigid_deflection": (("contact",), let_rigid, {"units": "m", "long_name": "layered elastic deflection, rigid base at the mesh depth"}),
-        },
-        coords={"x": ("x", sim.mesh.x, {"units": "m"}), "y": ("y", sim.mesh.y, {"units": "m"}),
-                "contact": ("contact", list(sim.vehicle.contact_names))},
-        attrs={"title": sim.output.title, "analysis": "static (Table 1 compressive moduli)", "iterations": res.iterations},
-    )
-    ds.to_netcdf(out / "static.nc")
-    (out / "static_table.txt").write_text(report.table() + "\n")
-    return report

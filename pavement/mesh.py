@@ -84,11 +84,11 @@ def graded_axis(
         Strictly increasing node coordinates including both ends.
     """
     if not stop > start:
-        raise ValueError(f"axis needs start < stop, got {start!r}, {stop!r}")
+        raise ValueError(f"axis needs start < stop, got start={float(start):g}, stop={float(stop):g}")
     if not (0 < h_min <= h_max):
-        raise ValueError(f"element sizes need 0 < h_min <= h_max, got h_min={h_min!r}, h_max={h_max!r}")
+        raise ValueError(f"element sizes need 0 < h_min <= h_max, got h_min={float(h_min):g}, h_max={float(h_max):g}")
     if growth < 1.0:
-        raise ValueError(f"growth={growth!r} must be >= 1")
+        raise ValueError(f"growth={float(growth):g} must be >= 1")
     pts = sorted({start, stop, *[b for b in breakpoints if start < b < stop]})
     nodes = [np.array([start])]
     for p, q in zip(pts[:-1], pts[1:]):
@@ -268,7 +268,7 @@ def layered_mesh(
         raise ValueError("thicknesses must list at least one layer")
     for i, t in enumerate(thicknesses):
         if not (t > 0 and math.isfinite(t)):
-            raise ValueError(f"thicknesses[{i}]={t!r} must be > 0 m")
+            raise ValueError(f"thicknesses[{i}]={float(t):g} must be > 0 m")
     xr = (0.0, float(length)) if np.isscalar(length) else (float(length[0]), float(length[1]))
     yr = (-0.5 * float(width), 0.5 * float(width)) if np.isscalar(width) else (float(width[0]), float(width[1]))
     depth = float(sum(thicknesses))
@@ -329,7 +329,22 @@ PRESETS: dict[str, dict] = {
 
 
 def preset_mesh(name: str, **overrides) -> LayeredMesh:
-    """Mesh of a named preset (``tiny``, ``small``, ``demo``, ``model1``, ``model2``, ``model3``)."""
+    """Mesh of a named preset, with keyword overrides of :data:`PRESETS` (``layered_mesh`` arguments).
+
+    =========  ====================  ==========  ===================================================
+    preset     L x W x D [m]         elements    use
+    =========  ====================  ==========  ===================================================
+    ``tiny``   4 x 3 x 2.69          560         unit tests; shorter than the EQ1168G1's 5.6 m wheelbase
+    ``small``  8 x 4 x 2.69          25 200      quick coupled runs (the truck fits for ~2 m of travel)
+    ``demo``   16 x 4 x 2.69         67 200      ``cosim demo`` (0.55 s at 60 km/h)
+    ``model1`` 15 x 10 x 2.69        59 904      the paper's static Model 1 (truck parked at x = 0..5.6 m)
+    ``model2`` 80 x 5 x 2.69         1 017 600   the paper's Model 2
+    ``model3`` 200 x 10 x 2.69       644 000     the paper's Model 3 (11.6 s at 60 km/h fit)
+    =========  ====================  ==========  ===================================================
+
+    ``cosim presets [--speed-kmh V]`` lists them with the longest run of the default truck
+    (:func:`cosim.placement.preset_table`).
+    """
     if name not in PRESETS:
         raise ValueError(f"mesh preset {name!r} unknown; choose one of {sorted(PRESETS)}")
     kw = dict(PRESETS[name])
