@@ -150,7 +150,7 @@ _ENERGY_LONG_NAMES = {
     "absorbed": "energy absorbed by the boundary dashpots",
     "internal_work": "work of the internal and boundary-spring forces",
     "initial": "energy of the reference (static) state",
-    "total": "total energy: kinetic + strain + viscoelastic stored + damping + absorbed",
+    "total": "total energy: kinetic + strain + viscoelastic stored + damping + absorbed + far field",
     "balance_error": "energy balance error: total - external_work - initial",
     "balance_error_rel": "energy balance error relative to the largest energy so far",
 }

@@ -89,6 +89,7 @@ LABELS = {
     "energy_damping_viscoelastic": ("J", r"viscoelastic creep"),
     "energy_viscoelastic_stored": ("J", r"stored in the viscoelastic"),
     "energy_absorbed": ("J", r"absorbed by the boundary dashpots"),
+    "energy_far_field": ("J", r"^energy transferred to the far field"),
     "energy_internal_work": ("J", r"work of the internal"),
     "energy_initial": ("J", r"energy of the reference \(static\) state"),
     "energy_total": ("J", r"^total energy: kinetic \+ strain"),
