@@ -86,6 +86,34 @@ def _cmd_layered(args) -> int:
     return int(le_main(args.rest) or 0)
 
 
+def _cmd_sweep(args) -> int:
+    from cosim.study import StudyError
+    from cosim.sweep import run_study
+
+    try:
+        ds = run_study(args.study, args.out, scheduler=args.scheduler, workers=args.workers, threads=args.threads,
+                       retry_failed=args.retry_failed, progress=not args.quiet,
+                       on_dashboard=lambda link: print(f"Dask dashboard: {link}", file=sys.stderr))
+    except StudyError as exc:
+        print(f"cosim: invalid study:\n{exc}", file=sys.stderr)
+        return 2
+    failed = [str(c) for c, s in zip(ds["case_id"].values.ravel() if "case_id" in ds else ds["case"].values,
+                                      ds["status"].values.ravel()) if s != "finished"]
+    print(f"{ds.attrs['cases_run']} cases run, {ds.attrs['cases_skipped']} already done or recorded failed;"
+          f" {len(failed)} failed -> {Path(args.out) / 'summary.nc'}")
+    for c in failed:
+        print(f"  failed: {c}: see {Path(args.out) / 'cases' / c / 'case.json'}")
+    return 1 if failed else 0
+
+
+def _cmd_plot_sweep(args) -> int:
+    from cosim.sweep import plot_sweep
+
+    for f in plot_sweep(args.dir, args.out):
+        print(f)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="cosim", description="Direct vehicle-pavement coupled dynamic simulation (vpcosim)")
     p.add_argument("--version", action="version", version=f"vpcosim {__import__('cosim').__version__}")
@@ -135,6 +163,22 @@ def build_parser() -> argparse.ArgumentParser:
     fe.add_argument("--out", required=True)
     common(fe)
     fe.set_defaults(execute=_cmd_export)
+
+    sw = sub.add_parser("sweep", help="run a parameter study (study TOML: base scenario + axes) on Dask")
+    sw.add_argument("study", help="study TOML file, or a built-in study name (speed, roughness)")
+    sw.add_argument("--out", required=True, help="output folder (cases/<case-id>/, summary.nc, summary.csv)")
+    sw.add_argument("--scheduler", default=None, help="address of a running Dask scheduler [a local cluster]")
+    sw.add_argument("--workers", type=int, default=None, help="local cluster: worker processes [min(cases, cores)]")
+    sw.add_argument("--threads", type=int, default=None, help="local cluster: numba threads per worker [cores // workers]")
+    sw.add_argument("--retry-failed", action="store_true", help="run cases recorded as failed again")
+    common(sw)
+    sw.set_defaults(execute=_cmd_sweep)
+
+    ps = sub.add_parser("plot-sweep", help="figures of a study: each metric against the first numeric axis")
+    ps.add_argument("dir", help="study output folder (or its summary.nc)")
+    ps.add_argument("--out", default=None, help="figure folder [DIR/figures]")
+    common(ps)
+    ps.set_defaults(execute=_cmd_plot_sweep)
 
     le = sub.add_parser("layered", help="multilayer linear elastic (Burmister) responses", add_help=False)
     le.add_argument("rest", nargs=argparse.REMAINDER)
