@@ -177,7 +177,7 @@ def _same_scenario(d: Path, fingerprint: str) -> bool:
 
 def _clear_case_dir(d: Path) -> None:
     """Remove what an earlier, different or damaged run left (results, checkpoints, records)."""
-    for name in (_RESULTS, CASE_RECORD, "summary.json", _SCENARIO, RUNNING):
+    for name in (_RESULTS, CASE_RECORD, "summary.json", _SCENARIO):
         (d / name).unlink(missing_ok=True)
     for name in (_CHECKPOINTS, "unstable"):
         if (d / name).is_dir():
