@@ -82,7 +82,7 @@ from cosim.study_metrics import metric_units
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["StudyError", "run_study", "run_case", "case_state", "plan_local_cluster", "build_summary", "write_summary",
+__all__ = ["StudyError", "run_study", "run_case", "case_state", "plan_local_cluster", "start_local_cluster", "build_summary", "write_summary",
            "read_summary", "plot_sweep", "file_sha256", "CASES", "CASE_RECORD", "SUMMARY_NC", "SUMMARY_CSV"]
 
 CASES = "cases"
@@ -301,7 +301,12 @@ def plan_local_cluster(n_cases: int, workers: int | None = None, threads: int | 
     return workers, threads
 
 
-def _local_client(workers: int, threads: int, dashboard_address: str | None):
+def start_local_cluster(workers: int, threads: int, dashboard_address: str | None = ":8787"):
+    """A :class:`distributed.LocalCluster` of ``workers`` processes, one Dask thread and ``threads`` numba threads each.
+
+    Returns ``(client, cluster)``; close both when done. No memory limit per worker (the run checks
+    its own memory need before it starts).
+    """
     from distributed import Client, LocalCluster
 
     env = {k: str(threads) for k in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
@@ -404,7 +409,7 @@ def _run_cases(study: Study, out: Path, todo, records, *, scheduler, client, wor
         else:
             w, t = plan_local_cluster(len(todo), workers, threads)
             logger.info("local cluster: %d worker processes x %d numba threads", w, t)
-            client, cluster = _local_client(w, t, dashboard_address)
+            client, cluster = start_local_cluster(w, t, dashboard_address)
             own.extend([client, cluster])
             client.run(_quiet_worker, logging.getLogger("cosim").getEffectiveLevel())
     try:

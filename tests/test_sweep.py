@@ -63,14 +63,26 @@ def warm_cache(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def four_case_run(warm_cache, tmp_path_factory):
-    """2 speeds x 2 loads on a LocalCluster of 2 processes x 1 thread."""
+def client(warm_cache):
+    """One LocalCluster of 2 worker processes x 1 numba thread (the default plan on 2 cores) for the
+    module: each cluster start and each worker's first case (imports, kernel cache) costs seconds."""
+    from cosim.sweep import start_local_cluster
+
+    c, cluster = start_local_cluster(2, 1, None)
+    yield c
+    c.close()
+    cluster.close()
+
+
+@pytest.fixture(scope="module")
+def four_case_run(client, tmp_path_factory):
+    """2 speeds x 2 loads on the LocalCluster of 2 processes x 1 thread."""
     from cosim.sweep import run_study
 
     st = tiny_study({"run.speed_kmh": [30.0, 60.0], "vehicle.load": ["standard", "overload"]})
     out = tmp_path_factory.mktemp("study4")
     t0 = time.perf_counter()
-    ds = run_study(st, out, workers=2, threads=1, progress=False, dashboard_address=None)
+    ds = run_study(st, out, client=client, progress=False)
     return st, out, ds, time.perf_counter() - t0
 
 
@@ -121,8 +133,8 @@ def test_rerun_does_no_work(four_case_run, monkeypatch):
     def no_cluster(*a, **k):
         raise AssertionError("a cluster was started for a finished study")
 
-    monkeypatch.setattr(sw, "_local_client", no_cluster)
-    again = sw.run_study(st, out, progress=False, dashboard_address=None)
+    monkeypatch.setattr(sw, "start_local_cluster", no_cluster)
+    again = sw.run_study(st, out, progress=False, dashboard_address=None)  # no client given: it would start one
     assert again.attrs["cases_run"] == 0 and again.attrs["cases_skipped"] == 4
     assert np.array_equal(again["deflection_defl"].values, ds["deflection_defl"].values)
     assert stamps == {c.case_id: (out / "cases" / c.case_id / "results.nc").stat().st_mtime_ns for c in st.cases}
@@ -156,32 +168,32 @@ def test_plot_sweep(four_case_run, tmp_path):
     from cosim.sweep import plot_sweep
 
     _, out, ds, _ = four_case_run
-    files = plot_sweep(out, tmp_path / "figs")
-    names = {f.stem for f in files}
-    assert {"deflection_defl", "peak_ezz_base", "cg_az_wk_rms", "dlc_rear_right_outer"} <= names
+    want = ["deflection_defl", "peak_ezz_base", "cg_az_wk_rms", "dlc_rear_right_outer"]
+    files = plot_sweep(out, tmp_path / "figs", metrics=want)
+    assert [f.stem for f in files] == want
     assert all(f.stat().st_size > 5000 for f in files)
 
 
-def test_failing_case_is_reported_and_the_others_finish(warm_cache, tmp_path):
+def test_failing_case_is_reported_and_the_others_finish(client, tmp_path):
     """Zip study: case 2 asks for a time step above the stable one (valid as a scenario, refused when
     the model is built on the worker). It is recorded as failed naming solver.dt; the others finish.
     A rerun keeps the failure without work; --retry-failed runs it again (and it fails again)."""
     from cosim.sweep import run_study
 
     st = tiny_study({"run.speed_kmh": [30.0, 45.0, 60.0], "solver.dt": [0.0, 1.0, 0.0]}, mode="zip")
-    ds = run_study(st, tmp_path, workers=2, threads=1, progress=False, dashboard_address=None)
+    ds = run_study(st, tmp_path, client=client, progress=False)
     assert list(ds["status"].values) == ["finished", "failed", "finished"]
     err = str(ds["error"].values[1])
     assert "solver.dt" in err and "stable time step" in err
     assert np.isnan(ds["deflection_defl"].values[1]) and np.isfinite(ds["deflection_defl"].values[[0, 2]]).all()
     assert ds.attrs["cases_failed"] == 1
-    again = run_study(st, tmp_path, progress=False, dashboard_address=None)
+    again = run_study(st, tmp_path, client=client, progress=False)
     assert again.attrs["cases_run"] == 0 and list(again["status"].values) == ["finished", "failed", "finished"]
-    retried = run_study(st, tmp_path, workers=1, threads=1, retry_failed=True, progress=False, dashboard_address=None)
+    retried = run_study(st, tmp_path, client=client, retry_failed=True, progress=False)
     assert retried.attrs["cases_run"] == 1 and str(retried["status"].values[1]) == "failed"
 
 
-def test_worker_killed_mid_case_reruns_elsewhere_identical(warm_cache, tmp_path):
+def test_worker_killed_mid_case_reruns_elsewhere_identical(client, tmp_path):
     """SIGKILL the worker process running the only case once it has written a checkpoint: the
     scheduler runs the case again on the restarted worker, which resumes it from the dead worker's
     checkpoint, and the results equal an uninterrupted run bit for bit."""
@@ -211,7 +223,7 @@ def test_worker_killed_mid_case_reruns_elsewhere_identical(warm_cache, tmp_path)
 
     th = threading.Thread(target=killer, daemon=True)
     th.start()
-    ds = run_study(st, tmp_path / "study", workers=1, threads=1, progress=False, dashboard_address=None)
+    ds = run_study(st, tmp_path / "study", client=client, progress=False)
     th.join(timeout=5)
     assert killed, "the worker was never killed"
     rec = json.loads((cdir / "case.json").read_text())
@@ -240,3 +252,47 @@ def test_interrupted_case_resumes_on_rerun(warm_cache, tmp_path):
     again = run_case(str(d), case.case_id, dump_toml(case.scenario), case.fingerprint)
     assert again["status"] == "finished" and again["results_sha256"] == rec["results_sha256"]
     assert again["finished_at"] == rec["finished_at"]  # the record on disk, not a new run
+
+
+@pytest.mark.slow
+def test_cli_sweep_on_its_own_local_cluster(warm_cache, tmp_path):
+    """``cosim sweep`` end to end with its own LocalCluster (--workers 2 --threads 1): exit code 0,
+    the summary files, and ``cosim plot-sweep`` figures; a rerun prints that nothing ran."""
+    import tomllib
+
+    from cosim.config import dump_toml
+
+    st = tiny_study({"run.speed_kmh": [30.0, 60.0]})
+    (tmp_path / "base.toml").write_text(dump_toml(st.base))
+    fixed = "\n".join(f"{json_key(k)} = {toml_value(v)}" for k, v in st.fixed)
+    (tmp_path / "study.toml").write_text(f'base = "base.toml"\n[set]\n{fixed}\n[axes]\n"run.speed_kmh" = [30.0, 60.0]\n')
+    assert tomllib.loads((tmp_path / "study.toml").read_text())
+    cmd = [sys.executable, "-m", "cosim", "sweep", str(tmp_path / "study.toml"), "--out", str(tmp_path / "o"),
+           "--workers", "2", "--threads", "1", "-q"]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr
+    assert "2 cases run" in r.stdout and (tmp_path / "o" / "summary.nc").is_file()
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0 and "0 cases run, 2 already done" in r.stdout, r.stdout + r.stderr
+    r = subprocess.run([sys.executable, "-m", "cosim", "plot-sweep", str(tmp_path / "o")], capture_output=True,
+                       text=True, timeout=600)
+    assert r.returncode == 0 and len(list((tmp_path / "o" / "figures").glob("*.png"))) >= 10, r.stderr
+
+
+def json_key(k: str) -> str:
+    import json
+
+    return json.dumps(k)
+
+
+def toml_value(v) -> str:
+    """A TOML value (inline tables for the mesh and the probes) for the test's study file."""
+    import json
+
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{k} = {toml_value(x)}" for k, x in v.items()) + "}"
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    return json.dumps(v)

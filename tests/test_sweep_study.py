@@ -136,3 +136,19 @@ def test_cli_bad_study_exit_code_and_no_traceback(tmp_path):
     assert "workers: unknown key" in r.stderr and '"vehicle.load": empty' in r.stderr and "'x'" in r.stderr
     assert "Traceback" not in r.stderr
     assert not (tmp_path / "o").exists()  # nothing ran, nothing was written
+
+
+def test_local_cluster_plan_respects_the_cores():
+    """workers x threads <= cores: one single-threaded case per core by default, threads filling the
+    cores when there are fewer cases; an over-subscription names both options."""
+    from cosim.sweep import plan_local_cluster
+
+    assert plan_local_cluster(10, cores=2) == (2, 1)
+    assert plan_local_cluster(1, cores=2) == (1, 2)
+    assert plan_local_cluster(3, cores=8) == (3, 2)
+    assert plan_local_cluster(10, workers=1, cores=2) == (1, 2)
+    assert plan_local_cluster(10, threads=2, cores=2) == (1, 2)
+    with pytest.raises(ValueError, match=r"--workers 2 x --threads 2 = 4 exceeds the 2 cores"):
+        plan_local_cluster(10, workers=2, threads=2, cores=2)
+    with pytest.raises(ValueError, match=r"--workers: must be an integer >= 1"):
+        plan_local_cluster(10, workers=0, cores=2)
