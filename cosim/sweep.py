@@ -206,7 +206,8 @@ def run_case(case_dir: str, case_id: str, scenario_toml: str, fingerprint: str, 
     -------
     dict
         The ``case.json`` record: ``status`` ("finished" | "failed"), ``metrics``, ``quantities``,
-        ``results_sha256``, ``wall_s`` (this attempt), ``resumed_from_step``, ``worker``, ``error``.
+        ``results_sha256``, ``wall_s`` (this attempt), ``run_s`` (of it, the run or resume itself),
+        ``resumed_from_step``, ``worker``, ``error``.
     """
     import tomllib
 
@@ -236,6 +237,7 @@ def run_case(case_dir: str, case_id: str, scenario_toml: str, fingerprint: str, 
             summary = run_scenario(scn, d, progress=False)
         if summary.status != "finished":
             raise RuntimeError(f"the run stopped early ({summary.status}) at t = {summary.time:.6g} s")
+        rec["run_s"] = _time.perf_counter() - t0
         rec.update(_finished_record(d))
     except Exception as exc:  # noqa: BLE001 - a failing case is recorded and the others go on
         msg = str(exc).strip().replace("\n", " ") or type(exc).__name__
@@ -309,10 +311,15 @@ def start_local_cluster(workers: int, threads: int, dashboard_address: str | Non
     """
     from distributed import Client, LocalCluster
 
+    import dask
+
     env = {k: str(threads) for k in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, env=env,
-                           dashboard_address=dashboard_address, memory_limit=0,
-                           silence_logs=logging.WARNING)
+    # the workers' statistical profiler samples every task's stack every 10 ms, holding the GIL: our
+    # tasks are long Python loops, so it costs time and tells little (the workers inherit this config)
+    with dask.config.set({"distributed.worker.profile.enabled": False}):
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, env=env,
+                               dashboard_address=dashboard_address, memory_limit=0,
+                               silence_logs=logging.WARNING)
     return Client(cluster), cluster
 
 
