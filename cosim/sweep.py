@@ -455,6 +455,8 @@ def _run_cases(study: Study, out: Path, todo, records, *, scheduler, client, wor
 
 # --------------------------------------------------------------------------- summary
 def _coord_values(values: Sequence[Any]) -> np.ndarray:
+    if all(isinstance(v, int) and not isinstance(v, bool) for v in values):
+        return np.asarray(values, np.int64)  # seeds, counts
     if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
         return np.asarray(values, float)
     return np.asarray([v if isinstance(v, str) else json.dumps(v, sort_keys=True) for v in values], dtype=object)
@@ -586,7 +588,7 @@ def read_summary(out_dir: str | os.PathLike):
 # --------------------------------------------------------------------------- figures
 def plot_sweep(out_dir: str | os.PathLike, fig_dir: str | os.PathLike | None = None,
                metrics: Sequence[str] | None = None) -> list[Path]:
-    """Figures of a study: each metric against the first numeric axis, one line per value of the others.
+    """Figures of a study: each metric against the first float axis (else the first axis), one line per value of the others.
 
     Parameters
     ----------
@@ -617,7 +619,7 @@ def plot_sweep(out_dir: str | os.PathLike, fig_dir: str | os.PathLike | None = N
                                            if ds[v].dtype.kind == "f" and v != "wall_time"]
     if ds.attrs.get("mode") == "zip":
         axes = [str(c) for c in ds.coords if c != "case"]
-        xname = next((a for a in axes if ds[a].dtype.kind == "f"), None)
+        xname = next((a for a in axes if ds[a].dtype.kind in "fi"), None)
         groups = [a for a in axes if a != xname]
     else:
         dims = list(ds[names[0]].dims) if names else []

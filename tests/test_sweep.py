@@ -189,7 +189,8 @@ def test_failing_case_is_reported_and_the_others_finish(client, tmp_path):
     assert ds.attrs["cases_failed"] == 1
     again = run_study(st, tmp_path, client=client, progress=False)
     assert again.attrs["cases_run"] == 0 and list(again["status"].values) == ["finished", "failed", "finished"]
-    retried = run_study(st, tmp_path, client=client, retry_failed=True, progress=False)
+    # by scheduler address (how a dask-jobqueue or any remote cluster is used)
+    retried = run_study(st, tmp_path, scheduler=client.scheduler.address, retry_failed=True, progress=False)
     assert retried.attrs["cases_run"] == 1 and str(retried["status"].values[1]) == "failed"
 
 
