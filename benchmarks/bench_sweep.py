@@ -134,7 +134,7 @@ def part_threads(args) -> dict:
     summaries = {}
     tmp = Path(tempfile.mkdtemp(prefix="bench_sweep_"))
     try:
-        for w, t in ((2, 1), (1, 2)):
+        for w, t in args.configs:
             client, cluster = start_local_cluster(w, t, None)
             try:
                 run_study(warm, tmp / f"warm{w}", client=client, progress=False)
@@ -211,8 +211,10 @@ def main(argv=None) -> int:
                    choices=["overhead", "threads", "estimate", "reduced"])
     p.add_argument("--cases", type=int, default=6)
     p.add_argument("--duration", type=float, default=0.1, help="threads part: simulated seconds per case")
+    p.add_argument("--configs", nargs="+", default=["2x1", "1x2"], help="threads part: WORKERSxTHREADS, in run order")
     p.add_argument("--out", default=None, help="reduced part: output folder; also writes bench_sweep.json there")
     args = p.parse_args(argv)
+    args.configs = [tuple(int(x) for x in c.split("x")) for c in args.configs]
     res = {}
     for part in args.part:
         res[part] = globals()[f"part_{part}"](args)

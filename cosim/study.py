@@ -80,15 +80,14 @@ _DOTTED = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\[\d+\])?(\.[A-Za-z_][A-Za-z0-9_]
 _SLUG_BAD = re.compile(r"[^A-Za-z0-9.+]+")
 
 
-class StudyError(ValueError):
-    """Invalid study. ``errors`` lists every problem found, one per line (each names the case or axis and key)."""
+class StudyError(ScenarioError):
+    """Invalid study. ``errors`` lists every problem found, one per line (each names the case or axis and key).
+
+    A :class:`cosim.config.ScenarioError` (hence a :class:`ValueError`) with the study as its source.
+    """
 
     def __init__(self, errors: Sequence[str], source: str = "study"):
-        self.errors = list(errors)
-        self.source = source
-        n = len(self.errors)
-        lines = "\n".join(f"  - {e}" for e in self.errors)
-        super().__init__(f"{source}: {n} error{'s' if n != 1 else ''}:\n{lines}")
+        super().__init__(errors, source)
 
 
 @dataclass(frozen=True)

@@ -10,9 +10,12 @@ metric                          units   meaning
 ``overlap_<probe>``             1       ``uz`` probes: deflection minimum between the front- and the
                                         rear-axle peak over the rear peak (NaN unless both axles cross
                                         the probe's ``x`` within the run)
-``peak_<probe>``                by qty  other probes: the signed value of largest magnitude (strains
-                                        positive in tension, e.g. ``exx`` at the asphalt bottom,
-                                        ``ezz`` at the base or subgrade top)
+``peak_<probe>``                by qty  other probes, the value a pavement engineer reads (strains and
+                                        stresses positive in tension): horizontal strains ``exx``,
+                                        ``eyy`` (asphalt bottom: fatigue) their largest *tension*;
+                                        ``ezz`` (base / subgrade top: rutting) its largest
+                                        *compression* (most negative value); any other quantity the
+                                        signed value of largest magnitude
 ``cg_z_range``                  m       mass-centre vertical displacement range ``max - min``
 ``cg_az_rms``                   m/s^2   RMS of the mass-centre vertical acceleration
 ``cg_az_wk_rms``                m/s^2   ISO 2631-1 W_k-weighted RMS of it (:mod:`cosim.iso2631`)
@@ -36,7 +39,12 @@ from numpy.typing import ArrayLike
 from cosim.iso2631 import crest_factor, wk_filter
 
 __all__ = ["case_metrics", "pass_overlap", "axle_crossing_times", "dynamic_load_coefficient", "metric_units",
-           "QUANTITY_UNITS", "probe_quantities"]
+           "QUANTITY_UNITS", "probe_quantities", "peak_value",
+           "METRICS_VERSION"]
+
+#: bump when a metric's definition changes: finished cases recorded with another version get their
+#: metrics recomputed from their (checksum-verified) results file, without running again
+METRICS_VERSION = 2
 
 QUANTITY_UNITS = {"u": "m", "v": "m s-1", "e": "1", "s": "Pa"}
 _FIXED_UNITS = {"cg_z_range": "m", "cg_az_rms": "m s-2", "cg_az_wk_rms": "m s-2", "cg_az_wk_crest": "1",
@@ -132,6 +140,18 @@ def pass_overlap(t: ArrayLike, d: ArrayLike, t_front: float, t_rear: float) -> f
     return float(np.min(d[i_f:i_r + 1]) / peak)
 
 
+def peak_value(v: ArrayLike, quantity: str) -> float:
+    """The peak of a probe history (n,) as the metrics table defines it for ``quantity``; NaN if empty."""
+    v = np.asarray(v, float)
+    if v.size == 0:
+        return math.nan
+    if quantity in ("exx", "eyy"):
+        return float(np.max(v))
+    if quantity == "ezz":
+        return float(np.min(v))
+    return float(v[np.argmax(np.abs(v))])
+
+
 def case_metrics(ds) -> dict[str, float]:
     """The metrics of one run (module docstring) from its results dataset.
 
@@ -161,7 +181,7 @@ def case_metrics(ds) -> dict[str, float]:
             times = axle_crossing_times(t, cx, float(ds[name].attrs.get("x", math.nan))) if cx is not None else []
             out[f"overlap_{probe}"] = pass_overlap(t, d, times[0], times[-1]) if len(times) >= 2 else math.nan
         else:
-            out[f"peak_{probe}"] = float(v[np.argmax(np.abs(v))]) if v.size else math.nan
+            out[f"peak_{probe}"] = peak_value(v, q)
     if "cg_z" in ds:
         z = np.asarray(ds["cg_z"].values, float)
         out["cg_z_range"] = float(np.ptp(z)) if z.size else math.nan

@@ -78,7 +78,7 @@ from typing import Any
 import numpy as np
 
 from cosim.study import Case, Study, StudyError, load_study
-from cosim.study_metrics import metric_units
+from cosim.study_metrics import METRICS_VERSION, metric_units
 
 logger = logging.getLogger(__name__)
 
@@ -271,10 +271,19 @@ def _finished_record(d: Path) -> dict:
 
     ds = read_results(d / _RESULTS)
     info = _read_json(d / "summary.json") or {}
-    return {"status": "finished", "metrics": case_metrics(ds), "quantities": dict(probe_quantities(ds)),
+    return {"status": "finished", "metrics": case_metrics(ds), "metrics_version": METRICS_VERSION,
+            "quantities": dict(probe_quantities(ds)),
             "contacts": [str(c) for c in ds["contact"].values] if "contact" in ds else [],
             "results_sha256": file_sha256(d / _RESULTS), "steps": info.get("steps"), "elements": info.get("elements"),
             "run_wall_s": info.get("wall_s"), "error": None}
+
+
+def _refresh_metrics(d: Path, rec: dict) -> dict:
+    """A finished case recorded with older metric definitions: recompute them from its verified results."""
+    new = dict(rec, **_finished_record(d))
+    _write_json(d / CASE_RECORD, new)
+    logger.info("%s: metrics recomputed (metrics version %s -> %s)", d.name, rec.get("metrics_version"), METRICS_VERSION)
+    return new
 
 
 # --------------------------------------------------------------------------- cluster
@@ -377,6 +386,8 @@ def run_study(study: Study | str | os.PathLike, out_dir: str | os.PathLike, *, s
     todo: list[tuple[Case, bool]] = []
     for c in study.cases:
         state, rec = case_state(out / CASES / c.case_id, c.fingerprint)
+        if state == "finished" and rec.get("metrics_version") != METRICS_VERSION:
+            rec = _refresh_metrics(out / CASES / c.case_id, rec)
         if state == "finished" or (state == "failed" and not retry_failed):
             records[c.case_id] = rec
         else:

@@ -138,6 +138,17 @@ def test_rerun_does_no_work(four_case_run, monkeypatch):
     assert again.attrs["cases_run"] == 0 and again.attrs["cases_skipped"] == 4
     assert np.array_equal(again["deflection_defl"].values, ds["deflection_defl"].values)
     assert stamps == {c.case_id: (out / "cases" / c.case_id / "results.nc").stat().st_mtime_ns for c in st.cases}
+    # a case recorded with older metric definitions gets them recomputed from its results, still no run
+    import json
+
+    p = out / "cases" / st.cases[0].case_id / "case.json"
+    rec = json.loads(p.read_text())
+    rec["metrics_version"] = 1
+    rec["metrics"]["deflection_defl"] = -1.0
+    p.write_text(json.dumps(rec))
+    again = sw.run_study(st, out, progress=False, dashboard_address=None)
+    assert again.attrs["cases_run"] == 0
+    assert np.array_equal(again["deflection_defl"].values, ds["deflection_defl"].values)
 
 
 def test_damaged_results_file_is_rerun(four_case_run, tmp_path):

@@ -109,10 +109,13 @@ def test_case_metrics_on_a_synthetic_results_dataset():
     s = 0.05
     defl = 1e-4 * (np.exp(-((t - tf) ** 2) / (2 * s * s)) + 2 * np.exp(-((t - tr) ** 2) / (2 * s * s)))
     exx = 50e-6 * np.sin(2 * np.pi * 3 * t) - 80e-6 * np.exp(-((t - tr) ** 2) / (2 * s * s))
+    ezz = -60e-6 * np.exp(-((t - tr) ** 2) / (2 * s * s)) + 10e-6 * np.sin(2 * np.pi * 2 * t)
+    sxz = 1e4 * np.sin(2 * np.pi * t) - 3e4 * np.exp(-((t - tf) ** 2) / (2 * s * s))
     az = 0.2 * np.sin(2 * np.pi * 4 * t)
     forces = np.stack([26e3 * (1 + 0.05 * np.sin(2 * np.pi * (j + 1) * t)) for j in range(4)], axis=1)
     ds = xr.Dataset(
         {"probe_d": ("time", -defl, {"quantity": "uz", "x": 6.5}), "probe_e": ("time", exx, {"quantity": "exx", "x": 6.5}),
+         "probe_z": ("time", ezz, {"quantity": "ezz"}), "probe_s": ("time", sxz, {"quantity": "sxz"}),
          "cg_z": ("time", 1e-3 * np.cos(t)), "cg_az": ("time", az), "contact_force": (("time", "contact"), forces),
          "contact_x": (("time", "contact"), cx),
          "energy_balance_error_rel": ("energy_time", np.array([1e-12, -3e-12, np.nan]))},
@@ -120,7 +123,9 @@ def test_case_metrics_on_a_synthetic_results_dataset():
     m = case_metrics(ds)
     assert m["deflection_d"] == defl.max()
     assert m["overlap_d"] == pass_overlap(t, defl, tf, tr) and 0 < m["overlap_d"] < 0.5
-    assert m["peak_e"] == exx[np.argmax(np.abs(exx))] and m["peak_e"] < 0
+    assert m["peak_e"] == exx.max() and m["peak_e"] > 0  # horizontal strain: its largest tension
+    assert m["peak_z"] == ezz.min() and m["peak_z"] < 0  # vertical strain: its largest compression
+    assert m["peak_s"] == sxz[np.argmax(np.abs(sxz))] and m["peak_s"] < 0  # others: the signed extreme
     assert m["cg_z_range"] == np.ptp(1e-3 * np.cos(t))
     assert m["cg_az_rms"] == float(np.sqrt(np.mean(az * az)))
     aw = wk_filter(az, 1.0 / float(np.median(np.diff(t))))  # the sample rate as case_metrics estimates it
