@@ -147,12 +147,15 @@ def part_threads(args) -> dict:
             print(f"[threads] {w} workers x {t} threads: {len(st.cases)} cases in {res[f'{w}x{t}_s']:.1f} s ({load()})")
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
-    a, b = summaries[(2, 1)], summaries[(1, 2)]
-    same = all(bool((a[v] == b[v]).all()) for v in a.data_vars
-               if a[v].dtype.kind == "f" and v != "wall_time" and not a[v].isnull().all())
+    a, b = (summaries[c] for c in args.configs[:2])
+    names = [v for v in a.data_vars if a[v].dtype.kind == "f" and v != "wall_time" and not a[v].isnull().all()]
+    same = all(bool((a[v] == b[v]).all()) for v in names)
+    rel = max(float((abs(a[v] - b[v]) / abs(a[v]).max()).max()) for v in names)
     res["identical_metrics"] = same
-    res["speedup_2x1_over_1x2"] = res["1x2_s"] / res["2x1_s"]
-    print(f"  2x1 is {res['speedup_2x1_over_1x2']:.2f}x the throughput of 1x2; metrics identical: {same}")
+    res["max_relative_difference"] = rel
+    res["speedup_2x1_over_1x2"] = res["1x2_s"] / res["2x1_s"] if "1x2_s" in res and "2x1_s" in res else None
+    print(f"  2x1 is {res['speedup_2x1_over_1x2']:.2f}x the throughput of 1x2; metrics identical: {same}"
+          f" (largest difference {rel:.2g} of a metric's range)")
     return res
 
 

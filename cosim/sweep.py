@@ -42,12 +42,13 @@ Without a scheduler address a :class:`distributed.LocalCluster` of worker
 *processes* starts on this machine, one case per worker at a time (one Dask
 thread per worker), each case using ``threads`` numba threads (set through
 ``NUMBA_NUM_THREADS``, ``OMP_NUM_THREADS`` and ``OPENBLAS_NUM_THREADS`` in the
-worker environment), with ``workers x threads <= cores``. The default puts
-one single-threaded case on every core (``workers = min(cases, cores)``,
-``threads = cores // workers``): on the 2-core development machine two
-1-thread workers finished a study sooner than one 2-thread worker
-(``benchmarks/bench_sweep.py``), because a case's numba threads synchronise
-every step and the static solve and the exchange are serial.
+worker environment), with ``workers x threads <= cores``. The default gives
+each case two numba threads and starts ``cores // 2`` workers (fewer when there
+are fewer cases; their threads then fill the cores): on the 2-core
+development machine, shared and loaded, one 2-thread worker finished a study
+sooner than two 1-thread workers (``benchmarks/bench_sweep.py``; the explicit
+kernel scales ~2x on two threads, and one process holds one copy of the
+model and the static solver).
 
 With ``scheduler="tcp://host:8786"`` (or a :class:`distributed.Client`) the
 cases run on an existing cluster, e.g. a ``dask-jobqueue`` ``SLURMCluster``.
@@ -94,6 +95,8 @@ SUMMARY_CSV = "summary.csv"
 _RESULTS = "results.nc"
 _SCENARIO = "scenario.toml"
 _CHECKPOINTS = "checkpoints"
+#: numba threads per case of the default local cluster (benchmarks/bench_sweep.py, see plan_local_cluster)
+DEFAULT_THREADS_PER_CASE = 2
 
 
 # --------------------------------------------------------------------------- small helpers
@@ -291,7 +294,9 @@ def plan_local_cluster(n_cases: int, workers: int | None = None, threads: int | 
                        cores: int | None = None) -> tuple[int, int]:
     """Workers and numba threads per worker of a local cluster (``workers x threads <= cores``).
 
-    Default: ``workers = min(n_cases, cores)``, ``threads = cores // workers``.
+    Default: two numba threads per case, ``workers = max(1, min(n_cases, cores // 2))``, and the
+    threads fill the cores, ``threads = cores // workers`` (on 2 cores: 1 worker x 2 threads, which
+    finished a study sooner than 2 workers x 1 thread in ``benchmarks/bench_sweep.py``).
 
     Raises
     ------
@@ -303,7 +308,7 @@ def plan_local_cluster(n_cases: int, workers: int | None = None, threads: int | 
         if v is not None and (not isinstance(v, int) or isinstance(v, bool) or v < 1):
             raise ValueError(f"--{name}: must be an integer >= 1, got {v!r}")
     if workers is None:
-        workers = max(1, min(n_cases, cores // (threads or 1)))
+        workers = max(1, min(n_cases, cores // (threads or DEFAULT_THREADS_PER_CASE)))
     if threads is None:
         threads = max(1, cores // workers)
     if workers * threads > cores:

@@ -64,8 +64,9 @@ def warm_cache(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def client(warm_cache):
-    """One LocalCluster of 2 worker processes x 1 numba thread (the default plan on 2 cores) for the
-    module: each cluster start and each worker's first case (imports, kernel cache) costs seconds."""
+    """One LocalCluster of 2 worker processes x 1 numba thread for the module (two workers, so a case
+    can move to another one): each cluster start and each worker's first case (imports, kernel
+    cache) costs seconds."""
     from cosim.sweep import start_local_cluster
 
     c, cluster = start_local_cluster(2, 1, None)

@@ -139,15 +139,16 @@ def test_cli_bad_study_exit_code_and_no_traceback(tmp_path):
 
 
 def test_local_cluster_plan_respects_the_cores():
-    """workers x threads <= cores: one single-threaded case per core by default, threads filling the
-    cores when there are fewer cases; an over-subscription names both options."""
+    """workers x threads <= cores: two numba threads per case by default, threads filling the cores
+    when there are fewer cases than workers; an over-subscription names both options."""
     from cosim.sweep import plan_local_cluster
 
-    assert plan_local_cluster(10, cores=2) == (2, 1)
-    assert plan_local_cluster(1, cores=2) == (1, 2)
-    assert plan_local_cluster(3, cores=8) == (3, 2)
-    assert plan_local_cluster(10, workers=1, cores=2) == (1, 2)
-    assert plan_local_cluster(10, threads=2, cores=2) == (1, 2)
+    assert plan_local_cluster(10, cores=2) == (1, 2)
+    assert plan_local_cluster(10, cores=16) == (8, 2)
+    assert plan_local_cluster(3, cores=16) == (3, 5)
+    assert plan_local_cluster(10, cores=1) == (1, 1)
+    assert plan_local_cluster(10, workers=2, cores=2) == (2, 1)
+    assert plan_local_cluster(10, threads=1, cores=2) == (2, 1)
     with pytest.raises(ValueError, match=r"--workers 2 x --threads 2 = 4 exceeds the 2 cores"):
         plan_local_cluster(10, workers=2, threads=2, cores=2)
     with pytest.raises(ValueError, match=r"--workers: must be an integer >= 1"):
