@@ -154,8 +154,9 @@ def part_threads(args) -> dict:
     res["identical_metrics"] = same
     res["max_relative_difference"] = rel
     res["speedup_2x1_over_1x2"] = res["1x2_s"] / res["2x1_s"] if "1x2_s" in res and "2x1_s" in res else None
-    print(f"  2x1 is {res['speedup_2x1_over_1x2']:.2f}x the throughput of 1x2; metrics identical: {same}"
-          f" (largest difference {rel:.2g} of a metric's range)")
+    if res["speedup_2x1_over_1x2"] is not None:
+        print(f"  2x1 is {res['speedup_2x1_over_1x2']:.2f}x the throughput of 1x2")
+    print(f"  metrics identical: {same} (largest difference {rel:.2g} of a metric's largest value)")
     return res
 
 
