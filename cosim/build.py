@@ -322,10 +322,19 @@ def build_simulation(scn: Scenario, *, check_memory: bool = True, static_analysi
         (x_lo, x_hi), _, _ = mesh.bounds
         road = RoadProfile(scn.road.roughness, seed=scn.road.seed).tabulated(x_lo - scn.run.approach - 10.0, x_hi + 10.0)
     every = scn.vehicle.fmu.step_multiple if scn.vehicle.kind == "fmu" else 1
+    n_steps = int(math.ceil(scn.duration_s / pavement.dt - 1e-9))
+    if scn.coupling.mode == "one_way":
+        # the indirect method: the vehicle on a rigid road first (lazily, on first need), its forces replayed
+        from cosim.one_way import ReplayVehicle, record_rigid_road
+
+        real, dt_run = vehicle, float(pavement.dt)
+        vehicle = ReplayVehicle(real, lambda: record_rigid_road(
+            real, contact, patch_model, road, mesh, dt_run, n_steps, vehicle_every=every,
+            static_start=scn.static.enabled))
+        every = 1  # the replayed forces change every pavement step
     coupling = Coupling(pavement, contact, vehicle, patch_model, road,
                         CouplingOptions(fe_x_range=(float(mesh.x[0]), float(mesh.x[-1])), vehicle_every=every))
     probes = ProbeRecorder(mesh, layers, scn.probes, scn.solver.formulation) if scn.probes else None
-    n_steps = int(math.ceil(scn.duration_s / pavement.dt - 1e-9))
     logger.info("dt = %.4g s (stable %.4g s), %d steps, %d elements", pavement.dt, stable, n_steps, mesh.n_elements)
     out = scn.output
     plan = RecordPlan(sample_every=out.sample_every, energy_every=scn.solver.energy_every,

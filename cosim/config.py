@@ -93,6 +93,9 @@ Schema (SI units; defaults in brackets; "req." = required)
                 vtk = false (true: ParaView files fields_<step>.vtu + fields.pvd at the snapshot times, which
                 must then be given), flush_seconds = 5.0 (> 0)
     [checkpoint] every = 0 (steps; 0 => off), keep = 2 (>= 1)
+    [coupling]  mode = "direct" (vehicle and pavement exchanged every step) | "one_way" (the indirect method:
+                the vehicle runs on a rigid road first, its recorded tyre forces are then replayed on the
+                pavement; the vehicle outputs are those of the rigid-road run; cosim.one_way)
 
 The resolved scenario (every default filled in) is written next to the
 results with :func:`dump_toml`; ``load(dump(s)) == s``.
@@ -155,6 +158,8 @@ __all__ = [
     "RunConfig",
     "RoadConfig",
     "StaticConfig",
+    "CouplingConfig",
+    "COUPLING_MODES",
     "ProbeConfig",
     "OutputConfig",
     "CheckpointConfig",
@@ -705,6 +710,16 @@ class CheckpointConfig:
     keep: int = spec_field(Num(integer=True, lo=1), 2)
 
 
+COUPLING_MODES = ("direct", "one_way")
+
+
+@dataclass(frozen=True)
+class CouplingConfig:
+    """How vehicle and pavement are coupled: ``"direct"`` (every step) or ``"one_way"`` (forces replayed)."""
+
+    mode: str = spec_field(Choice(COUPLING_MODES), "direct")
+
+
 @dataclass(frozen=True)
 class Scenario:
     """A complete, validated scenario (see the module docstring for the schema)."""
@@ -719,6 +734,7 @@ class Scenario:
     probes: tuple[ProbeConfig, ...] = spec_field(TableArray(ProbeConfig), ())
     output: OutputConfig = spec_field(Table(OutputConfig), OutputConfig())
     checkpoint: CheckpointConfig = spec_field(Table(CheckpointConfig), CheckpointConfig())
+    coupling: CouplingConfig = spec_field(Table(CouplingConfig), CouplingConfig())
 
     @property
     def speed_ms(self) -> float:

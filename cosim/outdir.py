@@ -124,9 +124,13 @@ def check_out_dir(out: str | os.PathLike, *, overwrite: bool = False, scenario_p
     return d
 
 
+#: files a study scheduler keeps in a case folder while the case runs (``cosim.sweep.RUNNING``): not old contents
+SCHEDULER_FILES = frozenset({"running.json"})
+
+
 def _contents(d: Path, scenario_path: str | os.PathLike | None) -> list[Path]:
     keep = _same_file_in(d, scenario_path)
-    return [p for p in d.iterdir() if keep is None or not _samefile(p, keep)]
+    return [p for p in d.iterdir() if p.name not in SCHEDULER_FILES and (keep is None or not _samefile(p, keep))]
 
 
 def _samefile(a: Path, b: Path) -> bool:
