@@ -3,7 +3,7 @@
 :class:`NumpyCoupling` is a :class:`cosim.master.Coupling` whose :meth:`exchange`
 does the steps of the master's module docstring with NumPy and the public
 operators of :mod:`pavement.contact` (``weights``, ``sample``, ``spread``),
-:meth:`cosim.tyre.PatchModel.dimensions`, :func:`cosim.tyre.tyre_force` and
+:meth:`cosim.master.Coupling.patches` (:meth:`cosim.tyre.PatchModel.dimensions`), :func:`cosim.tyre.tyre_force` and
 :class:`cosim.road.TabulatedRoad`'s ``height``/``slope``, one readable line per
 step. The compiled :func:`cosim.exchange.exchange` must give the same numbers
 operation by operation (``tests/test_coupling.py``). Time stepping, static state
@@ -34,10 +34,7 @@ class NumpyCoupling(Coupling):
         on_step = n % self.k == 0
         # 1. contact points; 2. patches from the force predicted at t_n (lagged one step)
         f_size = np.maximum(2.0 * self.f_now - self.f_prev, 0.0) if n > 1 else self.f_now.copy()
-        xy = np.asarray(veh.contact_xy(self.time), dtype=float)
-        length, width = self.patch_model.dimensions(np.maximum(f_size, 0.0), tyre.pressure, tyre.width)
-        lo, hi = self.fe_x_range
-        on_fe = (xy[:, 0] >= lo) & (xy[:, 0] <= hi) & (f_size > 0)
+        xy, length, width, on_fe = self.patches(self.time, f_size)
         weights = None
         if on_fe.any():
             pm = self.patch_model

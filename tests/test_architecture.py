@@ -105,11 +105,11 @@ def _private_uses(path: Path) -> list[tuple[int, str]]:
 
 
 def test_no_private_name_imported_across_modules():
-    """No module of cosim/, pavement/, vehicle_models/, tests/ or benchmarks/ uses another module's
+    """No module of cosim/, pavement/, vehicle_models/, tests/, benchmarks/ or examples/ uses another module's
     ``_private`` name (what another module needs is public where it belongs); exceptions are listed
     with their reason in ``ALLOWED_PRIVATE``."""
     bad = []
-    for top in ("cosim", "pavement", "vehicle_models", "tests", "benchmarks"):
+    for top in ("cosim", "pavement", "vehicle_models", "tests", "benchmarks", "examples"):
         for path in sorted((ROOT / top).rglob("*.py")):
             rel = path.relative_to(ROOT).as_posix()
             for line, name in _private_uses(path):
