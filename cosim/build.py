@@ -272,9 +272,13 @@ def build_simulation(scn: Scenario, *, check_memory: bool = True, static_analysi
 
     mesh = scn.pavement.build_mesh()
     layers = scn.pavement.build_layers()
-    need = ExplicitSolver.estimate_memory(mesh, layers=layers)
+    history_dtype = "float32" if scn.pavement.damping == "band" else "float64"
+    need = ExplicitSolver.estimate_memory(mesh, layers=layers, history_dtype=history_dtype)
     have = available_memory()
-    logger.info("mesh: %s; explicit solver memory estimate %.1f MiB", mesh.summary_dict(), need / 2**20)
+    logger.info("mesh: %d elements, %d nodes, %g x %g x %g m; explicit solver memory estimate %.1f MiB", mesh.n_elements,
+                mesh.n_nodes, mesh.bounds[0][1] - mesh.bounds[0][0], mesh.bounds[1][1] - mesh.bounds[1][0], mesh.depth,
+                need / 2**20)
+    logger.debug("mesh: %s", mesh.summary_dict())
     if check_memory and need > 0.8 * have:
         raise ScenarioError([f"pavement.mesh: the mesh of {mesh.n_elements} elements needs about {need / 2**30:.2f} GiB,"
                              f" more than 80 % of the {have / 2**30:.2f} GiB available; coarsen it (h_fine, h_max, growth)"],
@@ -287,9 +291,19 @@ def build_simulation(scn: Scenario, *, check_memory: bool = True, static_analysi
     patch_model = _patch_model(scn)
     check_vehicle_path(scn, mesh, vehicle, patch_model)
     boundary = "absorbing" if scn.pavement.boundary == "dashpots" else scn.pavement.boundary
+    pole = None
+    if boundary == "farfield":
+        # the far field's pole starts at the load centroid of the vehicle at rest (then follows the load)
+        from pavement.farfield import load_centroid
+
+        xy0 = np.asarray(vehicle.contact_xy(0.0), float)
+        pole = load_centroid(xy0, vehicle.static_equilibrium(np.zeros(len(xy0))))
     pavement = ExplicitSolver(mesh, layers, boundary=boundary, springs=scn.pavement.boundary != "dashpots",
                               formulation=scn.solver.formulation,
-                              safety=scn.solver.safety, dt=None, threads=threads, track_energy=True)
+                              safety=scn.solver.safety, dt=None, threads=threads, track_energy=True, pole=pole,
+                              dt_estimate=scn.solver.dt_estimate,
+                              # band-damping histories in single precision: half the memory of 3 mechanisms
+                              history_dtype=history_dtype)
     stable = pavement.stable_dt  # the one stable step: the solver's own (its boundary springs included)
     if dt is not None:
         if dt > stable * (1.0 + 1e-12):
@@ -344,7 +358,13 @@ def static_solver(sim: Simulation, analysis: str):
     from pavement.static import StaticSolver
 
     layers = tuple(ly.long_term() for ly in sim.layers) if analysis == "dynamic" else sim.layers
-    solver = StaticSolver(sim.mesh, layers, boundary="table2", analysis=analysis, formulation=sim.formulation)
+    ff = getattr(sim.pavement, "far_field", None)
+    # the dynamic start uses the explicit model's own (coarse) far field, so that it is its equilibrium;
+    # cosim static (the comparison with layered theory) the exact infinite elements
+    op = sim.pavement.far_field_operator() if ff is not None and analysis == "dynamic" else None
+    solver = StaticSolver(sim.mesh, layers, boundary="table2" if ff is None else "farfield", analysis=analysis,
+                          formulation=sim.formulation, pole=None if ff is None else ff.pole[:2],
+                          far_field_operator=op)
     last: list = [None]
 
     def solve(f_surface):

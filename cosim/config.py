@@ -38,11 +38,18 @@ Schema (SI units; defaults in brackets; "req." = required)
         damping_ratio (0 <= z < 1, [pavement.damping_ratio]),
         prony = [[g, tau], ...]  viscoelastic layer (Prony series, E = instantaneous modulus):
                  0 < g < 1, sum g < 1, tau [s] > 0 and distinct; [[] = elastic]
-      damping_ratio = 0.02                       Rayleigh damping ratio of preset layers / default
-      damping_band = [2.0, 100.0]                [Hz], 0 < f1 < f2: Rayleigh ratio exact at both
-      boundary = "absorbing"                     "absorbing" (dashpots + springs) | "fixed" (Table 2 supports) |
-                                                 "dashpots" (dashpots holding the static reactions, no springs:
-                                                 how ABAQUS infinite elements act in explicit dynamics)
+      damping_ratio = 0.02                       damping ratio of preset layers / default
+      damping_band = [2.0, 100.0]                [Hz], 0 < f1 < f2: the band of the damping ratio
+      damping = "band"                           "band": relaxation mechanisms, the ratio over the whole band,
+                                                 no effect on the stable step (pavement.damping; viscoelastic
+                                                 layers keep their own series) | "rayleigh": alpha M + beta K,
+                                                 the ratio exact at f1 and f2 (beta shortens the step ~5x)
+      damping_mechanisms = 3                     (1..8) mechanisms per layer of "band" damping
+      boundary = "farfield"                      "farfield" (the layered half-space: infinite elements in the static
+                                                 solves, their stiffness + dashpots in explicit dynamics, pole following
+                                                 the load) | "absorbing" (dashpots + springs) | "fixed" (Table 2
+                                                 supports) | "dashpots" (dashpots holding the static reactions, no
+                                                 springs: how ABAQUS infinite elements act in explicit dynamics)
       [pavement.mesh]
         preset = "demo"                          tiny|small|demo|model1|model2|model3; other keys override it.
                                                  Without a preset: length|x_range, width|y_range, h_fine, h_max req.
@@ -50,9 +57,13 @@ Schema (SI units; defaults in brackets; "req." = required)
         h_fine, h_max, h_surface, h_max_z [m] (>0, h_fine <= h_max), growth (1 <= g <= 2)
         fine_x, fine_y = [[lo, hi], ...]
         depth [m] (>0; truncates the layers, or fills a half-space; [sum of finite thicknesses])
+        soil_extension [m] (>=0; natural soil below the finite layers, slabs growing 1.6x; no depth given;
+                           [the finite layers' depth with boundary = "farfield", else 0])
     [solver]
       dt = 0.0 [s] (>=0; 0 => stable step), safety = 0.9 (0 < s <= 1), threads = 0 (0 => all cores),
-      formulation = "incompatible" | "full", energy_every = 100, health_every = 100 (steps, 0 => off)
+      formulation = "incompatible" | "full", energy_every = 100, health_every = 100 (steps, 0 => off),
+      dt_estimate = "element" (rigorous element bound) | "global" (the mesh's omega_max by Lanczos, +1 % margin:
+                    a 1.3-1.4x longer step on large meshes; pavement.explicit.ExplicitSolver)
     [vehicle]
       kind = "exudyn" | "fmu" | "quarter_car";  model = "truck" | "half_truck" | "quarter_car" (exudyn)
       preset = "eq1168g1";  load = "standard" | "overload"
@@ -79,7 +90,8 @@ Schema (SI units; defaults in brackets; "req." = required)
                 layer (optional: picks the side of an interface; z must lie in it)
     [output]    sample_every = 10 (>= 1), snapshot_times = [] [s] (within the run), snapshot_planes =
                 ["surface"] ("surface", "<layer>_top", "<layer>_bottom"), snapshot_fields = ["uz", "sxz"],
-                vtk = false, flush_seconds = 5.0 (> 0)
+                vtk = false (true: ParaView files fields_<step>.vtu + fields.pvd at the snapshot times, which
+                must then be given), flush_seconds = 5.0 (> 0)
     [checkpoint] every = 0 (steps; 0 => off), keep = 2 (>= 1)
 
 The resolved scenario (every default filled in) is written next to the
@@ -204,6 +216,7 @@ class MeshConfig:
     fine_x: tuple[tuple[float, float], ...] | None = spec_field(INTERVALS)
     fine_y: tuple[tuple[float, float], ...] | None = spec_field(INTERVALS)
     depth: float | None = spec_field(Num(lo=0.0, lo_open=True, unit="m"))
+    soil_extension: float | None = spec_field(Num(lo=0.0, unit="m"))
 
     _GEOMETRY = ("length", "x_range", "width", "y_range", "h_fine", "h_max", "h_surface", "h_max_z",
                  "growth", "fine_x", "fine_y")
@@ -283,8 +296,10 @@ class PavementConfig:
     damping_ratio: float = spec_field(Num(lo=0.0, hi=1.0, hi_open=True), 0.02)
     damping_band: tuple[float, float] = spec_field(List(Num(lo=0.0, lo_open=True, unit="Hz"), length=2,
                                                  increasing=True), (2.0, 100.0))
-    boundary: str = spec_field(Choice(("absorbing", "fixed", "dashpots")), "absorbing")
+    boundary: str = spec_field(Choice(("farfield", "absorbing", "fixed", "dashpots")), "farfield")
     mesh: MeshConfig = spec_field(Table(MeshConfig), MeshConfig(preset="demo"))
+    damping: str = spec_field(Choice(("band", "rayleigh")), "band")
+    damping_mechanisms: int = spec_field(Num(integer=True, lo=1, hi=8), 3)
 
     @classmethod
     def resolve_fields(cls, vals: dict, key: str, ctx: ParseContext) -> None:
@@ -307,6 +322,13 @@ class PavementConfig:
                     dataclasses.replace(ly, damping_ratio=vals["damping_ratio"]) if ly.damping_ratio is None else ly
                     for ly in layers
                 )
+        if vals["damping"] == "band":  # the mechanism fit's range (pavement.damping.band_mechanisms)
+            if ok(vals["damping_ratio"]) and vals["damping_ratio"] > 0.25:
+                ctx.fail(f"{key}.damping_ratio", f"= {vals['damping_ratio']!r}: band damping needs a ratio in [0, 0.25]")
+            for i, ly in enumerate(vals["layers"] if ok(vals["layers"]) and vals["layers"] is not None else ()):
+                if ly is not INVALID and ok(ly.damping_ratio) and ly.damping_ratio is not None and ly.damping_ratio > 0.25:
+                    ctx.fail(f"{key}.layers[{i}].damping_ratio",
+                             f"= {ly.damping_ratio!r}: band damping needs a ratio in [0, 0.25]")
         # depth / layers compatibility
         mesh = vals["mesh"]
         if mesh is INVALID or vals["layers"] is INVALID or vals["layers_preset"] is INVALID:
@@ -332,23 +354,66 @@ class PavementConfig:
         return tuple(LayerConfig(**t) for t in _layer_tuples(self.layers_preset, self.layers, self.damping_ratio))
 
     def build_layers(self) -> tuple:
-        """:class:`pavement.materials.Layer` objects with Rayleigh damping, for the meshed layers only."""
+        """:class:`pavement.materials.Layer` objects with their damping, for the meshed layers only.
+
+        ``damping = "band"``: elastic layers get :func:`pavement.damping.band_damped_layer`
+        (``E`` is then the storage modulus at the band's centre); viscoelastic layers keep
+        their own Prony series, which is their damping. ``"rayleigh"``: Rayleigh coefficients.
+        """
+        from pavement.damping import band_damped_layer, band_mechanisms
         from pavement.materials import Layer
 
         f1, f2 = self.damping_band
         meshed = dict(self.mesh_layers())
         out = []
+        # one mechanism shape for all layers, scaled per layer: proportional series keep the solver's fused
+        # form. Fitted at the geometric mean of the ratios (exact for one ratio; 0.005 and 0.05 together:
+        # each within +-10 % of its own ratio over the band)
+        ratios = [ly.damping_ratio for ly in self.layer_list() if ly.damping_ratio and not ly.prony]
+        shape = (band_mechanisms(math.sqrt(min(ratios) * max(ratios)), f1, f2, self.damping_mechanisms)
+                 if ratios else None)
         for ly in self.layer_list():
             if ly.name not in meshed:
                 continue
             layer = Layer(ly.name, meshed[ly.name], E=ly.E, E_static=ly.E_static, nu=ly.nu, rho=ly.rho,
                           prony=tuple(ly.prony or ()))
-            out.append(layer.with_damping_ratio(ly.damping_ratio, f1, f2) if ly.damping_ratio else layer)
+            if not ly.damping_ratio:
+                out.append(layer)
+            elif self.damping == "rayleigh":
+                out.append(layer.with_damping_ratio(ly.damping_ratio, f1, f2))
+            elif layer.prony:
+                logger.info("layer %r: viscoelastic, no band damping added (its Prony series is its damping)", ly.name)
+                out.append(layer)
+            else:
+                out.append(band_damped_layer(layer, ly.damping_ratio, f1, f2, shape=shape))
         return tuple(out)
+
+    def soil_extension(self) -> float:
+        """Thickness [m] of the natural-soil extension below the finite layers (0 when none).
+
+        ``mesh.soil_extension`` if given; with ``boundary = "farfield"``, no ``mesh.depth`` and a
+        half-space last layer it defaults to the depth of the finite layers (Table 1: 2.69 m more,
+        a 5.38 m deep box): the infinite elements are accurate once the box bottom is about a
+        wheelbase below the load (Model 1, whole truck: -7 to -13 % against layered theory at
+        2.69 m, -1.9 to -3.4 % at 5.38 m, -1.8 to -2.1 % at 8 m).
+        """
+        lt = _layer_tuples(self.layers_preset, self.layers)
+        if self.mesh.depth is not None or lt[-1]["thickness"] is not None:
+            return 0.0
+        if self.mesh.soil_extension is not None:
+            return float(self.mesh.soil_extension)
+        if self.boundary == "farfield":
+            return float(sum(d["thickness"] for d in lt if d["thickness"] is not None))
+        return 0.0
 
     def mesh_layers(self) -> tuple[tuple[str, float], ...]:
         """``(name, thickness)`` of the layers as meshed (truncated by / filled to ``mesh.depth``) [m]."""
-        return _mesh_layers(_layer_tuples(self.layers_preset, self.layers), self.mesh.depth)
+        lt = _layer_tuples(self.layers_preset, self.layers)
+        depth = self.mesh.depth
+        ext = self.soil_extension()
+        if ext > 0:
+            depth = sum(d["thickness"] for d in lt if d["thickness"] is not None) + ext
+        return _mesh_layers(lt, depth)
 
     @property
     def depth(self) -> float:
@@ -372,6 +437,9 @@ class PavementConfig:
 
         ml = self.mesh_layers()
         kw = self.mesh.mesh_kwargs()
+        ext = self.soil_extension()
+        if ext > 0:
+            kw["extension_from"] = float(sum(t for _, t in ml)) - ext
         return layered_mesh(thicknesses=[t for _, t in ml], layer_names=[n for n, _ in ml], **kw)
 
 
@@ -437,6 +505,7 @@ class SolverConfig:
     formulation: str = spec_field(Choice(("incompatible", "full")), "incompatible")
     energy_every: int = spec_field(Num(integer=True, lo=0), 100)
     health_every: int = spec_field(Num(integer=True, lo=0), 100)
+    dt_estimate: str = spec_field(Choice(("element", "global")), "element")
 
 
 @dataclass(frozen=True)
@@ -560,6 +629,8 @@ class RunConfig:
     x_start: float = spec_field(Num(unit="m"), 0.0)
     lateral_offset: float = spec_field(Num(unit="m"), 0.0)
     approach: float = spec_field(Num(lo=0.0, unit="m"), 0.0)
+    max_hours: float = spec_field(Num(lo=0.0, lo_open=True, unit="h"), 24.0,
+                                  doc="refuse runs whose estimated wall time exceeds this [h] (cosim.runner.check_wall_time)")
 
     @classmethod
     def resolve_fields(cls, vals: dict, key: str, ctx: ParseContext) -> None:
@@ -702,6 +773,9 @@ class Scenario:
                             ctx.error(f"{k}.z", p.z, f"must lie in layer {p.layer!r}, z in [{lo:g}, {hi:g}] m")
         # output
         if out is not INVALID:
+            if out.vtk and not out.snapshot_times:
+                ctx.error("output.vtk", True, "writes the fields at output.snapshot_times, which is empty; give the"
+                          " times [s] of the fields, e.g. snapshot_times = [0.1, 0.2]")
             if planes is not None:
                 for i, pl in enumerate(out.snapshot_planes):
                     if pl not in planes:

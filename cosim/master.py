@@ -48,6 +48,7 @@ from cosim.road import TabulatedRoad
 from cosim.tyre import PAPER_PATCH_WIDTH, PAPER_SQRT_RATIO, RULES, PatchModel
 from pavement import contact as pc
 from pavement import kernels_contact as kc
+from pavement.farfield import centroid_x
 from vehicle_models.interfaces import VehicleModel
 
 logger = logging.getLogger(__name__)
@@ -167,6 +168,8 @@ class Coupling:
         self.n = 0
         self.dt = float(pavement.dt)
         self.timers = {"pavement": 0.0, "vehicle": 0.0, "coupling": 0.0}
+        #: the pavement's far field follows the load (boundary="farfield"): its pole is set every step
+        self._moving_pole = getattr(pavement, "far_field_pole", None) is not None
         self._exchanged: int | None = None
         self._force_causality = vehicle.causality == "force"
         self._grid = (np.ascontiguousarray(mesh.x, dtype=float), np.ascontiguousarray(mesh.y, dtype=float))
@@ -446,6 +449,8 @@ class Coupling:
         if self.n % self.k == 0:
             self.vehicle.step(self.time, self.k * self.dt)
         t2 = _time.perf_counter()
+        if self._moving_pole:
+            self.pavement.far_field_pole = centroid_x(self.xy, self.f_now, self.pavement.far_field_pole)
         self.pavement.step(1)
         t3 = _time.perf_counter()
         self.n += 1

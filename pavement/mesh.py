@@ -38,6 +38,9 @@ __all__ = ["LayeredMesh", "graded_axis", "layered_mesh", "PRESETS", "preset_mesh
 
 Interval = tuple[float, float]
 
+#: growth ratio of the soil-extension slabs below the structure (see :func:`layered_mesh`)
+EXTENSION_GROWTH = 1.6
+
 
 def _size(s: NDArray, fine: Sequence[Interval], h_min: float, h_max: float, growth: float) -> NDArray:
     s = np.asarray(s, dtype=float)
@@ -81,11 +84,11 @@ def graded_axis(
         Strictly increasing node coordinates including both ends.
     """
     if not stop > start:
-        raise ValueError(f"axis needs start < stop, got {start!r}, {stop!r}")
+        raise ValueError(f"axis needs start < stop, got start={float(start):g}, stop={float(stop):g}")
     if not (0 < h_min <= h_max):
-        raise ValueError(f"element sizes need 0 < h_min <= h_max, got h_min={h_min!r}, h_max={h_max!r}")
+        raise ValueError(f"element sizes need 0 < h_min <= h_max, got h_min={float(h_min):g}, h_max={float(h_max):g}")
     if growth < 1.0:
-        raise ValueError(f"growth={growth!r} must be >= 1")
+        raise ValueError(f"growth={float(growth):g} must be >= 1")
     pts = sorted({start, stop, *[b for b in breakpoints if start < b < stop]})
     nodes = [np.array([start])]
     for p, q in zip(pts[:-1], pts[1:]):
@@ -221,6 +224,8 @@ def layered_mesh(
     growth: float = 1.2,
     fine_x: Sequence[Interval] | None = None,
     fine_y: Sequence[Interval] | None = None,
+    extension_from: float | None = None,
+    extension_growth: float = EXTENSION_GROWTH,
 ) -> LayeredMesh:
     """Mesh a layered box.
 
@@ -248,6 +253,12 @@ def layered_mesh(
     fine_x, fine_y : sequence of (lo, hi), optional
         Fine intervals along x and y (default: the whole axis is fine along x,
         none along y).
+    extension_from : float, optional
+        Depth [m] below which the box is a soil extension (the far-field models: natural soil
+        between the structure and the infinite elements): its slabs grow geometrically from the
+        slab above by ``extension_growth`` (no ``h_max_z`` cap), the fewest that fill it.
+    extension_growth : float
+        Growth ratio of the extension slabs (> 1).
 
     Returns
     -------
@@ -257,7 +268,7 @@ def layered_mesh(
         raise ValueError("thicknesses must list at least one layer")
     for i, t in enumerate(thicknesses):
         if not (t > 0 and math.isfinite(t)):
-            raise ValueError(f"thicknesses[{i}]={t!r} must be > 0 m")
+            raise ValueError(f"thicknesses[{i}]={float(t):g} must be > 0 m")
     xr = (0.0, float(length)) if np.isscalar(length) else (float(length[0]), float(length[1]))
     yr = (-0.5 * float(width), 0.5 * float(width)) if np.isscalar(width) else (float(width[0]), float(width[1]))
     depth = float(sum(thicknesses))
@@ -268,7 +279,23 @@ def layered_mesh(
     hs = h_fine if h_surface is None else h_surface
     hz = h_max if h_max_z is None else h_max_z
     interfaces = list(-np.cumsum(thicknesses)[:-1])
-    z = graded_axis(-depth, 0.0, hs, hz, growth, [(0.0, 0.0)], interfaces)
+    if extension_from is not None and 0.0 < extension_from < depth - 1e-9:
+        if not extension_growth > 1.0:
+            raise ValueError(f"extension_growth={extension_growth!r} must be > 1")
+        top = graded_axis(-float(extension_from), 0.0, hs, hz, growth, [(0.0, 0.0)],
+                          [b for b in interfaces if b > -extension_from + 1e-9])
+        ext = depth - float(extension_from)
+        h0 = float(top[1] - top[0])
+        # the most slabs whose geometric sizes (h0 g, h0 g^2, ...) still fit, stretched to fill exactly
+        n, total = 1, h0 * extension_growth
+        while total + h0 * extension_growth ** (n + 1) <= ext * (1 + 1e-9):
+            n += 1
+            total += h0 * extension_growth**n
+        h = h0 * extension_growth ** np.arange(1, n + 1) * (ext / total)
+        z = np.concatenate([-float(extension_from) - np.cumsum(h)[::-1], top])
+        z[0] = -depth
+    else:
+        z = graded_axis(-depth, 0.0, hs, hz, growth, [(0.0, 0.0)], interfaces)
     zc = 0.5 * (z[1:] + z[:-1])
     tops = np.concatenate([[0.0], -np.cumsum(thicknesses)])
     slab_layer = np.searchsorted(-tops, -zc) - 1
@@ -302,7 +329,22 @@ PRESETS: dict[str, dict] = {
 
 
 def preset_mesh(name: str, **overrides) -> LayeredMesh:
-    """Mesh of a named preset (``tiny``, ``small``, ``demo``, ``model1``, ``model2``, ``model3``)."""
+    """Mesh of a named preset, with keyword overrides of :data:`PRESETS` (``layered_mesh`` arguments).
+
+    =========  ====================  ==========  ===================================================
+    preset     L x W x D [m]         elements    use
+    =========  ====================  ==========  ===================================================
+    ``tiny``   4 x 3 x 2.69          560         unit tests; shorter than the EQ1168G1's 5.6 m wheelbase
+    ``small``  8 x 4 x 2.69          25 200      quick coupled runs (the truck fits for ~2 m of travel)
+    ``demo``   16 x 4 x 2.69         67 200      ``cosim demo`` (0.55 s at 60 km/h)
+    ``model1`` 15 x 10 x 2.69        59 904      the paper's static Model 1 (truck parked at x = 0..5.6 m)
+    ``model2`` 80 x 5 x 2.69         1 017 600   the paper's Model 2
+    ``model3`` 200 x 10 x 2.69       644 000     the paper's Model 3 (11.6 s at 60 km/h fit)
+    =========  ====================  ==========  ===================================================
+
+    ``cosim presets [--speed-kmh V]`` lists them with the longest run of the default truck
+    (:func:`cosim.placement.preset_table`).
+    """
     if name not in PRESETS:
         raise ValueError(f"mesh preset {name!r} unknown; choose one of {sorted(PRESETS)}")
     kw = dict(PRESETS[name])
