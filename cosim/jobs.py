@@ -34,11 +34,10 @@ SUMMARY = "summary.json"
 
 
 def plane_layer(sim: Simulation, plane: str) -> str | None:
-    """The layer whose side of an interface a plane samples (``base_top`` -> the base)."""
-    if plane == "surface":
-        return sim.mesh.layer_names[0]
-    name, side = plane.rsplit("_", 1)
-    return name if name in sim.mesh.layer_names else None
+    """The layer whose side of an interface a plane samples (``base_top`` -> the base): :func:`cosim.build.plane_layer`."""
+    from cosim.build import plane_layer as layer_of
+
+    return layer_of(sim.mesh, plane)
 
 
 def _plane_samplers(sim: Simulation) -> dict:
