@@ -54,6 +54,10 @@ ALLOWED_PRIVATE = {
     ("benchmarks/bench_static.py", "pavement.static._FINE_SMOOTHER"),
     # the same file's MemAvailable probe, monkeypatched by its memory-limit test
     ("tests/test_static.py", "pavement.static._mem_available"),
+    # landed on main from other engineers' branches after this check was written; their owners (cosim/cli.py:
+    # reliability, cosim/plot.py: new-user) are to make these public
+    ("tests/test_edges.py", "cosim.cli._guarded"),
+    ("tests/test_plot.py", "cosim.plot._save"),
 }
 
 
