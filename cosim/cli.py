@@ -31,7 +31,7 @@ EXIT_CODES = {
 
 
 #: the exit codes as a help epilog (the dict above is the one definition)
-EXIT_EPILOG = ("exit codes:\n" + "\n".join(f"  {k:<4} {v}" for k, v in EXIT_CODES.items())
+EXIT_EPILOG = ("exit codes:\n" + "\n".join(f"  {k:>3}  {v}" for k, v in EXIT_CODES.items())
                + '\n\noptions that take a value starting with "-" (negative coordinates) need "=": '
                "--load=-0.16,0,26160,0.7e6\n")
 
@@ -315,7 +315,7 @@ def main(argv: list[str] | None = None) -> int:
     runtime.configure()  # process-wide settings first (pavement.runtime)
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in argv
-    return _guarded(lambda: _dispatch([a for a in argv if a != "--debug"] if argv[:1] in (["layered"], ["--debug"])
+    return guarded(lambda: _dispatch([a for a in argv if a != "--debug"] if argv[:1] in (["layered"], ["--debug"])
                                       else argv), debug)
 
 
@@ -330,7 +330,7 @@ def _dispatch(argv: list[str]) -> int:
     return args.execute(args)
 
 
-def _guarded(fn, debug: bool) -> int:
+def guarded(fn, debug: bool) -> int:
     """The error boundary: one message and an exit status per kind of failure (traceback with ``debug``)."""
     from cosim.config import ScenarioError
 

@@ -275,6 +275,25 @@ class Coupling:
             self.contact.weights(pc.Patches(cp[kx.PX, :m], cp[kx.PY, :m], cp[kx.PL, :m], cp[kx.PW, :m],
                                             shape=self.patch_model.shape, profile=self.patch_model.profile))
 
+    def patches(self, t: float, fz: NDArray[np.float64]):
+        """Patch geometry of all contacts at ``t`` for contact forces ``fz`` (for scripts; the exchange has its own).
+
+        Returns
+        -------
+        xy : ndarray (n, 2)
+            Patch centres [m].
+        length, width : ndarray (n,)
+            Patch extents along x and y [m] (zero where ``fz <= 0``).
+        on_fe : ndarray of bool (n,)
+            Whether the patch centre lies on the finite-element pavement.
+        """
+        fz = np.asarray(fz, dtype=float)
+        xy = np.asarray(self.vehicle.contact_xy(t), dtype=float)
+        length, width = self.patch_model.dimensions(np.maximum(fz, 0.0), self.tyre.pressure, self.tyre.width)
+        lo, hi = self.fe_x_range
+        on_fe = (xy[:, 0] >= lo) & (xy[:, 0] <= hi) & (fz > 0)
+        return xy, np.asarray(length, float), np.asarray(width, float), on_fe
+
     def weights(self) -> pc.PatchWeights | None:
         """The weights ``P`` of the last exchange as :class:`pavement.contact.PatchWeights` (copies)."""
         m = int(self._pi[kx.I_M])

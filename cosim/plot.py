@@ -97,7 +97,7 @@ def _new_figure(size: tuple[float, float] = (7.0, 4.0)):
     return fig
 
 
-def _save(fig: Any, out_dir: Path, name: str, written: list[Path]) -> None:
+def save_figure(fig: Any, out_dir: Path, name: str, written: list[Path]) -> None:
     p = out_dir / name
     fig.savefig(p)
     written.append(p)
@@ -139,7 +139,7 @@ def _time_series(ds: Any, probes: list[dict], scale: float, ylabel: str, title: 
         ax.invert_yaxis()
     ax.grid(True, alpha=0.3)
     _legend_outside(ax)
-    _save(fig, out_dir, fname, written)
+    save_figure(fig, out_dir, fname, written)
 
 
 def _pick_snapshot(da: Any) -> int | None:
@@ -190,7 +190,7 @@ def _field_plot(ds: Any, var: str, scale: float, clabel: str, title: str, out_di
     if basin:
         j, i = np.unravel_index(int(np.nanargmax(f)), f.shape)
         _basin_axes(ax2, x, f[j, :], y[j], f[j, i], x[i])
-    _save(fig, out_dir, fname, written)
+    save_figure(fig, out_dir, fname, written)
 
 
 def _basin_axes(ax: Any, x: np.ndarray, w: np.ndarray, y_line: float, w_max: float, x_max: float) -> None:
@@ -256,7 +256,7 @@ def _energy_figure(ds: Any, energies: list, out: Path, written: list[Path]) -> N
     ax2.set_xlabel(r"time $t$ [s]")
     fig.suptitle("Pavement energy balance [J]")
     _legend_outside(ax)
-    _save(fig, out, "energy_balance.png", written)
+    save_figure(fig, out, "energy_balance.png", written)
 
 
 def plot_static(static_path: str | os.PathLike, out_dir: str | os.PathLike) -> list[Path]:
@@ -298,7 +298,7 @@ def plot_static(static_path: str | os.PathLike, out_dir: str | os.PathLike) -> l
         ax2.plot(cx[on_line], 1e3 * ds["let_deflection"].values[on_line], "^", mfc="none", color="#1f77b4",
                  label="layered theory, half-space")
         ax2.legend(fontsize="small", loc="upper center", bbox_to_anchor=(0.5, -0.3), ncol=3, frameon=False)
-        _save(fig, out, "static_basin.png", written)
+        save_figure(fig, out, "static_basin.png", written)
 
         rows = []
         for kind in ("critical", "probe"):
@@ -324,7 +324,7 @@ def plot_static(static_path: str | os.PathLike, out_dir: str | os.PathLike) -> l
             fig.suptitle("Vehicle at rest: critical strains and probes, FE against layered elastic theory (LET)\n"
                          "tension +; LET rigid: rigid base at the mesh depth; LET half-space: bottom layer to infinity",
                          fontsize="medium")
-            _save(fig, out, "static_strains.png", written)
+            save_figure(fig, out, "static_strains.png", written)
         else:
             logger.info("plot: %s holds no strain table; static_strains.png skipped", static_path)
     return written
@@ -428,7 +428,7 @@ def plot_results(results_path: str | os.PathLike, out_dir: str | os.PathLike) ->
             ax.set_ylabel(ylabel)
             fig.suptitle(title)
             ax.grid(True, alpha=0.3)
-            _save(fig, out, fname, written)
+            save_figure(fig, out, fname, written)
         else:
             logger.info("plot: no %s; %s skipped", var, fname)
 
@@ -445,7 +445,7 @@ def plot_results(results_path: str | os.PathLike, out_dir: str | os.PathLike) ->
         fig.suptitle("Tyre contact forces [kN]")
         ax.grid(True, alpha=0.3)
         _legend_outside(ax)
-        _save(fig, out, "contact_forces.png", written)
+        save_figure(fig, out, "contact_forces.png", written)
     else:
         logger.info("plot: no contact_force; contact_forces.png skipped")
 

@@ -369,12 +369,16 @@ def test_coupled_static_state_reuses_one_solver_setup(tmp_path, monkeypatch):
     from cosim.config import load_scenario
     from pavement import static as st
 
-    scn = load_scenario(write_scenario(tmp_path))
+    from cosim.config import override
+
+    # the Table 2 static solve of the former default boundary: the reference below is its one-shot solve
+    scn = override(load_scenario(write_scenario(tmp_path)), {"pavement.boundary": "absorbing"})
 
     def fresh_solve(sim):
         def solve(f):
-            r = st.solve_static(sim.mesh, sim.layers, f, boundary="table2", analysis="dynamic",
-                                formulation=sim.scenario.solver.formulation)
+            # the long-term moduli, as the static start of a dynamic run (band damping relaxes like a Prony series)
+            r = st.solve_static(sim.mesh, tuple(ly.long_term() for ly in sim.layers), f, boundary="table2",
+                                analysis="dynamic", formulation=sim.scenario.solver.formulation)
             return r.u, r.reactions
         return solve
 

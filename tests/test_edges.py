@@ -337,9 +337,9 @@ def test_cli_memory_error_bad_fmu_and_broken_pipe(tmp_path, capsys):
     exit 141. Each a single message without a traceback."""
     import zipfile
 
-    from cosim.cli import _guarded
+    from cosim.cli import guarded
 
-    assert _guarded(lambda: np.empty(2**62, dtype=np.uint8), False) == 5
+    assert guarded(lambda: np.empty(2**62, dtype=np.uint8), False) == 5
     err = capsys.readouterr().err
     assert "out of memory" in err and err.count("\n") == 1
     md = ('<?xml version="1.0" encoding="UTF-8"?><fmiModelDescription fmiVersion="2.0" modelName="m" guid="{1}">'
@@ -357,7 +357,7 @@ def test_cli_memory_error_bad_fmu_and_broken_pipe(tmp_path, capsys):
 
         fx(str(fmu), unzipdir=str(tmp_path / "x"))
 
-    assert _guarded(extract, False) == 2
+    assert guarded(extract, False) == 2
     err = capsys.readouterr().err
     assert err.startswith("cosim: invalid FMU:") and "Illegal path" in err and err.count("\n") == 1
     env = dict(os.environ, PYTHONPATH=str(ROOT))

@@ -91,13 +91,13 @@ def _captured_figures(monkeypatch, nc, out):
     import cosim.plot as cp
 
     figs = {}
-    real = cp._save
+    real = cp.save_figure
 
     def keep(fig, out_dir, name, written):
         figs[name] = fig
         real(fig, out_dir, name, written)
 
-    monkeypatch.setattr(cp, "_save", keep)
+    monkeypatch.setattr(cp, "save_figure", keep)
     plot_results(nc, out)
     return figs
 
