@@ -287,6 +287,7 @@ class Coupling:
         on_fe : ndarray of bool (n,)
             Whether the patch centre lies on the finite-element pavement.
         """
+        fz = np.asarray(fz, dtype=float)
         xy = np.asarray(self.vehicle.contact_xy(t), dtype=float)
         length, width = self.patch_model.dimensions(np.maximum(fz, 0.0), self.tyre.pressure, self.tyre.width)
         lo, hi = self.fe_x_range
