@@ -58,8 +58,21 @@ def _cosim(args: list[str], timeout=300, cwd=None):
                           cwd=cwd)
 
 
+#: Python blocks that cannot run here, by their first line, with the reason (the rest must run)
+NOT_RUN_PYTHON = {
+    "from cosim.sweep import run_study": "a study file and an output folder named by placeholders "
+                                         "(tests/test_sweep.py runs run_study on real studies)",
+    "from dask_jobqueue import SLURMCluster": "needs a Slurm cluster",
+}
+
+
+def runnable_python() -> list[str]:
+    return [b for b in blocks("python") if not any(b.startswith(k) for k in NOT_RUN_PYTHON)]
+
+
 def test_readme_has_the_blocks():
-    assert len(blocks("python")) == 1
+    assert len(runnable_python()) == 1
+    assert len(blocks("python")) == 1 + sum(any(b.startswith(k) for b in blocks("python")) for k in NOT_RUN_PYTHON)
     assert len(shell_lines()) >= 15
 
 
@@ -105,7 +118,7 @@ def _exec_python_block(tmp_path, monkeypatch, run_scenario=None):
         monkeypatch.setattr(cosim.jobs, "run_scenario", run_scenario)
     monkeypatch.chdir(tmp_path)
     ns: dict = {}
-    exec(compile(blocks("python")[0], "README.md", "exec"), ns)  # noqa: S102 - the README's own code
+    exec(compile(runnable_python()[0], "README.md", "exec"), ns)  # noqa: S102 - the README's own code
     return ns
 
 
