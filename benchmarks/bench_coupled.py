@@ -62,17 +62,23 @@ def scenario(damping_ratio: float | None, threads: int, mesh_preset: str = "demo
     return override(load_builtin("demo"), changes)
 
 
-def measure(scn, steps: int, warmup: int = 50) -> dict:
-    """Build the coupled simulation, take ``warmup`` steps, then time ``steps`` coupled steps."""
-    t0 = time.perf_counter()
-    sim = build_simulation(scn)
-    build_s = time.perf_counter() - t0
+def start_from_wheel_loads(sim, warmup: int):
+    """Start a built simulation from the vehicle's rigid-road wheel loads (no static state); ``warmup`` steps."""
     c = sim.coupling
     f = np.asarray(sim.vehicle.static_equilibrium(np.zeros(len(sim.vehicle.contact_names))), float)
     c.f_now[:] = f
     c.f_prev[:] = f
     for _ in range(warmup):
         c.step()
+    return c
+
+
+def measure(scn, steps: int, warmup: int = 50) -> dict:
+    """Build the coupled simulation, take ``warmup`` steps, then time ``steps`` coupled steps."""
+    t0 = time.perf_counter()
+    sim = build_simulation(scn)
+    build_s = time.perf_counter() - t0
+    c = start_from_wheel_loads(sim, warmup)
     for k in c.timers:
         c.timers[k] = 0.0
     t0 = time.perf_counter()

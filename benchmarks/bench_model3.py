@@ -48,10 +48,11 @@ import time
 import tracemalloc
 from pathlib import Path
 
-import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from bench_coupled import start_from_wheel_loads  # noqa: E402
 from cosim.build import build_simulation  # noqa: E402
 from cosim.config import load_builtin, override  # noqa: E402
 
@@ -85,9 +86,7 @@ def _load() -> str:
 def warm_up(name: str, threads: int) -> None:
     """Imports and compiled kernels of a case, on the small mesh: kept out of the traced memory and the timing."""
     scn = override(model3_scenario(threads, CASES[name]), {"pavement.mesh": {"preset": "small"}, "run.duration": 0.1})
-    sim = build_simulation(scn)
-    for _ in range(3):
-        sim.coupling.step()
+    start_from_wheel_loads(build_simulation(scn), 3)
 
 
 def build_case(name: str, threads: int, warmup: int):
@@ -101,12 +100,7 @@ def build_case(name: str, threads: int, warmup: int):
     build_s = time.perf_counter() - t0
     traced, traced_peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
-    c = sim.coupling
-    f = np.asarray(sim.vehicle.static_equilibrium(np.zeros(len(sim.vehicle.contact_names))), float)
-    c.f_now[:] = f
-    c.f_prev[:] = f
-    for _ in range(warmup):
-        c.step()
+    start_from_wheel_loads(sim, warmup)
     n_el = sim.mesh.n_elements
     info = {
         "name": name, "elements": n_el, "dt": sim.dt, "threads": sim.pavement.threads, "build_s": build_s,

@@ -388,8 +388,11 @@ def test_coupled_static_state_reuses_one_solver_setup(tmp_path, monkeypatch):
     scn = load_scenario(_write_scenario(tmp_path))
 
     def fresh_solve(sim):
+        # the dynamic run's initial state: relaxed branches (band damping, viscoelastic layers), long-term moduli
+        layers = tuple(ly.long_term() for ly in sim.layers)
+
         def solve(f):
-            r = st.solve_static(sim.mesh, sim.layers, f, boundary="table2", analysis="dynamic",
+            r = st.solve_static(sim.mesh, layers, f, boundary="table2", analysis="dynamic",
                                 formulation=sim.scenario.solver.formulation)
             return r.u, r.reactions
         return solve
