@@ -100,7 +100,7 @@ def build_case(name: str, threads: int, warmup: int):
     build_s = time.perf_counter() - t0
     traced, traced_peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
-    start_from_wheel_loads(sim, warmup)
+    c = start_from_wheel_loads(sim, warmup)
     n_el = sim.mesh.n_elements
     info = {
         "name": name, "elements": n_el, "dt": sim.dt, "threads": sim.pavement.threads, "build_s": build_s,
