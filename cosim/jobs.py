@@ -11,21 +11,20 @@ from __future__ import annotations
 
 import json
 import logging
-import math
 import os
 import time as _time
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from cosim.build import Simulation, build_simulation
+from cosim.build import Simulation, build_simulation, static_solver
 from cosim.config import Scenario, ScenarioError, load_scenario, save_resolved, scenario_fingerprint
-from cosim.runner import RecordPlan, RunSummary, simulate, steps_for_times
+from cosim.runner import RunSummary, simulate
+from cosim.static_report import StaticReport, static_analysis  # noqa: F401 - re-exported (cosim static)
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["run_scenario", "resume_run", "static_analysis", "StaticReport"]
+__all__ = ["run_scenario", "resume_run", "static_analysis", "StaticReport", "static_solver", "plane_layer"]
 
 ENERGY_NAMES = ("kinetic", "strain", "external_work", "damping", "absorbed", "balance_error")
 RESULTS = "results.nc"
@@ -34,40 +33,7 @@ CHECKPOINTS = "checkpoints"
 SUMMARY = "summary.json"
 
 
-def _static_solver(sim: Simulation, analysis: str):
-    """``f_surface -> (u, reactions)`` for the coupled static iteration.
-
-    One :class:`pavement.static.StaticSolver` serves every call: the stiffness and the AMG
-    hierarchy (or LU factors) are set up on the first call only, and each CG solve starts from
-    the previous solution (the contact forces change little between iterations). The solver is
-    the returned function's attribute ``solver`` and is freed with it.
-
-    With ``analysis="dynamic"`` (the initial state of a dynamic run) viscoelastic
-    layers take their long-term modulus: the truck has stood long enough for
-    the branches to relax, which is the state the dynamic run starts from.
-    """
-    from pavement.static import StaticSolver
-
-    layers = tuple(ly.long_term() for ly in sim.layers) if analysis == "dynamic" else sim.layers
-    solver = StaticSolver(sim.mesh, layers, boundary="table2", analysis=analysis,
-                          formulation=sim.scenario.solver.formulation)
-    last: list = [None]
-
-    def solve(f_surface):
-        res = solver.solve(f_surface, x0=last[0])
-        last[0] = res.u
-        logger.info("static solve: %s", {k: v for k, v in res.info.items() if isinstance(v, (int, float, str))})
-        return res.u, res.reactions
-
-    solve.solver = solver
-    return solve
-
-
-def _plane_grid(sim: Simulation, plane: str):
-    return (np.asarray(sim.mesh.x, float), np.asarray(sim.mesh.y, float), float(sim.scenario.pavement.plane_z(plane)))
-
-
-def _plane_layer(sim: Simulation, plane: str) -> str | None:
+def plane_layer(sim: Simulation, plane: str) -> str | None:
     """The layer whose side of an interface a plane samples (``base_top`` -> the base)."""
     if plane == "surface":
         return sim.mesh.layer_names[0]
@@ -78,65 +44,56 @@ def _plane_layer(sim: Simulation, plane: str) -> str | None:
 def _plane_samplers(sim: Simulation) -> dict:
     from cosim.build import PlaneSampler
 
-    return {p: PlaneSampler(sim.mesh, sim.layers, sim.scenario.pavement.plane_z(p), _plane_layer(sim, p),
-                            formulation=sim.scenario.solver.formulation)
-            for p in sim.scenario.output.snapshot_planes}
+    return {p: PlaneSampler(sim.mesh, sim.layers, z, layer, formulation=sim.formulation)
+            for p, (z, layer) in sim.output.planes.items()}
 
 
 def _open_writer(sim: Simulation, path: Path):
     from cosim.results import ResultsWriter
-    from cosim.config import dump_toml
 
-    scn = sim.scenario
-    planes = {p: _plane_grid(sim, p) for p in scn.output.snapshot_planes}
+    o = sim.output
+    planes = {p: (np.asarray(sim.mesh.x, float), np.asarray(sim.mesh.y, float), z) for p, (z, _) in o.planes.items()}
     return ResultsWriter(
         path,
         contact_names=list(sim.vehicle.contact_names),
         vehicle_outputs=list(sim.vehicle.outputs().keys()),
-        probes=list(scn.probes),
+        probes=list(o.probes),
         energies=list(sim.pavement.energies().keys()),
         contact_series=["surface_z"],
         series=["pavement_load"],
         planes=planes,
-        snapshot_fields=list(scn.output.snapshot_fields),
-        attrs={"scenario_fingerprint": scenario_fingerprint(scn), "dt": sim.dt, "n_elements": sim.mesh.n_elements},
-        title=scn.title or "vpcosim run",
-        scenario_toml=dump_toml(scn),
-        flush_seconds=scn.output.flush_seconds,
+        snapshot_fields=list(o.snapshot_fields),
+        attrs={"scenario_fingerprint": o.fingerprint, "dt": sim.dt, "n_elements": sim.mesh.n_elements},
+        title=o.title,
+        scenario_toml=o.scenario_toml,
+        flush_seconds=o.flush_seconds,
     )
 
 
-def _plan(sim: Simulation) -> RecordPlan:
-    scn = sim.scenario
-    return RecordPlan(
-        sample_every=scn.output.sample_every,
-        energy_every=scn.solver.energy_every,
-        health_every=scn.solver.health_every,
-        snapshot_steps=steps_for_times(scn.output.snapshot_times, 0.0, sim.dt),
-        checkpoint_every=scn.checkpoint.every,
-    )
+def _callbacks(sim: Simulation, writer, out_dir: Path, ident=None):
+    samplers = _plane_samplers(sim) if sim.plan.snapshot_steps else {}
+    series = None
+    if sim.output.vtk:
+        from cosim.vtk import VtkSeries
 
-
-def _callbacks(sim: Simulation, writer, out_dir: Path):
-    samplers = _plane_samplers(sim) if sim.scenario.output.snapshot_times else {}
+        series = VtkSeries(out_dir, sim.mesh, sim.layers)
 
     def snapshot(coupling, n):
         ve = coupling.pavement.viscoelastic
         for plane, ps in samplers.items():
-            for f, arr in ps.fields(coupling.pavement.u, coupling.pavement.v, sim.scenario.output.snapshot_fields,
+            for f, arr in ps.fields(coupling.pavement.u, coupling.pavement.v, sim.output.snapshot_fields,
                                     None if ve is None else ve.Q).items():
                 writer.write_snapshot(plane, coupling.time, f, arr)
-        if sim.scenario.output.vtk:
-            from cosim.vtk import write_vtk
-
-            write_vtk(out_dir / f"field_{n:09d}.vtu", sim.mesh, coupling.pavement.u, coupling.pavement.v)
+        if series is not None:
+            series.write(n, coupling.time, coupling.pavement.u, coupling.pavement.v, None if ve is None else ve.Q)
 
     def checkpoint(coupling, n):
         from cosim.checkpoint import save_checkpoint
 
         state = _run_state(sim, coupling, n)
         state["vehicle"] = coupling.vehicle.get_state()
-        save_checkpoint(out_dir / CHECKPOINTS, n, state, keep=sim.scenario.checkpoint.keep)
+        save_checkpoint(out_dir / CHECKPOINTS, n, state, keep=sim.output.checkpoint_keep,
+                        run_id=getattr(ident, "run_id", None), key=getattr(ident, "key", None))
 
     return snapshot, checkpoint
 
@@ -146,20 +103,25 @@ def _run_state(sim: Simulation, coupling, n: int) -> dict:
     return {
         "pavement": coupling.pavement.get_state(),
         "coupling": coupling.get_state(),
-        "meta": {"fingerprint": scenario_fingerprint(sim.scenario), "time": coupling.time, "step": n},
+        "meta": {"fingerprint": sim.output.fingerprint, "time": coupling.time, "step": n},
     }
 
 
-def _simulate_into(sim: Simulation, out: Path, writer, n_end: int, progress: bool) -> RunSummary:
+def _simulate_into(sim: Simulation, out: Path, writer, n_end: int, progress: bool, ident=None) -> RunSummary:
     """Step the coupled model to step ``n_end`` recording into ``writer`` (closed afterwards), guarded."""
-    snapshot, checkpoint = _callbacks(sim, writer, out)
+    snapshot, checkpoint = _callbacks(sim, writer, out, ident)
+    from cosim.runner import close_after_failure
+
     try:
-        return _guarded(sim, out, lambda: simulate(sim.coupling, n_end, writer=writer, probes=sim.probes,
-                                                   plan=_plan(sim), snapshot=snapshot,
-                                                   checkpoint=checkpoint if sim.scenario.checkpoint.every else None,
-                                                   progress=progress))
-    finally:
-        writer.close()
+        summary = _guarded(sim, out, lambda: simulate(sim.coupling, n_end, writer=writer, probes=sim.probes,
+                                                      plan=sim.plan, snapshot=snapshot,
+                                                      checkpoint=checkpoint if sim.plan.checkpoint_every else None,
+                                                      progress=progress))
+    except BaseException:
+        close_after_failure(writer)  # the run's own error goes up, not a second one from the closing
+        raise
+    writer.close()
+    return summary
 
 
 def _finish(sim: Simulation, summary: RunSummary, out_dir: Path, static_info: dict | None) -> RunSummary:
@@ -182,7 +144,7 @@ def _finish(sim: Simulation, summary: RunSummary, out_dir: Path, static_info: di
 
 
 def run_scenario(scn: Scenario | str | os.PathLike, out_dir: str | os.PathLike, *, progress: bool = True,
-                 stop_after_steps: int | None = None) -> RunSummary:
+                 stop_after_steps: int | None = None, overwrite: bool = False) -> RunSummary:
     """Run a coupled simulation and write ``results.nc``, ``scenario.toml`` and ``summary.json`` in ``out_dir``.
 
     Parameters
@@ -190,33 +152,49 @@ def run_scenario(scn: Scenario | str | os.PathLike, out_dir: str | os.PathLike, 
     scn : Scenario or path
         The scenario (validated) or its TOML file.
     out_dir : path
-        Output folder (created).
+        Output folder (refused when not empty, see :mod:`cosim.outdir`), created once the scenario has
+        passed every check of :func:`cosim.build.build_simulation` (a refused run creates nothing).
     progress : bool
         Progress bar on stderr.
     stop_after_steps : int, optional
         Stop early after this many steps (tests of interruption/resume).
+    overwrite : bool
+        Move the old contents of a non-empty ``out_dir`` aside instead of refusing it.
     """
+    from cosim.outdir import check_out_dir, start_run_dir
+    from cosim.placement import edge_warnings
+    from cosim.ranges import check_physical_ranges
+    from cosim.runner import check_run_budget  # before the static solve: endless runs are refused at once
+
+    source = None if isinstance(scn, Scenario) else scn
     if not isinstance(scn, Scenario):
         scn = load_scenario(scn)
+    check_physical_ranges(scn)
+    check_out_dir(out_dir, overwrite=overwrite, scenario_path=source)
+    sim = build_simulation(scn)  # every check before the output folder exists: a refused run leaves nothing behind
+    check_run_budget(sim)
+    edge_warnings(sim)
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    sim = build_simulation(scn)
-    save_resolved(scn, out / SCENARIO)
+    ident = start_run_dir(out, fingerprint=scenario_fingerprint(scn), overwrite=overwrite, scenario_path=source)
+    save_resolved(scn, out / ident.scenario_file)
     static_info = None
-    if scn.static.enabled:
+    if sim.static.enabled:
         t0 = _time.perf_counter()
-        res = sim.coupling.static_equilibrium(_static_solver(sim, "dynamic"), tol=scn.static.tolerance,
-                                              max_iterations=scn.static.max_iterations)
+        res = sim.coupling.static_equilibrium(static_solver(sim, "dynamic"), tol=sim.static.tolerance,
+                                              max_iterations=sim.static.max_iterations)
         static_info = {"iterations": res.iterations, "change": res.change, "forces": res.forces.tolist(),
                        "wall_s": _time.perf_counter() - t0}
-        logger.info("coupled static state: %d iterations, contact forces %s N", res.iterations, np.round(res.forces, 1))
+        logger.info("coupled static state: %d iterations, contact forces %.1f to %.1f N (sum %.1f N)", res.iterations,
+                    float(np.min(res.forces)), float(np.max(res.forces)), float(np.sum(res.forces)))
     else:
         forces = np.asarray(sim.vehicle.static_equilibrium(np.zeros(len(sim.vehicle.contact_names))), float)
         sim.coupling.f_now[:] = forces
         sim.coupling.f_prev[:] = forces
     writer = _open_writer(sim, out / RESULTS)
     n_end = sim.n_steps if stop_after_steps is None else min(sim.n_steps, int(stop_after_steps))
-    summary = _simulate_into(sim, out, writer, n_end, progress)
+    summary = _simulate_into(sim, out, writer, n_end, progress, ident)
+    if summary.status == "finished" and summary.steps < sim.n_steps:
+        summary.status = "stopped"  # stop_after_steps: not the end of the scenario (cosim resume continues it)
     return _finish(sim, summary, out, static_info)
 
 
@@ -240,110 +218,44 @@ def _guarded(sim: Simulation, out: Path, fn):
         raise
 
 
+def _finished_summary(out: Path) -> RunSummary | None:
+    """The summary of a run in ``out`` that reached its end (``summary.json`` with status "finished"), else None."""
+    path = out / SUMMARY
+    if not path.exists():
+        return None
+    try:
+        info = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    if info.get("status") != "finished":
+        return None
+    return RunSummary(steps=int(info["steps"]), time=float(info["time"]), wall=0.0, status="finished",
+                      timers=dict(info.get("timers_s") or {}))
+
+
 def resume_run(out_dir: str | os.PathLike, *, progress: bool = True) -> RunSummary:
     """Continue a killed or interrupted run from its newest valid checkpoint.
 
     The results file is cut back to the checkpoint's time and continued, so
     the finished file equals that of an uninterrupted run.
     """
-    from cosim.checkpoint import load_latest_checkpoint
     from cosim.results import ResultsWriter
+    from cosim.runner import load_run_checkpoint
 
     out = Path(out_dir)
-    scn_path = out / SCENARIO
-    if not scn_path.exists():
-        raise FileNotFoundError(f"{out}: no {SCENARIO} here; is this the output folder of a 'cosim run'?")
-    scn = load_scenario(scn_path)
-    step, state = load_latest_checkpoint(out / CHECKPOINTS)
-    if state["meta"]["fingerprint"] != scenario_fingerprint(scn):
-        raise ScenarioError([f"{scn_path}: the scenario changed since the checkpoint was written; cannot resume"], str(scn_path))
-    sim = build_simulation(scn)
+    done = _finished_summary(out)
+    if done is not None:
+        logger.info("%s: the run already finished (%d steps to t = %.6f s); nothing to resume", out, done.steps, done.time)
+        return done
+    sim, ident, step, state = load_run_checkpoint(out, lambda sim, c: _run_state(sim, c, 0))
     sim.pavement.set_state(state["pavement"])
     sim.vehicle.set_state(state["vehicle"])
     sim.coupling.set_state(state["coupling"])
     t_ckpt = float(state["meta"]["time"])
     logger.info("resuming %s from step %d (t = %.6f s)", out, step, t_ckpt)
     # keep what was recorded strictly before the checkpoint; the resumed run records step `step` again
-    writer = ResultsWriter.reopen(out / RESULTS, truncate_after=t_ckpt - 0.5 * sim.dt, flush_seconds=scn.output.flush_seconds)
-    summary = _simulate_into(sim, out, writer, sim.n_steps, progress)
+    writer = ResultsWriter.reopen(out / RESULTS, truncate_after=t_ckpt - 0.5 * sim.dt,
+                                  flush_seconds=sim.output.flush_seconds)
+    summary = _simulate_into(sim, out, writer, sim.n_steps, progress, ident)
     return _finish(sim, summary, out, None)
 
-
-@dataclass
-class StaticReport:
-    """The truck at rest: FE deflections at each tyre centre against layered elastic theory."""
-
-    contact_names: tuple[str, ...]
-    forces: np.ndarray
-    fe_deflection: np.ndarray
-    let_deflection: np.ndarray
-    let_rigid_deflection: np.ndarray
-    max_deflection: float
-    iterations: int
-    depth: float
-
-    def table(self) -> str:
-        lines = [f"{'tyre':<18}{'force [kN]':>11}{'FE [mm]':>10}{'LET rigid [mm]':>16}{'diff [%]':>9}"
-                 f"{'LET half-space [mm]':>21}{'diff [%]':>9}"]
-        for i, n in enumerate(self.contact_names):
-            fe, lr, le = self.fe_deflection[i] * 1e3, self.let_rigid_deflection[i] * 1e3, self.let_deflection[i] * 1e3
-            d1 = 100 * (fe - lr) / lr if lr else math.nan
-            d2 = 100 * (fe - le) / le if le else math.nan
-            lines.append(f"{n:<18}{self.forces[i] / 1e3:>11.2f}{fe:>10.4f}{lr:>16.4f}{d1:>9.2f}{le:>21.4f}{d2:>9.2f}")
-        lines.append(f"maximum surface deflection (FE): {self.max_deflection * 1e3:.4f} mm")
-        lines.append(f"LET rigid: the same layers on a (1000x stiffer) base at the mesh depth {self.depth:g} m, like the FE's"
-                     " fixed bottom; LET half-space: the bottom layer continues to infinite depth")
-        return "\n".join(lines)
-
-
-def static_analysis(scn: Scenario | str | os.PathLike, out_dir: str | os.PathLike) -> StaticReport:
-    """The vehicle at rest on the pavement (implicit static, Table 1 compressive moduli).
-
-    Writes ``static.nc`` (surface deflection basin and plane fields) and
-    ``static_table.txt`` (FE vs layered elastic theory at each tyre centre,
-    the same six loads as equal-area circles on the same layers over a
-    half-space of the bottom layer's material) in ``out_dir``.
-    """
-    import xarray as xr
-
-    from pavement.layered_elastic import CircularLoad, ElasticLayer, layered_response
-    from pavement.response import ProbeSet
-
-    if not isinstance(scn, Scenario):
-        scn = load_scenario(scn)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    save_resolved(scn, out / SCENARIO)
-    sim = build_simulation(scn)
-    res = sim.coupling.static_equilibrium(_static_solver(sim, "static"), tol=scn.static.tolerance,
-                                          max_iterations=scn.static.max_iterations)
-    u = sim.pavement.u
-    xy = np.asarray(sim.vehicle.contact_xy(0.0), float)
-    pts = np.column_stack([xy, np.zeros(len(xy))])
-    fe = -ProbeSet(sim.mesh, sim.layers, pts, analysis="static").displacement(u)[:, 2]
-    tyres = sim.vehicle.tyres()
-    layers = [ElasticLayer(ly.E_static, ly.nu, ly.thickness) for ly in sim.layers[:-1]]
-    bottom = sim.layers[-1]
-    layers.append(ElasticLayer(bottom.E_static, bottom.nu, None))
-    loads = [CircularLoad.from_force(x, y, f, p) for (x, y), f, p in zip(xy, res.forces, tyres.pressure) if f > 0]
-    let = -layered_response(layers, loads, pts).displacement[:, 2]
-    rigid = [ElasticLayer(ly.E_static, ly.nu, ly.thickness) for ly in sim.layers]
-    rigid.append(ElasticLayer(1000 * bottom.E_static, bottom.nu, None))
-    let_rigid = -layered_response(rigid, loads, pts).displacement[:, 2]
-    report = StaticReport(tuple(sim.vehicle.contact_names), res.forces, fe, let, let_rigid, float(-u[2, -1].min()),
-                          res.iterations, float(sim.mesh.depth))
-    ds = xr.Dataset(
-        {
-            "deflection": (("y", "x"), -u[2, -1], {"units": "m", "long_name": "surface deflection (positive down)"}),
-            "contact_force": (("contact",), res.forces, {"units": "N", "long_name": "static contact force"}),
-            "fe_deflection": (("contact",), fe, {"units": "m", "long_name": "FE deflection at the tyre centre"}),
-            "let_deflection": (("contact",), let, {"units": "m", "long_name": "layered elastic deflection at the tyre centre (half-space)"}),
-            "let_rigid_deflection": (("contact",), let_rigid, {"units": "m", "long_name": "layered elastic deflection, rigid base at the mesh depth"}),
-        },
-        coords={"x": ("x", sim.mesh.x, {"units": "m"}), "y": ("y", sim.mesh.y, {"units": "m"}),
-                "contact": ("contact", list(sim.vehicle.contact_names))},
-        attrs={"title": scn.title, "analysis": "static (Table 1 compressive moduli)", "iterations": res.iterations},
-    )
-    ds.to_netcdf(out / "static.nc")
-    (out / "static_table.txt").write_text(report.table() + "\n")
-    return report

@@ -7,7 +7,9 @@ A point-contact penalty spring-dashpot that cannot pull::
     delta = z_surface - z_tyre          (compression of the undeformed tyre, > 0 in contact)
     fz    = max(0, k delta + c delta')  if delta > 0, else 0
 
-:func:`tyre_force` evaluates it for all contacts at once.
+:func:`tyre_force` evaluates it for all contacts at once; the one definition is the numba
+function :func:`vehicle_models.tyre_law.tyre_law` (re-exported here as :func:`tyre_law`), which the
+compiled exchange calls too.
 
 Contact patch
 -------------
@@ -65,13 +67,17 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
-from cosim._exchange_kernels import RULES, patch_dimensions
 from pavement.contact import bowl_profile
+from vehicle_models.tyre_law import tyre_force, tyre_law
 
 __all__ = [
     "tyre_force",
+    "tyre_law",
+    "RULES",
+    "patch_dimensions",
     "contact_area",
     "PCA_ASPECT",
     "PAPER_PATCH_WIDTH",
@@ -89,36 +95,47 @@ PAPER_SQRT_RATIO = 2.16
 """Width/length of the patch under the alternative reading ``L_x^2 = W g / (2.16 P)`` [-]."""
 
 
-def tyre_force(delta: ArrayLike, delta_dot: ArrayLike, k: ArrayLike, c: ArrayLike,
-               out: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
-    """Vertical contact force of penalty spring-dashpot tyres that cannot pull.
+#: codes of :attr:`PatchModel.length_rule` (index in this tuple)
+RULES = ("ratio", "width", "paper", "paper_sqrt")
+
+
+@njit(cache=True)
+def patch_dimensions(fz, pressure, tread, rule, aspect, shape_factor, paper_width, sqrt_ratio, length, width):
+    """Patch length and width of contact forces ``fz`` (the numba kernel behind :meth:`PatchModel.dimensions`).
 
     Parameters
     ----------
-    delta : array_like (n,)
-        Tyre compression ``z_surface - z_tyre`` [m] (> 0 in contact).
-    delta_dot : array_like (n,)
-        Its rate [m/s].
-    k, c : array_like (n,) or scalar
-        Tyre stiffness [N/m] and damping [N s/m].
-    out : ndarray (n,), optional
-        Preallocated result.
-
-    Returns
-    -------
-    ndarray (n,)
-        ``fz`` [N], positive up on the tyre, never negative; zero where
-        ``delta <= 0`` (no contact) and where the dashpot would pull the
-        tyre down (``k delta + c delta_dot < 0``).
+    fz, pressure, tread : ndarray (n,)
+        Contact force [N] (negative counts as 0), inflation pressure [Pa], tread width [m].
+    rule : int
+        Index of the length rule in :data:`RULES`.
+    aspect : float
+        Length/width of rule ``"ratio"`` [-].
+    shape_factor : float
+        Area / (length * width): 1 (rectangle) or pi/4 (ellipse) [-].
+    paper_width, sqrt_ratio : float
+        Width of rule ``"paper"`` [m]; width/length of rule ``"paper_sqrt"`` [-].
+    length, width : ndarray (n,)
+        Output: extents along x and along y [m]; ``shape_factor * length * width = fz / pressure``.
     """
-    d = np.asarray(delta, dtype=float)
-    f = np.multiply(k, d, out=out)
-    if not isinstance(f, np.ndarray):    # scalar inputs
-        f = np.array(f)
-    f += np.multiply(c, np.asarray(delta_dot, dtype=float))
-    np.maximum(f, 0.0, out=f)
-    np.multiply(f, d > 0.0, out=f)
-    return f
+    for i in range(fz.size):
+        f = fz[i]
+        if f < 0.0:
+            f = 0.0
+        a = f / pressure[i] / shape_factor
+        if rule == 0:
+            w = math.sqrt(a / aspect)
+            length[i] = aspect * w
+            width[i] = w
+        elif rule == 3:
+            ln = math.sqrt(a / sqrt_ratio)
+            length[i] = ln
+            width[i] = sqrt_ratio * ln
+        else:
+            w = paper_width if rule == 2 else tread[i]
+            length[i] = a / w
+            width[i] = w
+
 
 
 def contact_area(fz: ArrayLike, pressure: ArrayLike) -> NDArray[np.float64]:
@@ -176,7 +193,7 @@ class PatchModel:
             raise ValueError(f"PatchModel.bowl_radius = {self.bowl_radius!r} is outside the allowed range (0, 1]")
 
     @property
-    def _shape_factor(self) -> float:
+    def shape_factor(self) -> float:
         """Area / (length * width): 1 for the rectangle, pi/4 for the ellipse."""
         return 1.0 if self.shape == "rectangle" else math.pi / 4.0
 
@@ -204,10 +221,10 @@ class PatchModel:
         shape = fz_arr.shape
         length = np.empty(shape)
         w = np.empty(shape)
-        # the coupling's kernel exchange uses the same kernel
+        # the coupling's compiled exchange calls the same kernel
         patch_dimensions(np.ascontiguousarray(fz_arr).ravel(), np.ascontiguousarray(p_arr).ravel(),
                          np.ascontiguousarray(w_arr).ravel(), RULES.index(self.length_rule), float(self.aspect),
-                         self._shape_factor, PAPER_PATCH_WIDTH, PAPER_SQRT_RATIO, length.reshape(-1), w.reshape(-1))
+                         self.shape_factor, PAPER_PATCH_WIDTH, PAPER_SQRT_RATIO, length.reshape(-1), w.reshape(-1))
         return length, w
 
     def area(self, fz: ArrayLike, pressure: ArrayLike) -> NDArray[np.float64]:

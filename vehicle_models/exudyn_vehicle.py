@@ -1,6 +1,6 @@
 """Exudyn vehicles for the coupling (the only module that speaks Exudyn).
 
-All classes implement :class:`cosim.interfaces.VehicleModel` with causality
+All classes implement :class:`vehicle_models.interfaces.VehicleModel` with causality
 ``"force"``: the coupling master computes the tyre forces from
 :meth:`contact_motion` and hands them back with :meth:`set_contact_forces`;
 the vehicle applies them as loads at the contact points and advances one
@@ -81,7 +81,7 @@ from exudyn.itemInterface import (
 )
 from numpy.typing import NDArray
 
-from cosim.interfaces import CausalityError, TyreSet
+from .interfaces import CausalityError, TyreSet
 
 from .params import (
     HalfTruckParams,
@@ -201,23 +201,6 @@ class _ExudynVehicle:
         np.dot(self._Bt, fz, out=self._fvec)
         self._push_forces()
 
-    def linear_contact_view(self):
-        """The arrays behind the contact interface, for a compiled exchange (``cosim.master``); or None.
-
-        Returns a :class:`cosim.interfaces.LinearContactView`: contact points
-        ``offsets + (x0 + speed t, y0)``, undeformed-tyre height ``B q`` and
-        rate ``B v`` (``q``, ``v``: views of Exudyn's current state), and the
-        force input: the exchange writes the tyre forces into ``fz`` and
-        ``B^T fz`` into ``fvec``, then calls ``push()``. ``None`` for models
-        whose forces enter Exudyn otherwise (the quarter car's load).
-        """
-        if type(self)._apply_forces is not _ExudynVehicle._apply_forces:
-            return None
-        from cosim.interfaces import LinearContactView
-
-        return LinearContactView(self._offsets, self.x0, self.y0, self.speed, self._B, self._q, self._v, self._Bt,
-                                 self._fvec, self._fz, self._push_forces)
-
     def _push_forces(self) -> None:
         """Hand ``fvec`` (already ``B^T fz``) to Exudyn."""
         self._mbs.SetObjectParameter(self._obj, "forceVector", self._fvec)
@@ -228,6 +211,14 @@ class _ExudynVehicle:
         self._t = float(start_time)
         self._it.currentTime = self._t
         self._it.endTime = self._t
+
+    def contact_offsets(self) -> NDArray[np.float64]:
+        """Contact points relative to the reference point ``(x0 + speed t, y0)``, ``(n, 2)`` [m] (a copy).
+
+        ``contact_xy(t)`` is ``offsets + (x0 + speed t, y0)``: the coupling's compiled exchange
+        computes the points itself from these constants.
+        """
+        return self._offsets.copy()
 
     def contact_xy(self, t: float) -> NDArray[np.float64]:
         # one array operation: this runs every step on cold caches (after the pavement step)
