@@ -375,10 +375,12 @@ def test_coupled_static_state_reuses_one_solver_setup(tmp_path, monkeypatch):
     scn = override(load_scenario(write_scenario(tmp_path)), {"pavement.boundary": "absorbing"})
 
     def fresh_solve(sim):
+        # the dynamic run's initial state: relaxed branches (band damping, viscoelastic layers), long-term moduli
+        layers = tuple(ly.long_term() for ly in sim.layers)
+
         def solve(f):
-            # the long-term moduli, as the static start of a dynamic run (band damping relaxes like a Prony series)
-            r = st.solve_static(sim.mesh, tuple(ly.long_term() for ly in sim.layers), f, boundary="table2",
-                                analysis="dynamic", formulation=sim.scenario.solver.formulation)
+            r = st.solve_static(sim.mesh, layers, f, boundary="table2", analysis="dynamic",
+                                formulation=sim.scenario.solver.formulation)
             return r.u, r.reactions
         return solve
 
