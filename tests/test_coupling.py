@@ -369,11 +369,17 @@ def test_coupled_static_state_reuses_one_solver_setup(tmp_path, monkeypatch):
     from cosim.config import load_scenario
     from pavement import static as st
 
-    scn = load_scenario(write_scenario(tmp_path))
+    from cosim.config import override
+
+    # the Table 2 static solve of the former default boundary: the reference below is its one-shot solve
+    scn = override(load_scenario(write_scenario(tmp_path)), {"pavement.boundary": "absorbing"})
 
     def fresh_solve(sim):
+        # the dynamic run's initial state: relaxed branches (band damping, viscoelastic layers), long-term moduli
+        layers = tuple(ly.long_term() for ly in sim.layers)
+
         def solve(f):
-            r = st.solve_static(sim.mesh, sim.layers, f, boundary="table2", analysis="dynamic",
+            r = st.solve_static(sim.mesh, layers, f, boundary="table2", analysis="dynamic",
                                 formulation=sim.scenario.solver.formulation)
             return r.u, r.reactions
         return solve
