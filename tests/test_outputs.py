@@ -128,7 +128,10 @@ def test_every_variable_labelled(run_dir):
     out, _ = run_dir
     with xr.open_dataset(out / "results.nc", decode_times=False) as ds:
         names = set(ds.variables)
-        assert names == set(LABELS), (sorted(names - set(LABELS)), sorted(set(LABELS) - names))
+        # energy_far_field exists only with boundary = "farfield"; every other listed variable must be there
+        optional = {"energy_far_field"}
+        assert names <= set(LABELS) and set(LABELS) - names <= optional, (sorted(names - set(LABELS)),
+                                                                          sorted(set(LABELS) - names))
         for name in names:
             units, pattern = LABELS[name]
             a = ds[name].attrs
