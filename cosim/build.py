@@ -24,7 +24,8 @@ from pavement.runtime import available_memory
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["Simulation", "StaticStart", "OutputPlan", "plane_layer", "build_simulation", "build_vehicle", "apply_param_overrides", "available_memory", "static_solver"]
+__all__ = ["Simulation", "StaticStart", "OutputPlan", "plane_layer", "build_simulation", "build_vehicle", "apply_param_overrides",
+           "available_memory", "static_solver", "track_width"]
 
 #: lateral clearance between a tyre's edge and the mesh side [m]
 SIDE_MARGIN = 0.3
@@ -255,6 +256,21 @@ def plane_layer(mesh, plane: str) -> str | None:
     return name if name in mesh.layer_names else None
 
 
+def track_width(scn, vehicle) -> float:
+    """Distance between the road's wheel tracks [m]: ``road.track_width``, or (0) the vehicle's own.
+
+    The vehicle's own: mean lateral position of its left tyres (``y >= y0``) minus that of its
+    right ones at ``t = 0``; 2.0 m for a vehicle with tyres on one side only (the coherence of the
+    tracks does not matter then).
+    """
+    if scn.road.track_width > 0.0:
+        return float(scn.road.track_width)
+    lateral = np.asarray(vehicle.contact_xy(0.0), dtype=float)[:, 1] - float(getattr(vehicle, "y0", 0.0))
+    left, right = lateral[lateral >= 0.0], lateral[lateral < 0.0]
+    if left.size == 0 or right.size == 0:
+        return 2.0
+    return float(left.mean() - right.mean())
+
 def build_simulation(scn: Scenario, *, check_memory: bool = True, static_analysis: str = "dynamic") -> Simulation:
     """Build the coupled simulation of a scenario (no time stepping yet).
 
@@ -317,10 +333,11 @@ def build_simulation(scn: Scenario, *, check_memory: bool = True, static_analysi
                              bowl_radius=patch_model.bowl_radius)
     road = None
     if scn.road.roughness != "none":
-        from cosim.road import RoadProfile
+        from cosim.road import two_track_table
 
         (x_lo, x_hi), _, _ = mesh.bounds
-        road = RoadProfile(scn.road.roughness, seed=scn.road.seed).tabulated(x_lo - scn.run.approach - 10.0, x_hi + 10.0)
+        road = two_track_table(scn.road.roughness, scn.road.seed, scn.road.tracks, track_width(scn, vehicle),
+                               x_lo - scn.run.approach - 10.0, x_hi + 10.0)
     every = scn.vehicle.fmu.step_multiple if scn.vehicle.kind == "fmu" else 1
     coupling = Coupling(pavement, contact, vehicle, patch_model, road,
                         CouplingOptions(fe_x_range=(float(mesh.x[0]), float(mesh.x[-1])), vehicle_every=every))

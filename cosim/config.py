@@ -83,7 +83,10 @@ Schema (SI units; defaults in brackets; "req." = required)
     [run]
       speed [m/s] | speed_kmh (exactly one, >= 0), duration [s] | distance [m] (exactly one, > 0)
       x_start = 0.0 [m] (vehicle reference point at t = 0), lateral_offset = 0.0 [m], approach = 0.0 [m] (>= 0)
-    [road]      roughness = "none" | "A" .. "H", seed = 0 (>= 0)
+    [road]      roughness = "none" | "A" .. "H", seed = 0 (>= 0), tracks = "coherent" | "independent" | "same"
+                (how the right wheel track's profile relates to the left one: isotropic coherence, none,
+                identical), track_width = 0.0 [m] (0 <= w <= 10; 0: the vehicle's own track, the distance
+                between the mean lateral positions of its left and right tyres)
     [static]    enabled = true, tolerance = 1e-6 (0 < tol < 1), max_iterations = 20 (>= 1)
     [[probes]]  name (req., identifier, unique), x, y (req., inside the mesh), z = 0.0 (<= 0, >= -depth),
                 quantity (req.: uz ux uy vz exx eyy ezz exy exz eyz sxx syy szz sxy sxz syz),
@@ -177,6 +180,7 @@ PROBE_QUANTITIES = ("uz", "ux", "uy", "vz", "exx", "eyy", "ezz", "exy", "exz", "
 LAYER_PRESETS = ("table1", "table1_viscoelastic")
 MESH_PRESETS = ("tiny", "small", "demo", "model1", "model2", "model3")
 VEHICLE_PRESETS = ("eq1168g1",)
+TRACK_MODES = ("same", "independent", "coherent")  # cosim.road.TRACK_MODES (checked equal in the tests)
 ROUGHNESS_CLASSES = ("none", "A", "B", "C", "D", "E", "F", "G", "H")
 
 # =========================================================================== pavement
@@ -662,6 +666,10 @@ class RoadConfig:
 
     roughness: str = spec_field(Choice(ROUGHNESS_CLASSES), "none")
     seed: int = spec_field(Num(integer=True, lo=0), 0)
+    tracks: str = spec_field(Choice(TRACK_MODES), "coherent",
+                             doc="right wheel track vs the left: isotropic coherence, independent, identical")
+    track_width: float = spec_field(Num(lo=0.0, hi=10.0), 0.0,
+                                    doc="distance between the wheel tracks [m]; 0: the vehicle's own track")
 
 
 @dataclass(frozen=True)

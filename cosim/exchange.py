@@ -15,7 +15,7 @@ called on their own by the static initial state:
    each patch (:func:`pavement.kernels_contact.sample_patch`, i.e. ``P @ u``) and
    its second-order backward-difference rate (total derivative along the moving
    patch), advancing the two-level history; then the road roughness
-   (:func:`cosim.road.hermite_lookup`).
+   (:func:`cosim.road.hermite_lookup`) of each contact's wheel track.
 3. :func:`forces_and_spread` - the tyre forces
    (:func:`vehicle_models.tyre_law.tyre_law`) or the vehicle's own, the force
    history, ``-F`` spread over the pavement surface
@@ -50,14 +50,16 @@ than a dozen arguments:
     [m/s]; undeformed tyre ``Z_TYRE``, ``VZ_TYRE``; history ``HIST0``, ``HIST1``
     [m]; contact point ``X``, ``Y`` [m]; tyre ``STIFF`` [N/m], ``DAMP`` [N s/m],
     ``PRESSURE`` [Pa], ``TREAD`` [m]; bowl ``BOWL_C0``, ``BOWL_C1``, ``BOWL_R0``;
-    ``OFF_X``, ``OFF_Y`` the vehicle's contact offsets [m].
+    ``OFF_X``, ``OFF_Y`` the vehicle's contact offsets [m]; ``ROAD_Z`` the road height under the
+    contact [m] (part of ``Z_SURF``; 0 without a road).
 ``ic`` int64 (N_IC, n + 1)
     Per contact: ``SHAPE``, ``PROF``, ``NGAUSS`` codes, ``ON_FE`` (0/1); the
     patches on the pavement, compacted (first ``m`` columns): ``IDX`` their
     contact, ``PSHAPE``, ``PPROF``, ``PNG``, weight blocks ``IX0``, ``IY0``,
     ``NX``, ``NY``, ``STATUS`` (1: beyond the mesh) and ``OFFSET`` (``m + 1``);
     ``CLR_I0``, ``CLR_J0``, ``CLR_NX``, ``CLR_NY``: the surface boxes the last
-    spread wrote (``I_N_CLR`` of them; negative: clear everything).
+    spread wrote (``I_N_CLR`` of them; negative: clear everything); ``TRACK`` the wheel track
+    (row of the road table) each contact reads.
 ``cp`` float64 (N_CP, n)
     The compacted patches: ``PX``, ``PY``, ``PL``, ``PW``, ``PB0``, ``PB1``,
     ``PBR``, ``COVER`` (coverage).
@@ -65,7 +67,8 @@ than a dozen arguments:
     Weights of the patches (``ic[OFFSET, m]`` entries used).
 ``xn``, ``yn``; ``glx``, ``glw``; ``road_h``, ``road_s``
     Surface node coordinates [m], the Gauss-Legendre table of
-    :mod:`pavement.kernels_contact`, the road table (heights [m], slopes [-]).
+    :mod:`pavement.kernels_contact`, the road table (n_tracks, m): heights [m], slopes [-], one
+    row per wheel track (:meth:`cosim.road.TabulatedRoad.tables`).
 """
 
 from __future__ import annotations
@@ -90,12 +93,12 @@ I_RULE, I_NSUB_ELL, I_NSUB_BOWL, I_CLIP, I_ROAD, I_TYRE_LAW, I_PREDICT, I_SHIFT,
 N_PI = 14
 # fc: float rows per contact
 F_NOW, F_PREV, F_SIZE, F_VEH, F_IN, LENGTH, WIDTH, Z_SURF, VZ_SURF, Z_TYRE, VZ_TYRE, HIST0, HIST1, X, Y, STIFF, \
-    DAMP, PRESSURE, TREAD, BOWL_C0, BOWL_C1, BOWL_R0, OFF_X, OFF_Y = range(24)
-N_FC = 24
+    DAMP, PRESSURE, TREAD, BOWL_C0, BOWL_C1, BOWL_R0, OFF_X, OFF_Y, ROAD_Z = range(25)
+N_FC = 25
 # ic: int rows (n + 1 columns)
 SHAPE, PROF, NGAUSS, ON_FE, IDX, PSHAPE, PPROF, PNG, IX0, IY0, NX, NY, STATUS, OFFSET, CLR_I0, CLR_J0, CLR_NX, \
-    CLR_NY = range(18)
-N_IC = 18
+    CLR_NY, TRACK = range(19)
+N_IC = 19
 # cp: compacted patches
 PX, PY, PL, PW, PB0, PB1, PBR, COVER = range(8)
 N_CP = 8
@@ -215,7 +218,8 @@ def sample_motion(pf, pi, fc, ic, w, uz, road_h, road_s):
     ``Z_SURF``: the pressure-weighted mean of ``uz`` (nny, nnx) [m] (0 off the pavement) plus the
     road height; ``VZ_SURF``: ``(3 w_n - 4 w_{n-1} + w_{n-2}) / (2 dt)`` (two history levels),
     ``(w_n - w_{n-1}) / dt`` (one), 0 (none) [m/s], plus ``speed * dh/dx`` of the road
-    (``pi[I_ROAD]``: :func:`cosim.road.hermite_lookup` of the table ``road_h``, ``road_s``).
+    (``pi[I_ROAD]``: :func:`cosim.road.hermite_lookup` of the row ``ic[TRACK, i]`` of the table
+    ``road_h``, ``road_s`` (n_tracks, m)); the road height alone into ``fc[ROAD_Z]``.
     """
     n = fc.shape[1]
     w_now = fc[Z_SURF]
@@ -234,9 +238,12 @@ def sample_motion(pf, pi, fc, ic, w, uz, road_h, road_s):
         fc[HIST1, i] = fc[HIST0, i]
         fc[HIST0, i] = w_now[i]
     pi[I_N_HIST] = min(n_hist + 1, 2)
+    road_z = fc[ROAD_Z]
     if pi[I_ROAD] == 1:
         for i in range(n):
-            rh, rs = hermite_lookup(fc[X, i], pf[P_ROAD_X0], pf[P_ROAD_DX], road_h, road_s)
+            tr = ic[TRACK, i]
+            rh, rs = hermite_lookup(fc[X, i], pf[P_ROAD_X0], pf[P_ROAD_DX], road_h[tr], road_s[tr])
+            road_z[i] = rh
             w_now[i] += rh
             vz[i] += pf[P_SPEED] * rs
 

@@ -59,7 +59,7 @@ def _open_writer(sim: Simulation, path: Path):
         vehicle_outputs=list(sim.vehicle.outputs().keys()),
         probes=list(o.probes),
         energies=list(sim.pavement.energies().keys()),
-        contact_series=["surface_z"],
+        contact_series=["surface_z", "road_z"],
         series=["pavement_load"],
         planes=planes,
         snapshot_fields=list(o.snapshot_fields),

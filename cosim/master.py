@@ -44,7 +44,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from cosim import exchange as kx
-from cosim.road import TabulatedRoad
+from cosim.road import TabulatedRoad, track_of
 from cosim.tyre import PAPER_PATCH_WIDTH, PAPER_SQRT_RATIO, RULES, PatchModel
 from pavement import contact as pc
 from pavement import kernels_contact as kc
@@ -124,7 +124,9 @@ class Coupling:
         Patch size/shape/profile rule.
     road : cosim.road.TabulatedRoad or None
         Roughness added on top of the pavement surface (``None``: smooth);
-        tabulate a :class:`cosim.road.RoadProfile` with its ``tabulated``.
+        tabulate a :class:`cosim.road.RoadProfile` with its ``tabulated``, or
+        both wheel tracks with :func:`cosim.road.two_track_table`; each contact
+        reads the track of its lateral offset (``track``: left for ``y >= 0``).
     options : CouplingOptions
 
     Notes
@@ -132,7 +134,7 @@ class Coupling:
     The exchange is one compiled call (:func:`cosim.exchange.exchange`) per
     step; its state lives in a few arrays whose rows the attributes
     ``f_now``, ``f_prev``, ``f_vehicle``, ``surface_z``, ``surface_vz``,
-    ``patch_length``, ``patch_width``, ``xy`` are views of (write into them
+    ``road_z``, ``patch_length``, ``patch_width``, ``xy`` are views of (write into them
     in place; copy them to keep a value).
 
     The coupling owns ``pavement.f_surface`` during a run: each exchange
@@ -173,8 +175,7 @@ class Coupling:
         self._exchanged: int | None = None
         self._force_causality = vehicle.causality == "force"
         self._grid = (np.ascontiguousarray(mesh.x, dtype=float), np.ascontiguousarray(mesh.y, dtype=float))
-        self._road = ((np.ascontiguousarray(road.h, dtype=float), np.ascontiguousarray(road.s, dtype=float))
-                      if road is not None else (np.zeros(2), np.zeros(2)))
+        self._road = road.tables() if road is not None else (np.zeros((1, 2)), np.zeros((1, 2)))
         nscr = kc.weights_scratch_size(self._grid[0].size, self._grid[1].size)[1]
         self._pf, self._pi, self._fc, self._ic, self._cp, self._scratch = kx.new_state(n, nscr)
         self._w = np.zeros(64 * max(n, 1))
@@ -221,6 +222,14 @@ class Coupling:
             fc[kx.OFF_X], fc[kx.OFF_Y] = off[:, 0], off[:, 1]
             pf[kx.P_X0], pf[kx.P_Y0] = float(self.vehicle.x0), float(self.vehicle.y0)
             pi[kx.I_KINEMATIC] = 1
+            lateral = off[:, 1]
+        else:
+            lateral = np.asarray(self.vehicle.contact_xy(0.0), dtype=float)[:, 1] - float(getattr(self.vehicle, "y0", 0.0))
+        #: wheel track (row of the road table) of each contact: left (1) for a lateral offset >= 0
+        self.track = track_of(lateral) if self._road[0].shape[0] > 1 else np.zeros(n, dtype=np.int64)
+        ic[kx.TRACK, :n] = self.track
+        #: road height under each contact at the last exchange [m] (part of ``surface_z``)
+        self.road_z = fc[kx.ROAD_Z]
         self.f_now, self.f_prev, self.f_vehicle = fc[kx.F_NOW], fc[kx.F_PREV], fc[kx.F_VEH]
         self.surface_z, self.surface_vz = fc[kx.Z_SURF], fc[kx.VZ_SURF]
         self.patch_length, self.patch_width = fc[kx.LENGTH], fc[kx.WIDTH]
@@ -342,7 +351,7 @@ class Coupling:
         t = self.time
         zs = np.zeros(self.n_contacts)
         if self.road is not None:
-            zs += self.road.height(np.asarray(self.vehicle.contact_xy(t))[:, 0])
+            zs += self.road.height(np.asarray(self.vehicle.contact_xy(t))[:, 0], self.track)
         forces = np.asarray(self.vehicle.static_equilibrium(zs), dtype=float)
         history: list[float] = []
         u = reactions = None
@@ -354,7 +363,8 @@ class Coupling:
             u, reactions = static_solve(self.pavement.f_surface.copy())
             zs = self._sample_surface(u[2, -1])
             if self.road is not None:
-                zs += self.road.height(self.xy[:, 0])
+                self.road_z[:] = self.road.height(self.xy[:, 0], self.track)
+                zs += self.road_z
             new = np.asarray(self.vehicle.static_equilibrium(zs), dtype=float)
             change = float(np.max(np.abs(new - forces)) / max(np.max(np.abs(new)), 1e-30))
             history.append(change)

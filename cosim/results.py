@@ -173,6 +173,7 @@ _CONTACT_SERIES = {
     "contact_x": ("m", "x of the contact point"),
     "contact_y": ("m", "y of the contact point"),
     "surface_z": ("m", "surface height under the contact (pavement displacement plus roughness)"),
+    "road_z": ("m", "road roughness height under the contact (its wheel track; surface_z minus the pavement displacement)"),
     "surface_vz": ("m s-1", "vertical surface velocity under the contact"),
     "tyre_deflection": ("m", "tyre compression z_surface - z_tyre"),
     "patch_length": ("m", "contact patch length along x"),
@@ -569,7 +570,7 @@ class ResultsWriter:
         axis (names ending in ``_rel`` are dimensionless).
     contact_series : sequence of str, or mapping name -> units or (units, long_name)
         Per-contact series ``(time, contact)`` besides ``contact_force``,
-        ``contact_x``, ``contact_y`` (known: ``surface_z``, ``surface_vz``,
+        ``contact_x``, ``contact_y`` (known: ``surface_z``, ``road_z``, ``surface_vz``,
         ``tyre_deflection``, ``patch_length``, ``patch_width``).
     series : sequence of str, or mapping
         Other scalar series on ``time`` (known: ``pavement_load`` [N], ``wall_time`` [s]).

@@ -33,6 +33,34 @@ the same seed differ by exactly that factor (B is twice A, bit for bit).
 Each profile is a deterministic function of its parameters: every run that
 shares ``(iso_class, seed, band, n_lines)`` sees the same road.
 
+Two wheel tracks
+----------------
+``tracks`` chooses how the right track relates to the left one (the left
+track is always the single-track profile above, so a centre-line tyre sees
+the road it saw before tracks existed):
+
+``"same"``
+    The right track is the left one: no roll excitation (the old behaviour).
+``"independent"``
+    Independent phases (``default_rng((seed, 1))``): coherence 0.
+``"coherent"`` (the scenario default)
+    The isotropic-surface coherence of Kamash & Robson (1978, J. Sound Vib.
+    57:89-100; Bogsjo 2007, Vehicle Syst. Dyn. 45:961-974): for a surface
+    whose 2-D spectrum depends only on the wavenumber's magnitude and whose
+    track PSD is ``n^-w``, the co-spectrum of two tracks ``B`` apart is
+    ``gamma(n) G_d(n)`` with ::
+
+        gamma(n) = 2^(1 - nu) / Gamma(nu) rho^nu K_nu(rho),  nu = w / 2,  rho = 2 pi n B
+
+    (``K_nu`` the modified Bessel function; ``w = 2``: ``gamma = rho K_1(rho)``):
+    long waves are common to both tracks, waves much shorter than ``B`` are
+    unrelated. Each right-track line keeps the left line's amplitude and has
+    the phase ``phi_k + s_k arccos(gamma(n_k))`` with random signs
+    ``s_k = +-1`` (``default_rng((seed, 2))``), so both tracks have exactly
+    the class PSD and variance, every line's co-spectrum is exactly
+    ``gamma(n_k)`` times its auto-spectrum, and the quadrature spectrum
+    averages out over neighbouring lines.
+
 For stepping, :meth:`RoadProfile.tabulated` precomputes heights and slopes on
 a grid and interpolates with cubic Hermite polynomials (O(1) per point
 instead of O(N)).
@@ -47,8 +75,11 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["ISO8608_CLASSES", "iso8608_gd0", "iso8608_psd", "RoadProfile", "TabulatedRoad", "hermite_lookup",
-           "hermite_table"]
+__all__ = ["ISO8608_CLASSES", "TRACK_MODES", "iso8608_gd0", "iso8608_psd", "isotropic_coherence", "RoadProfile",
+           "TabulatedRoad", "hermite_lookup", "hermite_table", "hermite_tracks", "track_of", "two_track_table"]
+
+TRACK_MODES = ("same", "independent", "coherent")
+"""How the right wheel track relates to the left one (module docstring)."""
 
 ISO8608_CLASSES = "ABCDEFGH"
 N0 = 0.1
@@ -70,6 +101,42 @@ def iso8608_psd(n: ArrayLike, iso_class: str, waviness: float = 2.0) -> NDArray[
     return iso8608_gd0(iso_class) * (n / N0) ** (-waviness)
 
 
+def isotropic_coherence(n: ArrayLike, track_width: float, waviness: float = 2.0) -> NDArray[np.float64]:
+    """Coherence ``gamma(n)`` [-] of two parallel tracks of an isotropic road (module docstring).
+
+    Parameters
+    ----------
+    n : array_like
+        Spatial frequencies [cycles/m], ``>= 0``.
+    track_width : float
+        Distance ``B`` between the tracks [m], ``>= 0``.
+    waviness : float
+        PSD exponent ``w`` in ``(0, 5]``.
+
+    Returns
+    -------
+    ndarray
+        ``2^(1-nu)/Gamma(nu) rho^nu K_nu(rho)``, ``nu = w/2``, ``rho = 2 pi n B``; 1 at ``rho = 0``,
+        decreasing to 0. This is the (real) co-spectrum over the auto-spectrum; the
+        magnitude-squared coherence of the two tracks is its square.
+    """
+    from scipy.special import gamma as gamma_fn, kv
+
+    if not (math.isfinite(track_width) and track_width >= 0.0):
+        raise ValueError(f"track_width = {track_width!r} m is outside the allowed range [0, inf)")
+    if not (math.isfinite(waviness) and 0.0 < waviness <= 5.0):
+        raise ValueError(f"waviness = {waviness!r} is outside the allowed range (0, 5] for the isotropic coherence")
+    rho = 2.0 * np.pi * np.asarray(n, dtype=float) * track_width
+    nu = 0.5 * waviness
+    out = np.ones(rho.shape)
+    pos = rho > 0.0
+    r = rho[pos]
+    with np.errstate(over="ignore", invalid="ignore"):
+        g = 2.0 ** (1.0 - nu) / gamma_fn(nu) * r**nu * kv(nu, r)
+    out[pos] = np.where(np.isfinite(g), g, 0.0)
+    return np.clip(out, 0.0, 1.0)
+
+
 @dataclass(frozen=True, eq=False)
 class RoadProfile:
     """Longitudinal road-roughness profile ``h(x)`` [m].
@@ -88,6 +155,13 @@ class RoadProfile:
         PSD exponent ``w`` (ISO 8608: 2).
     x_start : float
         Shift of the profile: ``h(x) = h_0(x - x_start)`` [m].
+    side : str
+        ``"left"`` (the single-track profile) or ``"right"`` (derived from it by ``tracks``).
+    tracks : str
+        One of :data:`TRACK_MODES`: how the right track relates to the left (module docstring);
+        no effect on the left track.
+    track_width : float
+        Distance between the two tracks [m] (``"coherent"`` only), ``> 0``.
     """
 
     iso_class: str | None = None
@@ -97,6 +171,9 @@ class RoadProfile:
     n_lines: int = 2048
     waviness: float = 2.0
     x_start: float = 0.0
+    side: str = "left"
+    tracks: str = "same"
+    track_width: float = 2.0
     _n: NDArray[np.float64] = field(init=False, repr=False)
     _amp: NDArray[np.float64] = field(init=False, repr=False)
     _phase: NDArray[np.float64] = field(init=False, repr=False)
@@ -111,6 +188,12 @@ class RoadProfile:
             raise ValueError(f"RoadProfile.n_lines = {self.n_lines!r} is outside the allowed range [1, 1000000]")
         if not (math.isfinite(self.waviness) and 0.0 <= self.waviness <= 5.0):
             raise ValueError(f"RoadProfile.waviness = {self.waviness!r} is outside the allowed range [0, 5]")
+        if self.side not in ("left", "right"):
+            raise ValueError(f"RoadProfile.side = {self.side!r} is not one of ['left', 'right']")
+        if self.tracks not in TRACK_MODES:
+            raise ValueError(f"RoadProfile.tracks = {self.tracks!r} is not one of {list(TRACK_MODES)}")
+        if not (math.isfinite(self.track_width) and 0.0 < self.track_width <= 100.0):
+            raise ValueError(f"RoadProfile.track_width = {self.track_width!r} m is outside the allowed range (0, 100]")
         dn = (self.n_max - self.n_min) / self.n_lines
         n = self.n_min + (np.arange(self.n_lines) + 0.5) * dn
         if self.iso_class is None:
@@ -120,6 +203,11 @@ class RoadProfile:
             k = ISO8608_CLASSES.index(self.iso_class.upper())
             amp = np.sqrt(2.0 * 16.0e-6 * (n / N0) ** (-self.waviness) * dn) * 2.0**k
         phase = np.random.default_rng(self.seed).uniform(0.0, 2.0 * np.pi, self.n_lines)
+        if self.side == "right" and self.tracks == "independent":
+            phase = np.random.default_rng((self.seed, 1)).uniform(0.0, 2.0 * np.pi, self.n_lines)
+        elif self.side == "right" and self.tracks == "coherent":
+            sign = np.where(np.random.default_rng((self.seed, 2)).random(self.n_lines) < 0.5, -1.0, 1.0)
+            phase = phase + sign * np.arccos(isotropic_coherence(n, self.track_width, self.waviness))
         for name, a in (("_n", n), ("_amp", amp), ("_phase", phase)):
             a.setflags(write=False)
             object.__setattr__(self, name, a)
@@ -137,6 +225,11 @@ class RoadProfile:
     def amplitudes(self) -> NDArray[np.float64]:
         """Line amplitudes ``sqrt(2 G_d(n_k) dn)`` [m]."""
         return self._amp
+
+    @property
+    def phases(self) -> NDArray[np.float64]:
+        """Line phases ``phi_k`` [rad] (the right track's are shifted from the left's, module docstring)."""
+        return self._phase
 
     def rms(self) -> float:
         """Exact RMS height of the realisation, ``sqrt(sum A_k^2 / 2)`` [m]."""
@@ -259,11 +352,47 @@ def hermite_table(x, x_min, dx, h, s, height, slope):
         height[i], slope[i] = hermite_lookup(x[i], x_min, dx, h, s)
 
 
+@njit(cache=True)
+def hermite_tracks(x, track, x_min, dx, h, s, height, slope):
+    """:func:`hermite_lookup` of the track ``track[i]`` (row of ``h``, ``s`` (n_tracks, m)) at every ``x[i]`` (n,)."""
+    for i in range(x.size):
+        height[i], slope[i] = hermite_lookup(x[i], x_min, dx, h[track[i]], s[track[i]])
+
+
+def track_of(lateral: ArrayLike) -> NDArray[np.int64]:
+    """Wheel track of each tyre from its lateral offset [m] from the vehicle's centre line (y to the left).
+
+    Returns 1 (left track) where ``lateral >= 0``, else 0 (right track); the row of a
+    two-track :class:`TabulatedRoad`.
+    """
+    return np.where(np.asarray(lateral, dtype=float) >= 0.0, 1, 0).astype(np.int64)
+
+
+def two_track_table(iso_class: str, seed: int, tracks: str, track_width: float, x_min: float, x_max: float,
+                    dx: float = 0.01, **band) -> "TabulatedRoad":
+    """Both wheel tracks of an ISO 8608 road tabulated on ``[x_min, x_max]`` (spacing ``dx`` [m]).
+
+    Row 0 is the right track, row 1 the left (:func:`track_of`); ``band``: ``n_min``,
+    ``n_max``, ``n_lines``, ``waviness`` of :class:`RoadProfile`. With ``tracks = "same"``
+    both rows are the single-track table bit for bit.
+    """
+    left = RoadProfile(iso_class, seed=seed, tracks=tracks, track_width=track_width, **band)
+    tl = left.tabulated(x_min, x_max, dx)
+    if tracks == "same":
+        tr = tl
+    else:
+        tr = RoadProfile(iso_class, seed=seed, side="right", tracks=tracks, track_width=track_width,
+                         **band).tabulated(x_min, x_max, dx)
+    return TabulatedRoad(x_min=tl.x_min, dx=tl.dx, h=np.stack([tr.h, tl.h]), s=np.stack([tr.s, tl.s]))
+
+
 @dataclass(frozen=True, eq=False)
 class TabulatedRoad:
     """A :class:`RoadProfile` sampled on a uniform grid, cubic-Hermite interpolated (:func:`hermite_lookup`).
 
-    Outside the grid the end values are held (height) and the slope is 0.
+    ``h``, ``s`` are (m,) for one track, or (n_tracks, m) with one row per wheel track
+    (:func:`two_track_table`: row 0 right, row 1 left). Outside the grid the end values are
+    held (height) and the slope is 0.
     """
 
     x_min: float
@@ -271,20 +400,43 @@ class TabulatedRoad:
     h: NDArray[np.float64]
     s: NDArray[np.float64]
 
-    def lookup(self, x: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Height [m] and slope [-] at positions ``x`` [m] (any shape)."""
+    @property
+    def n_tracks(self) -> int:
+        """Number of wheel tracks (rows of :meth:`tables`)."""
+        return 1 if np.ndim(self.h) == 1 else int(np.shape(self.h)[0])
+
+    def tables(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Heights [m] and slopes [-] as contiguous (n_tracks, m) arrays (the compiled exchange's road table)."""
+        h = np.ascontiguousarray(np.atleast_2d(np.asarray(self.h, dtype=float)))
+        s = np.ascontiguousarray(np.atleast_2d(np.asarray(self.s, dtype=float)))
+        if h.shape != s.shape or h.ndim != 2 or h.shape[1] < 2:
+            raise ValueError(f"TabulatedRoad: h {h.shape} and s {s.shape} must be equal (m,) or (n_tracks, m), m >= 2")
+        return h, s
+
+    def lookup(self, x: ArrayLike, track: ArrayLike | None = None) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Height [m] and slope [-] at positions ``x`` [m] (any shape).
+
+        ``track``: the row (broadcast to ``x``) of a multi-track table; ``None`` is the last row
+        (the left track, which is also the only row of a one-track table).
+        """
         x = np.asarray(x, dtype=float)
         flat = np.ascontiguousarray(x).reshape(-1)
+        h, s = self.tables()
+        if track is None:
+            tr = np.full(flat.size, h.shape[0] - 1, dtype=np.int64)
+        else:
+            tr = np.ascontiguousarray(np.broadcast_to(np.asarray(track, dtype=np.int64), x.shape)).reshape(-1)
+            if tr.size and (tr.min() < 0 or tr.max() >= h.shape[0]):
+                raise ValueError(f"track must be in [0, {h.shape[0] - 1}], got {sorted(set(tr.tolist()))}")
         height = np.empty(flat.size)
         slope = np.empty(flat.size)
-        hermite_table(flat, float(self.x_min), float(self.dx), np.ascontiguousarray(self.h, dtype=float),
-                      np.ascontiguousarray(self.s, dtype=float), height, slope)
+        hermite_tracks(flat, tr, float(self.x_min), float(self.dx), h, s, height, slope)
         return height.reshape(x.shape), slope.reshape(x.shape)
 
-    def height(self, x: ArrayLike) -> NDArray[np.float64]:
-        """Height [m] at ``x`` [m] (any shape)."""
-        return self.lookup(x)[0]
+    def height(self, x: ArrayLike, track: ArrayLike | None = None) -> NDArray[np.float64]:
+        """Height [m] at ``x`` [m] (any shape) on ``track`` (:meth:`lookup`)."""
+        return self.lookup(x, track)[0]
 
-    def slope(self, x: ArrayLike) -> NDArray[np.float64]:
-        """``dh/dx`` [-] at ``x`` [m] (any shape); 0 beyond the grid."""
-        return self.lookup(x)[1]
+    def slope(self, x: ArrayLike, track: ArrayLike | None = None) -> NDArray[np.float64]:
+        """``dh/dx`` [-] at ``x`` [m] (any shape) on ``track``; 0 beyond the grid."""
+        return self.lookup(x, track)[1]

@@ -74,6 +74,7 @@ def record_row(coupling, probes=None) -> dict[str, object]:
     row["contact_x"] = np.asarray(coupling.xy[:, 0], float).copy()
     row["contact_y"] = np.asarray(coupling.xy[:, 1], float).copy()
     row["surface_z"] = np.asarray(coupling.surface_z, float).copy()
+    row["road_z"] = np.asarray(coupling.road_z, float).copy()
     row["pavement_load"] = coupling.pavement_load_total()
     if probes is not None:
         for name, value in probes.values(coupling.pavement).items():

@@ -4,7 +4,7 @@
 does the steps of the master's module docstring with NumPy and the public
 operators of :mod:`pavement.contact` (``weights``, ``sample``, ``spread``),
 :meth:`cosim.tyre.PatchModel.dimensions`, :func:`cosim.tyre.tyre_force` and
-:class:`cosim.road.TabulatedRoad`'s ``height``/``slope``, one readable line per
+:class:`cosim.road.TabulatedRoad`'s ``lookup`` (of each contact's wheel track), one readable line per
 step. The compiled :func:`cosim.exchange.exchange` must give the same numbers
 operation by operation (``tests/test_coupling.py``). Time stepping, static state
 and checkpoints are the production ones (inherited).
@@ -58,9 +58,11 @@ class NumpyCoupling(Coupling):
         h[0] = w
         self.levels = min(self.levels + 1, 2)
         zs = w.copy()
-        if self.road is not None:
-            zs += self.road.height(xy[:, 0])
-            vz += self.speed * self.road.slope(xy[:, 0])
+        road_z = np.zeros(self.n_contacts)
+        if self.road is not None:  # each contact on the road table's row of its wheel track
+            road_z, slope = self.road.lookup(xy[:, 0], self.track)
+            zs += road_z
+            vz += self.speed * slope
         # 4. contact forces
         if self._force_causality:
             z, vzt = veh.contact_motion()
@@ -73,7 +75,7 @@ class NumpyCoupling(Coupling):
             self.f_prev[:] = self.f_now
         self.f_now[:] = f
         self.xy[...] = xy
-        self.surface_z[:], self.surface_vz[:] = zs, vz
+        self.surface_z[:], self.surface_vz[:], self.road_z[:] = zs, vz, road_z
         self.patch_length[:], self.patch_width[:] = length, width
         # 5. -F on the pavement (P^T), the (extrapolated) force on the vehicle
         fs = self.pavement.f_surface

@@ -76,6 +76,7 @@ LABELS = {
     "contact_x": ("m", r"x of the contact point"),
     "contact_y": ("m", r"y of the contact point"),
     "surface_z": ("m", r"surface height under the contact"),
+    "road_z": ("m", r"^road roughness height under the contact \(its wheel track; surface_z minus the pavement"),
     "probe_defl": ("m", r"^vertical \(z\) displacement u_z at probe defl$"),
     "probe_ezz_base": ("1", r"^normal zz \(vertical\) strain e_zz \(tensor, tension positive\) at probe"),
     "probe_s13": ("Pa", r"^shear xz stress s_xz \(tension positive\) at probe"),
