@@ -438,7 +438,7 @@ def _ensure_snap_var(ds: Any, plane: str, field: str) -> str:
     ny, nx = len(ds.dimensions[ydim]), len(ds.dimensions[xdim])
     v = ds.createVariable(name, "f8", ("snapshot_time", ydim, xdim), fill_value=np.nan, chunksizes=(1, ny, nx))
     v.units = quantity_units(field)
-    v.long_name = f"{_quantity_long_name(field)} on plane {plane}"
+    v.long_name = f"{quantity_long_name(field)} on plane {plane}"
     v.role = "snapshot"
     v.plane = plane
     v.field = field

@@ -503,7 +503,7 @@ def test_kernel_exchange_is_the_numpy_exchange_bit_for_bit(shape, profile, causa
         rows = []
         for _ in range(250):
             c.exchange()
-            rows.append(np.concatenate([c.f_now, c.f_prev, np.ravel(c.f_vehicle), c.surface_z, c.surface_vz,
+            rows.append(np.concatenate([c.f_now, c.f_prev, np.ravel(c.f_vehicle), c.surface_z, c.surface_vz, c.road_z,
                                         c.patch_length, c.patch_width, car.get_state()["x"]]))
             c.advance()
         runs.append((np.array(rows), pav.u.copy(), pav.f_surface.copy()))
@@ -522,7 +522,8 @@ def test_compiled_exchange_of_the_exudyn_truck_equals_the_numpy_oracle(roughness
     (tests/exchange_oracle.py). Over 200 coupled steps forces, surface motion, vehicle state and
     pavement field agree to 1e-14 relative (the bound of the former one-call path, whose matrix
     products summed in another order; both now use the vehicle's own ``B q``, so they agree exactly),
-    on a smooth road and on a class D road (its cubic-Hermite lookup is done inside the kernel)."""
+    on a smooth road and on a class D road with two coherent wheel tracks (the scenario default; each
+    tyre's cubic-Hermite lookup of its own track is done inside the kernel, road_z compared too)."""
     from cosim.build import build_simulation
     from cosim.config import load_builtin, override
 
@@ -542,7 +543,7 @@ def test_compiled_exchange_of_the_exudyn_truck_equals_the_numpy_oracle(roughness
         rows = []
         for _ in range(200):
             c.step()
-            rows.append(np.concatenate([c.f_now, c.f_vehicle, c.surface_z, c.surface_vz, np.ravel(c.xy),
+            rows.append(np.concatenate([c.f_now, c.f_vehicle, c.surface_z, c.surface_vz, c.road_z, np.ravel(c.xy),
                                         sim.vehicle.get_state()["q"], sim.vehicle.contact_forces()]))
         runs.append((np.array(rows), sim.pavement.u.copy()))
     (a, ua), (b, ub) = runs

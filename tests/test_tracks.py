@@ -170,8 +170,10 @@ def _truck(tracks: str, roughness: str = "D", duration: float = 0.06):
 @pytest.mark.integration
 def test_two_tracks_excite_roll_and_road_z_splits_surface_z():
     """The Exudyn truck on a class D road: each tyre reads its own track (left tyres y > 0 row 1); with
-    two coherent tracks the body rolls (RMS roll over 0.06 s > 1e-5 rad), with tracks = "same" the
-    truck is symmetric and the roll stays at round-off (< 1e-4 of the two-track RMS). Every step,
+    two coherent tracks the body rolls (RMS roll over 0.06 s > 1e-5 rad; measured 9.1e-4 rad, 1.3e-3
+    with independent tracks), with tracks = "same" the truck is symmetric and the roll stays near zero
+    (< 1e-4 of the two-track RMS; measured 7e-9 rad, the drop from an unbalanced start on a mesh whose
+    nodes are symmetric only to round-off). Every step,
     road_z is the track's profile under the tyre (the table lookup, to the bit) and surface_z -
     road_z is the pavement displacement sampled under the patch, to round-off (4 ulp of surface_z)."""
     rolls = {}
@@ -199,3 +201,45 @@ def test_two_tracks_excite_roll_and_road_z_splits_surface_z():
         assert np.ptp(c.road_z) > 0
     assert rolls["coherent"] > 1e-5, rolls
     assert rolls["same"] < 1e-4 * rolls["coherent"], rolls
+
+
+@pytest.mark.integration
+def test_road_z_in_results(tmp_path):
+    """`cosim run` of the coarse truck on a class D road with coherent tracks writes road_z (time x contact,
+    m): every sample is the two-track table's height at the recorded contact_x on the track of the
+    contact's side (contact_y >= 0: left), to the bit; surface_z - road_z is the pavement's own
+    displacement: downward under the loaded tyres, between -2 mm and -10 um (Table 1 pavement under a
+    16 t truck deflects ~0.3-0.5 mm)."""
+    import subprocess
+    import sys
+
+    import xarray as xr
+    from scenario_text import coarse_truck
+
+    from cosim.build import build_simulation
+    from cosim.config import load_scenario
+
+    scn_file = tmp_path / "rough.toml"
+    scn_file.write_text('title = "two tracks"\n' + coarse_truck("absorbing") + """[run]
+speed_kmh = 60.0
+duration = 0.004
+x_start = 7.0
+[road]
+roughness = "D"
+seed = 5
+tracks = "coherent"
+[output]
+sample_every = 5
+""")
+    out = tmp_path / "run"
+    r = subprocess.run([sys.executable, "-m", "cosim", "-q", "run", str(scn_file), "--out", str(out)],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    road = build_simulation(load_scenario(scn_file)).road
+    with xr.open_dataset(out / "results.nc", decode_times=False) as ds:
+        assert ds.road_z.dims == ("time", "contact") and ds.road_z.attrs["units"] == "m"
+        rz, x, y, sz = (ds[v].values for v in ("road_z", "contact_x", "contact_y", "surface_z"))
+    assert rz.shape[0] >= 2 and np.ptp(rz) > 1e-4
+    np.testing.assert_array_equal(rz, road.height(x, track_of(y)))
+    defl = sz - rz
+    assert np.all(defl < -1e-5) and np.all(defl > -2e-3), defl
