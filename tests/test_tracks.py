@@ -122,7 +122,9 @@ def test_same_tracks_are_the_old_single_profile_and_seeds_are_deterministic():
         assert np.abs(t.h[0] - t.h[1]).max() > 1e-3  # the right track differs by mm
         np.testing.assert_array_equal(t.h, two_track_table("D", 3, mode, 1.8, -5.0, 30.0).h)
         assert not np.array_equal(t.h[0], two_track_table("D", 4, mode, 1.8, -5.0, 30.0).h[0])
-    assert set(TRACK_MODES) == {"same", "independent", "coherent"}
+    from cosim import config
+
+    assert config.TRACK_MODES == TRACK_MODES == ("same", "independent", "coherent")
 
 
 def test_track_lookup_and_assignment():
