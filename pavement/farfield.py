@@ -69,6 +69,7 @@ __all__ = [
     "face_stiffness",
     "stiffness_matrix",
     "add_to_bsr",
+    "add_block_diagonal",
     "add_forces",
     "default_pole",
     "CoarseFarField",
@@ -329,6 +330,29 @@ def add_to_bsr(A: sp.bsr_matrix, ff: FarField, fixed: NDArray | None = None) -> 
     n_nodes = A.shape[0] // 3
     fx = np.zeros((n_nodes, 3), dtype=np.bool_) if fixed is None else np.ascontiguousarray(np.asarray(fixed, bool).reshape(3, n_nodes).T)
     _add_blocks_kernel(ff.nodes, face_stiffness(ff), fx, A.indptr.astype(np.int64), A.indices.astype(np.int64), A.data)
+
+
+@njit(cache=True)
+def _add_diag_kernel(nodes, diag, indptr, indices, data):
+    for b in range(nodes.size):
+        n = nodes[b]
+        lo, hi = indptr[n], indptr[n + 1]
+        while lo < hi:
+            m = (lo + hi) // 2
+            if indices[m] < n:
+                lo = m + 1
+            else:
+                hi = m
+        for c in range(3):
+            data[lo, c, c] += diag[b, c]
+
+
+def add_block_diagonal(A: sp.bsr_matrix, nodes: NDArray, diag: NDArray) -> None:
+    """Add ``diag`` (nb, 3) [N/m] to the diagonal of the 3 x 3 blocks of ``nodes`` in a node-major BSR matrix."""
+    if A.blocksize != (3, 3) or not A.has_sorted_indices:
+        raise ValueError("add_block_diagonal needs a BSR matrix with 3x3 blocks and sorted indices")
+    _add_diag_kernel(np.asarray(nodes, np.int64), np.ascontiguousarray(diag, dtype=float), A.indptr.astype(np.int64),
+                     A.indices.astype(np.int64), A.data)
 
 
 @njit(cache=True, fastmath=False)

@@ -109,9 +109,8 @@ from numba import njit, prange
 from numpy.typing import NDArray
 
 from pavement.element import MONOMIAL_WEIGHTS, monomial_constitutive, strain_operators
-from pavement.farfield import FarField, add_to_bsr
+from pavement.farfield import FarField, add_block_diagonal, add_to_bsr
 from pavement.farfield import far_field as build_far_field
-from pavement.farfield import stiffness_matrix as build_far_field_matrix
 from pavement.materials import Layer, MaterialArrays, material_arrays
 from pavement.mesh import LayeredMesh
 
@@ -1059,16 +1058,26 @@ class StaticSolver:
         if far_field is not None:
             if far_field.node_shape != mesh.node_shape:
                 raise ValueError(f"far_field is for nodes {far_field.node_shape}, the mesh has {mesh.node_shape}")
-            add_to_bsr(self._A, far_field, fixed=mask)
         self._ff_op = far_field_operator
         if far_field_operator is not None:
             if far_field is None:
                 raise ValueError("far_field_operator needs boundary='farfield' or a far_field")
-            # the exact far field on its nodes, node-major compact dofs 3 b + c (subtracted from A in the operator)
+            # A (the preconditioner's matrix) gets the operator lumped to its response to uniform translations:
+            # the exact elements there are |d| k^2 stiff at short wavelengths where the operator is blind, which
+            # made CG take 5x the iterations of an exact-element solve (small preset: 281 against 57; with this lumped diagonal 137)
             bn = far_field.boundary_nodes()
-            idx = (np.arange(3)[None, :] * N + bn[:, None]).ravel()
+            diag = np.zeros((bn.size, 3))
+            for c in range(3):
+                e = np.zeros((bn.size, 3))
+                e[:, c] = 1.0
+                diag[:, c] = np.asarray(far_field_operator(e))[:, c]
+            diag = np.maximum(diag, 0.0)
+            diag[mask.reshape(3, N).T[bn]] = 0.0
             self._ff_bn = bn
-            self._ff_Kb = build_far_field_matrix(far_field)[idx][:, idx].tocsr()
+            self._ff_diag = diag
+            add_block_diagonal(self._A, bn, diag)
+        elif far_field is not None:
+            add_to_bsr(self._A, far_field, fixed=mask)
         # reactions: full (unconstrained) rows of the constrained nodes
         self._A6 = axis_matrices(mat.lam, mat.mu, formulation)
         cn = mask.reshape(3, N).any(axis=0)
@@ -1092,7 +1101,7 @@ class StaticSolver:
         y = self._fine.matvec(x) if self._fine is not None else self._A @ x
         if self._ff_op is not None:
             xb = x.reshape(-1, 3)[self._ff_bn]
-            corr = self._ff_op(xb) - (self._ff_Kb @ xb.ravel()).reshape(-1, 3)
+            corr = self._ff_op(xb) - self._ff_diag * xb
             y = y.copy() if y is x else y
             y.reshape(-1, 3)[self._ff_bn] += corr
         return y
