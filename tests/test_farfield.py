@@ -322,3 +322,47 @@ def test_far_field_absorbs_P_S_and_Rayleigh_pulses(source):
     assert abs(e["balance_error_rel"]) < 1e-12
     fixed, _ = _pulse("fixed", source)
     assert fixed == pytest.approx(1.0, rel=1e-9)
+
+
+@pytest.mark.slow
+def test_whole_truck_on_model1_matches_layered_half_space(tmp_path):
+    """The paper's check: the EQ1168G1 (16 t) at rest on Model 1 (cosim static; Table 1 compressive
+    moduli; far field with the natural-soil extension, 69 888 elements): the FE deflection at every
+    tyre centre within 4 % of Burmister on the half-space with the same six loads (measured -1.9 %
+    rear inner to -3.4 % front; the paper's ABAQUS model with infinite elements: +4 %; fixed
+    supports at 2.69 m: -46 to -50 %)."""
+    from cosim.config import load_builtin, override
+    from cosim.jobs import static_analysis
+
+    scn = override(load_builtin("demo"), {"pavement.mesh.preset": "model1", "run.x_start": 5.6, "run.duration": 0.01,
+                                          "probes": []})
+    rep = static_analysis(scn, tmp_path)
+    ratio = rep.fe_deflection / rep.let_deflection
+    assert np.all(np.abs(ratio - 1) < 0.04), ratio
+
+
+@pytest.mark.slow
+def test_far_field_no_late_time_growth():
+    """A load held on the tiny far-field box for 10^6 explicit steps (about 70 s of physical time,
+    thousands of boundary round trips): no late-time growth (the known weakness of PMLs): the kinetic
+    energy of the last 10^5 steps stays below 1e-12 of the strain energy and the displacement equals
+    the static far-field solution to 1e-6."""
+    m = preset_mesh("tiny")
+    layers = table1_layers()[:4]
+    s = ExplicitSolver(m, layers, boundary="farfield", track_energy=True)
+    s.f_surface[2, 8] = -1e4
+    for _ in range(9):
+        s.step(100_000)
+    ke = []
+    for _ in range(10):
+        s.step(10_000)
+        ke.append(s.energies()["kinetic"])
+    e = s.energies()
+    assert max(ke) < 1e-12 * e["strain"], (max(ke), e["strain"])
+    from pavement.static import StaticSolver
+
+    f = np.zeros(m.node_shape[1:])
+    f[2, 8] = -1e4
+    st = StaticSolver(m, layers, boundary="farfield", analysis="dynamic", pole=s.far_field.pole[:2],
+                      far_field_operator=s.far_field_operator()).solve(f)
+    assert np.abs(s.u - st.u).max() < 1e-6 * np.abs(st.u).max()
