@@ -179,10 +179,13 @@ def _same_scenario(d: Path, fingerprint: str) -> bool:
 
 
 def _clear_case_dir(d: Path) -> None:
-    """Remove what an earlier, different or damaged run left (results, checkpoints, records)."""
-    for name in (_RESULTS, CASE_RECORD, "summary.json", _SCENARIO):
+    """Remove what an earlier, different or damaged run left (results and their pending parts, checkpoints,
+    records, the run identity), so that the folder is a new run's (:mod:`cosim.outdir`)."""
+    from cosim.outdir import IDENTITY, KEY, SCENARIO_RESOLVED
+
+    for name in (_RESULTS, CASE_RECORD, "summary.json", _SCENARIO, SCENARIO_RESOLVED, IDENTITY, KEY):
         (d / name).unlink(missing_ok=True)
-    for name in (_CHECKPOINTS, "unstable"):
+    for name in (_CHECKPOINTS, "unstable", _RESULTS + ".parts"):
         if (d / name).is_dir():
             shutil.rmtree(d / name)
 
