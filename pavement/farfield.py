@@ -286,23 +286,27 @@ def stiffness_matrix(ff: FarField) -> sp.csr_matrix:
 
 
 @njit(cache=True)
+def _block_position(indptr, indices, row, col):
+    """Index of block column ``col`` in block row ``row`` of a BSR matrix with sorted indices (binary search)."""
+    a, b = indptr[row], indptr[row + 1]
+    while a < b:
+        m = (a + b) // 2
+        if indices[m] < col:
+            a = m + 1
+        else:
+            b = m
+    return a
+
+
+@njit(cache=True)
 def _add_blocks_kernel(nodes, Ke, fixed, indptr, indices, data):
     nf = nodes.shape[0]
     for f in range(nf):
         for q in range(4):
             rq = nodes[f, q]
-            lo = indptr[rq]
-            hi = indptr[rq + 1]
             for r in range(4):
                 cr = nodes[f, r]
-                # binary search of column block cr in row block rq (indices sorted)
-                a, b = lo, hi
-                while a < b:
-                    m = (a + b) // 2
-                    if indices[m] < cr:
-                        a = m + 1
-                    else:
-                        b = m
+                a = _block_position(indptr, indices, rq, cr)
                 for i in range(3):
                     if fixed[rq, i]:
                         continue
@@ -336,15 +340,9 @@ def add_to_bsr(A: sp.bsr_matrix, ff: FarField, fixed: NDArray | None = None) -> 
 def _add_diag_kernel(nodes, diag, indptr, indices, data):
     for b in range(nodes.size):
         n = nodes[b]
-        lo, hi = indptr[n], indptr[n + 1]
-        while lo < hi:
-            m = (lo + hi) // 2
-            if indices[m] < n:
-                lo = m + 1
-            else:
-                hi = m
+        pos = _block_position(indptr, indices, n, n)
         for c in range(3):
-            data[lo, c, c] += diag[b, c]
+            data[pos, c, c] += diag[b, c]
 
 
 def add_block_diagonal(A: sp.bsr_matrix, nodes: NDArray, diag: NDArray) -> None:
