@@ -147,7 +147,7 @@ def far_field(
     layers: Sequence[Layer] | MaterialArrays,
     analysis: str = "static",
     *,
-    pole: tuple[float, float] | str | None = None,
+    pole: tuple[float, float] | None = None,
     sets: Sequence[str] = FACE_SETS,
     _unchecked: bool = False,
 ) -> FarField:
@@ -160,12 +160,10 @@ def far_field(
         Materials indexed by ``mesh.slab_layer``.
     analysis : {"static", "dynamic"}
         Which modulus (``E_static`` or ``E``); ignored for MaterialArrays.
-    pole : (float, float) or "track", optional
+    pole : (float, float), optional
         ``(x, y)`` of the pole on the surface [m], strictly inside the box's plan; default: the centre
-        of the surface. Put it at the centroid of the load for a parked load. ``"track"``: for long
-        roads, each bottom and side face has its pole on the centreline at its own ``x`` (the faces
-        fan out across the road and in depth, not along it; neighbouring elements then no longer
-        share their edge rays exactly), the x-ends keep the centre pole.
+        of the surface. Put it at the centroid of the load for a parked load (per-face poles along the road
+        were measured 15-47 % too stiff, docs/farfield.md).
     sets : sequence of str
         Faces that get elements (default all five of :data:`FACE_SETS`).
 
@@ -177,10 +175,9 @@ def far_field(
     unknown = [s for s in sets if s not in FACE_SETS]
     if unknown or not sets:
         raise ValueError(f"far-field face sets {list(sets)!r} must be a non-empty subset of {FACE_SETS}")
-    track = isinstance(pole, str)
-    if track and pole != "track":
-        raise ValueError(f"pole={pole!r} must be (x, y) [m], 'track' or None")
-    if pole is None or track:
+    if isinstance(pole, str):
+        raise ValueError(f"pole={pole!r} must be (x, y) [m] or None")
+    if pole is None:
         px, py = default_pole(mesh)
     else:
         px, py = float(pole[0]), float(pole[1])
@@ -204,8 +201,6 @@ def far_field(
         ac, bc = 0.5 * (a_coord[1:] + a_coord[:-1]), 0.5 * (b_coord[1:] + b_coord[:-1])
         HA, HB = np.meshgrid(ha, hb)
         AC, BC = np.meshgrid(ac - alpha_pa, bc - alpha_pb)
-        if track and a == 0:
-            AC = np.zeros_like(AC)  # the pole moves along x with the face: no fanning along the road
         nf = q.shape[0]
         nodes.append(q)
         axes.append(np.tile(np.array([a, b, n], dtype=np.int64), (nf, 1)))

@@ -636,14 +636,11 @@ def max_aspect_ratio(mesh: LayeredMesh) -> float:
 
 
 def _mem_available() -> int:
-    try:
-        with open("/proc/meminfo") as fh:
-            for line in fh:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:  # pragma: no cover - non-Linux
-        pass
-    return 2**62
+    """MemAvailable [bytes]: the one probe, :func:`pavement.runtime.available_memory` (a name of its own here
+    so the memory-limit test can patch it)."""
+    from pavement.runtime import available_memory
+
+    return available_memory()
 
 
 def estimate_memory(mesh: LayeredMesh, method: str) -> int:
