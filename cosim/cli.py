@@ -185,7 +185,10 @@ def _cmd_sweep(args) -> int:
     from cosim.sweep import run_study
 
     try:
-        ds = run_study(args.study, args.out, scheduler=args.scheduler, workers=args.workers, threads=args.threads,
+        from cosim.study import load_study
+
+        study = load_study(args.study, parse_set(args.set)) if args.set else args.study
+        ds = run_study(study, args.out, scheduler=args.scheduler, workers=args.workers, threads=args.threads,
                        retry_failed=args.retry_failed, progress=not args.quiet,
                        on_dashboard=lambda link: print(f"Dask dashboard: {link}", file=sys.stderr))
     except StudyError as exc:
@@ -292,6 +295,9 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--workers", type=int, default=None, help="local cluster: worker processes [min(cases, cores)]")
     sw.add_argument("--threads", type=int, default=None, help="local cluster: numba threads per worker [cores // workers]")
     sw.add_argument("--retry-failed", action="store_true", help="run cases recorded as failed again")
+    sw.add_argument("--set", action="append", metavar="KEY=VALUE",
+                    help="fix a scenario value in every case by its dotted key (repeatable; added to the study's"
+                    " [set]; not an axis key), e.g. --set road.roughness=C")
     common(sw)
     sw.set_defaults(execute=_cmd_sweep)
 

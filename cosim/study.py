@@ -420,8 +420,16 @@ def study_from_dict(data: Mapping[str, Any], base_dir: str | os.PathLike | None 
                  fixed=tuple(fixed.items()), source=source)
 
 
-def load_study(path: str | os.PathLike) -> Study:
+def load_study(path: str | os.PathLike, overrides: Mapping[str, Any] | None = None) -> Study:
     """Load and validate a study TOML file, or a built-in study by name (see :func:`builtin_studies`).
+
+    Parameters
+    ----------
+    path : path or str
+        The study TOML file, or a built-in study name.
+    overrides : mapping, optional
+        Dotted scenario keys fixed for every case (``cosim sweep --set``), added to the file's
+        ``[set]`` table (replacing a key given there); a key that is also an axis is an error.
 
     Raises
     ------
@@ -433,7 +441,7 @@ def load_study(path: str | os.PathLike) -> Study:
         from importlib import resources
 
         with resources.as_file(resources.files("cosim.scenarios") / "studies" / f"{path}.toml") as q:
-            return load_study(q)
+            return load_study(q, overrides)
     try:
         text = p.read_text(encoding="utf-8")
     except OSError as exc:
@@ -445,7 +453,15 @@ def load_study(path: str | os.PathLike) -> Study:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise StudyError([f"TOML syntax error: {exc}"], str(p)) from None
-    return study_from_dict(data, p.resolve().parent, source=str(p))
+    if overrides:
+        axes = data.get("axes") if isinstance(data.get("axes"), Mapping) else {}
+        clash = [k for k in overrides if k in axes]
+        if clash:
+            raise StudyError([f"--set {k}: is an axis of the study; a key is either fixed or an axis"
+                              for k in clash], str(p))
+        sets = data.get("set")
+        data["set"] = {**(sets if isinstance(sets, Mapping) else {}), **overrides}
+    return study_from_dict(data, p.resolve().parent, source=str(p) + (" with --set" if overrides else ""))
 
 
 def builtin_studies() -> list[str]:

@@ -61,8 +61,10 @@ file system shared with the driver: each worker writes its case folder under
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import datetime as _dt
+import fcntl
 import hashlib
 import json
 import logging
@@ -83,13 +85,14 @@ from cosim.study_metrics import METRICS_VERSION, metric_units
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["StudyError", "run_study", "run_case", "case_state", "plan_local_cluster", "start_local_cluster", "build_summary", "write_summary",
+__all__ = ["StudyError", "StudyBusyError", "run_study", "run_case", "case_state", "plan_local_cluster", "start_local_cluster", "build_summary", "write_summary",
            "read_summary", "plot_sweep", "file_sha256", "CASES", "CASE_RECORD", "SUMMARY_NC", "SUMMARY_CSV"]
 
 CASES = "cases"
 CASE_RECORD = "case.json"
 RUNNING = "running.json"
 STUDY_JSON = "study.json"
+LOCK = "sweep.lock"
 SUMMARY_NC = "summary.nc"
 SUMMARY_CSV = "summary.csv"
 _RESULTS = "results.nc"
@@ -100,6 +103,33 @@ DEFAULT_THREADS_PER_CASE = 2
 
 
 # --------------------------------------------------------------------------- small helpers
+class StudyBusyError(ValueError):
+    """Another ``cosim sweep`` holds the study folder (two sweeps on one folder would run cases twice)."""
+
+
+@contextlib.contextmanager
+def study_lock(out: Path):
+    """Hold ``out/sweep.lock`` (an exclusive ``flock``) for the sweep's lifetime.
+
+    The lock dies with its process (a killed sweep leaves no stale lock); the file keeps the holder's
+    host and pid for the message a second sweep gets.
+    """
+    path = out / LOCK
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 200, 0).decode("utf-8", "replace").strip() or "another process"
+            raise StudyBusyError(f"{out}: another sweep is running on this folder ({holder}); wait for it to "
+                                 "finish or use another --out") from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"host {socket.gethostname()}, pid {os.getpid()}\n".encode(), 0)
+        yield
+    finally:
+        os.close(fd)  # releases the lock
+
+
 def file_sha256(path: str | os.PathLike) -> str:
     """SHA-256 (hex) of a file's bytes."""
     h = hashlib.sha256()
@@ -385,6 +415,14 @@ def run_study(study: Study | str | os.PathLike, out_dir: str | os.PathLike, *, s
         study = load_study(study)
     out = Path(out_dir)
     (out / CASES).mkdir(parents=True, exist_ok=True)
+    with study_lock(out):
+        return _run_study_locked(study, out, scheduler=scheduler, client=client, workers=workers, threads=threads,
+                                 retry_failed=retry_failed, progress=progress, dashboard_address=dashboard_address,
+                                 on_dashboard=on_dashboard)
+
+
+def _run_study_locked(study: Study, out: Path, *, scheduler, client, workers, threads, retry_failed, progress,
+                      dashboard_address, on_dashboard):
     _write_json(out / STUDY_JSON, {
         "title": study.title, "mode": study.mode, "source": study.source,
         "axes": [{"key": a.key, "dim": a.dim, "values": list(a.values)} for a in study.axes],

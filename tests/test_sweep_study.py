@@ -153,3 +153,49 @@ def test_local_cluster_plan_respects_the_cores():
         plan_local_cluster(10, workers=2, threads=2, cores=2)
     with pytest.raises(ValueError, match=r"--workers: must be an integer >= 1"):
         plan_local_cluster(10, workers=0, cores=2)
+
+
+def test_set_overrides_fix_a_key_in_every_case_and_refuse_an_axis(tmp_path):
+    """``cosim sweep --set``: the value lands in every case (each case equal to the base overridden by
+    hand) and replaces the file's own [set] value; a key that is an axis is refused by name."""
+    study = tmp_path / "s.toml"
+    study.write_text('base = "builtin:demo"\n[set]\n"road.roughness" = "A"\n"run.duration" = 0.1\n"output.snapshot_times" = []\n'
+                     '[axes]\n"vehicle.load" = ["standard", "overload"]\n')
+    st = load_study(study, {"road.roughness": "C", "road.seed": 4})
+    assert [c.scenario.road.roughness for c in st.cases] == ["C", "C"]
+    assert all(c.scenario.road.seed == 4 for c in st.cases)
+    ref = override(load_builtin("demo"), {"road.roughness": "C", "road.seed": 4, "run.duration": 0.1, "output.snapshot_times": [],
+                                          "vehicle.load": "overload"})
+    assert st.cases[1].scenario == ref
+    with pytest.raises(StudyError, match=r"--set vehicle\.load: is an axis of the study"):
+        load_study(study, {"vehicle.load": "overload"})
+    with pytest.raises(StudyError, match=r"road\.roughness"):  # validated like the file's [set]
+        load_study(study, {"road.roughness": "Z"})
+    assert load_study("speed", {"road.roughness": "B"}).cases[0].scenario.road.roughness == "B"
+
+
+def test_a_second_sweep_on_a_busy_folder_is_refused(tmp_path):
+    """Two sweeps on one folder would run the same cases twice: while another process holds the
+    folder's lock, run_study refuses before touching it, naming the holder; the lock dies with its
+    process (a killed sweep leaves no stale lock)."""
+    from cosim.sweep import LOCK, StudyBusyError, run_study, study_lock
+
+    out = tmp_path / "o"
+    out.mkdir()
+    holder = subprocess.Popen([sys.executable, "-c", (
+        "import sys, time; from pathlib import Path; from cosim.sweep import study_lock\n"
+        f"with study_lock(Path({str(out)!r})):\n    print('held', flush=True); time.sleep(60)\n")],
+        stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        st = study_from_dict({"base": "builtin:demo", "set": {"run.duration": 0.01, "output.snapshot_times": []},
+                              "axes": {"vehicle.load": ["standard", "overload"]}})
+        with pytest.raises(StudyBusyError, match=rf"another sweep is running on this folder \(host .*, pid {holder.pid}\)"):
+            run_study(st, out, progress=False)
+        assert sorted(p.name for p in out.iterdir()) == ["cases", LOCK]  # nothing written
+        assert not any((out / "cases").iterdir())
+    finally:
+        holder.kill()
+        holder.wait()
+    with study_lock(out):  # free again once the holder died
+        pass
