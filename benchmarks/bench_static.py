@@ -39,7 +39,7 @@ import time
 
 import numpy as np
 
-from pavement import static as st
+from pavement import amg
 from pavement.contact import Patches, patch_weights, spread
 from pavement.materials import table1_layers
 from pavement.mesh import preset_mesh
@@ -183,7 +183,7 @@ def main() -> None:
                     help="fine-level Gauss-Seidel order (auto: timed at each setup; fix it for like-for-like timings)")
     ap.add_argument("--repeat", type=int, default=1, help="alternate the coupled-start variants this many times (best reported)")
     args = ap.parse_args()
-    st._FINE_SMOOTHER = args.smoother
+    amg.FINE_SMOOTHER = args.smoother
     # warm-up: load the numba caches
     tiny = preset_mesh("tiny")
     solve_static(tiny, table1_layers(), _tyre_load(tiny, 1.0, 0.5), method="amg-cg")

@@ -72,7 +72,7 @@ rigid-body modes as near-null space, zeroed at constrained dofs). The cycle
 itself is ours (numba): symmetric block Gauss-Seidel, on the fine level in the
 8-colour parity order of the grid (parallel, race free, the same iterates
 for any thread count; on this shared 2-core machine 1.8x faster than a
-sequential sweep when idle and 2.6x slower when loaded: ``_FINE_SMOOTHER``
+sequential sweep when idle and 2.6x slower when loaded: ``pavement.amg.FINE_SMOOTHER``
 selects the sequential one or a timing-based choice, which is not
 reproducible between processes), lexicographic below, exact coarsest solve; CG's vector operations are numba kernels too, because BLAS
 threads spinning between calls slowed numba's threads 3-fold on 2 cores.
@@ -96,7 +96,6 @@ the previous solution as ``x0``, most iterations of the last two solves
 from __future__ import annotations
 
 import logging
-import math
 import resource
 import time
 from collections.abc import Callable, Sequence
@@ -105,14 +104,16 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
-from numba import njit, prange
 from numpy.typing import NDArray
 
+from pavement import amg, runtime
+from pavement.amg import AmgLevel, VCycle, pcg
 from pavement.element import MONOMIAL_WEIGHTS, monomial_constitutive, strain_operators
 from pavement.farfield import FarField, add_block_diagonal, add_to_bsr
 from pavement.farfield import far_field as build_far_field
 from pavement.materials import Layer, MaterialArrays, material_arrays
 from pavement.mesh import LayeredMesh
+from pavement.static_kernels import assemble_bsr_kernel, bsr_to_cm_csr_kernel, row_products_kernel
 
 __all__ = [
     "BOUNDARIES",
@@ -144,13 +145,6 @@ DIRECT_MAX_DOFS = 8_000
 ANISOTROPIC_ASPECT = 40.0
 ANISOTROPIC_DIRECT_MAX_DOFS = 200_000
 
-#: extra keyword arguments for pyamg.smoothed_aggregation_solver (tuning experiments)
-_AMG_OPTIONS: dict = {}
-#: fine-level Gauss-Seidel order: "colour" (default: the same iterates for any thread count),
-#: "lexicographic", or "auto" (time both at setup and keep the faster: quicker on a loaded
-#: machine, but two processes may then pick differently and their solutions differ at ~1e-9,
-#: which broke bit-for-bit reproducibility between runs; opt-in only)
-_FINE_SMOOTHER = "colour"
 
 _PAIRS = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))  # order of the six axis matrices
 
@@ -197,285 +191,6 @@ def axis_matrices(lam: NDArray, mu: NDArray, formulation: str = "incompatible") 
                 A += MONOMIAL_WEIGHTS[m] * G[d, m].T @ Dm[m] @ G[e, m]
             out[L, p] = A if d == e else A + A.T
     return out
-
-
-# --------------------------------------------------------------------------------------------------
-# numba kernels
-# --------------------------------------------------------------------------------------------------
-@njit(cache=True)
-def _node_row(i, j, k, x, y, z, slab_layer, A6, blocks, cols):
-    """3x3 block row of node ``(i, j, k)`` of the global stiffness (no boundary conditions).
-
-    Writes the blocks of the existing stencil neighbours, in increasing global node order, into
-    ``blocks`` (27, 3, 3) (zeroed here) and their global node indices into ``cols`` (27,);
-    returns their number.
-
-    Local brick node numbering ``n = bx + 2 by + 4 bz`` (x fastest)::
-
-          6 ---- 7
-         /|     /|     z
-        4 ---- 5 |     | y
-        | 2 ---|-3     |/
-        0 ---- 1       +-- x
-    """
-    nnx = x.size
-    nny = y.size
-    nnz = z.size
-    ilo = -1 if i > 0 else 0
-    ihi = 1 if i < nnx - 1 else 0
-    jlo = -1 if j > 0 else 0
-    jhi = 1 if j < nny - 1 else 0
-    klo = -1 if k > 0 else 0
-    khi = 1 if k < nnz - 1 else 0
-    ni = ihi - ilo + 1
-    nj = jhi - jlo + 1
-    nk = khi - klo + 1
-    cnt = ni * nj * nk
-    for p in range(cnt):
-        for r in range(3):
-            for s in range(3):
-                blocks[p, r, s] = 0.0
-    p = 0
-    for dk in range(klo, khi + 1):
-        for dj in range(jlo, jhi + 1):
-            for di in range(ilo, ihi + 1):
-                cols[p] = ((k + dk) * nny + (j + dj)) * nnx + (i + di)
-                p += 1
-    c = np.empty(6)
-    for ez in range(k + klo, k + khi):
-        hz = z[ez + 1] - z[ez]
-        L = slab_layer[ez]
-        az = k - ez
-        for ey in range(j + jlo, j + jhi):
-            hy = y[ey + 1] - y[ey]
-            ay = j - ey
-            for ex in range(i + ilo, i + ihi):
-                hx = x[ex + 1] - x[ex]
-                ax = i - ex
-                c[0] = hy * hz / hx
-                c[1] = hx * hz / hy
-                c[2] = hx * hy / hz
-                c[3] = hz
-                c[4] = hy
-                c[5] = hx
-                a = ax + 2 * ay + 4 * az
-                for bz in range(2):
-                    dk = ez + bz - k
-                    for by in range(2):
-                        dj = ey + by - j
-                        for bx in range(2):
-                            di = ex + bx - i
-                            b = bx + 2 * by + 4 * bz
-                            q = ((dk - klo) * nj + (dj - jlo)) * ni + (di - ilo)
-                            for r in range(3):
-                                for s in range(3):
-                                    acc = 0.0
-                                    for t in range(6):
-                                        acc += c[t] * A6[L, t, 3 * a + r, 3 * b + s]
-                                    blocks[q, r, s] += acc
-    return cnt
-
-
-@njit(cache=True, parallel=True)
-def _assemble_bsr_kernel(x, y, z, slab_layer, A6, fixed, indptr, indices, data):
-    """Fill BSR ``indices`` (nnzb,) and ``data`` (nnzb, 3, 3) row by row; ``indptr`` given.
-
-    ``fixed`` (n_nodes, 3) uint8, node-major: constrained rows and columns are zeroed and their
-    diagonal kept (symmetric elimination of homogeneous Dirichlet conditions).
-    """
-    nnx = x.size
-    nny = y.size
-    nnz = z.size
-    for kj in prange(nnz * nny):
-        k = kj // nny
-        j = kj - k * nny
-        blocks = np.empty((27, 3, 3))
-        cols = np.empty(27, dtype=np.int64)
-        for i in range(nnx):
-            n = (k * nny + j) * nnx + i
-            cnt = _node_row(i, j, k, x, y, z, slab_layer, A6, blocks, cols)
-            base = indptr[n]
-            for p in range(cnt):
-                m = cols[p]
-                indices[base + p] = m
-                for r in range(3):
-                    for s in range(3):
-                        v = blocks[p, r, s]
-                        if fixed[n, r] != 0 or fixed[m, s] != 0:
-                            v = 0.0
-                            if m == n and r == s:
-                                v = blocks[p, r, s]
-                        data[base + p, r, s] = v
-
-
-@njit(cache=True, parallel=True)
-def _row_products_kernel(nodes, x, y, z, slab_layer, A6, u_nm, out):
-    """``out[q] = (K u)`` at node ``nodes[q]`` (3,), full stiffness without boundary conditions.
-
-    ``u_nm`` is the node-major displacement (n_nodes, 3).
-    """
-    nnx = x.size
-    nny = y.size
-    for q in prange(nodes.size):
-        n = nodes[q]
-        i = n % nnx
-        j = (n // nnx) % nny
-        k = n // (nnx * nny)
-        blocks = np.empty((27, 3, 3))
-        cols = np.empty(27, dtype=np.int64)
-        cnt = _node_row(i, j, k, x, y, z, slab_layer, A6, blocks, cols)
-        for r in range(3):
-            acc = 0.0
-            for p in range(cnt):
-                m = cols[p]
-                for s in range(3):
-                    acc += blocks[p, r, s] * u_nm[m, s]
-            out[q, r] = acc
-
-
-@njit(cache=True, parallel=True)
-def _bsr_to_cm_csr_kernel(bindptr, bindices, bdata, n_nodes, indptr, indices, data):
-    """Node-major BSR (3x3 blocks) -> component-major CSR arrays (``indptr`` given)."""
-    nnzb = bindptr[n_nodes]
-    for n in prange(n_nodes):
-        b0 = bindptr[n]
-        deg = bindptr[n + 1] - b0
-        for r in range(3):
-            row = r * n_nodes + n
-            base = indptr[row]
-            q = 0
-            for s in range(3):
-                for p in range(deg):
-                    indices[base + q] = s * n_nodes + bindices[b0 + p]
-                    data[base + q] = bdata[b0 + p, r, s]
-                    q += 1
-    return nnzb
-
-
-@njit(cache=True, parallel=True)
-def _bsr_matvec_kernel(indptr, indices, data, x, out):
-    """``out = A x`` for BSR arrays; ``x`` (n_block_cols, C), ``out`` (n_block_rows, R)."""
-    R = data.shape[1]
-    C = data.shape[2]
-    for i in prange(indptr.size - 1):
-        acc = np.zeros(R)
-        for p in range(indptr[i], indptr[i + 1]):
-            jj = indices[p]
-            for r in range(R):
-                s = 0.0
-                for c in range(C):
-                    s += data[p, r, c] * x[jj, c]
-                acc[r] += s
-        for r in range(R):
-            out[i, r] = acc[r]
-
-
-@njit(cache=True, parallel=True)
-def _bsr_residual_kernel(indptr, indices, data, x, b, out):
-    """``out = b - A x`` for BSR arrays (square blocks, shapes as :func:`_bsr_matvec_kernel`)."""
-    R = data.shape[1]
-    for i in prange(indptr.size - 1):
-        acc = np.zeros(R)
-        for p in range(indptr[i], indptr[i + 1]):
-            jj = indices[p]
-            for r in range(R):
-                s = 0.0
-                for c in range(R):
-                    s += data[p, r, c] * x[jj, c]
-                acc[r] += s
-        for r in range(R):
-            out[i, r] = b[i, r] - acc[r]
-
-
-@njit(cache=True)
-def _gs_row(i, indptr, indices, data, dinv, x, b, tmp):
-    R = data.shape[1]
-    for r in range(R):
-        tmp[r] = b[i, r]
-    for p in range(indptr[i], indptr[i + 1]):
-        jj = indices[p]
-        for r in range(R):
-            s = 0.0
-            for c in range(R):
-                s += data[p, r, c] * x[jj, c]
-            tmp[r] -= s
-    for r in range(R):
-        s = 0.0
-        for c in range(R):
-            s += dinv[i, r, c] * tmp[c]
-        x[i, r] += s
-
-
-@njit(cache=True)
-def _gs_symmetric_kernel(indptr, indices, data, dinv, x, b):
-    """One symmetric (forward then backward) block Gauss-Seidel sweep, in place on ``x``."""
-    n = indptr.size - 1
-    tmp = np.empty(data.shape[1])
-    for i in range(n):
-        _gs_row(i, indptr, indices, data, dinv, x, b, tmp)
-    for i in range(n - 1, -1, -1):
-        _gs_row(i, indptr, indices, data, dinv, x, b, tmp)
-
-
-@njit(cache=True, parallel=True)
-def _gs_colour_pass(nodes, indptr, indices, data, dinv, x, b):
-    """Block Gauss-Seidel update of one colour class (independent rows), in parallel."""
-    R = data.shape[1]
-    for q in prange(nodes.size):
-        tmp = np.empty(R)
-        _gs_row(nodes[q], indptr, indices, data, dinv, x, b, tmp)
-
-
-_RBLOCK = 8192  # fixed reduction blocks: sums independent of thread count and scheduling (bit-reproducible)
-
-
-@njit(cache=True, parallel=True)
-def _dot_kernel(a, b):
-    nb = (a.size + _RBLOCK - 1) // _RBLOCK
-    part = np.zeros(nb)
-    for blk in prange(nb):
-        s = 0.0
-        for i in range(blk * _RBLOCK, min(a.size, (blk + 1) * _RBLOCK)):
-            s += a[i] * b[i]
-        part[blk] = s
-    s = 0.0
-    for blk in range(nb):
-        s += part[blk]
-    return s
-
-
-@njit(cache=True, parallel=True)
-def _cg_update_kernel(alpha, p, q, x, r):
-    """``x += alpha p``, ``r -= alpha q``; returns ``r . r`` (fixed-block reduction, reproducible)."""
-    nb = (x.size + _RBLOCK - 1) // _RBLOCK
-    part = np.zeros(nb)
-    for blk in prange(nb):
-        s = 0.0
-        for i in range(blk * _RBLOCK, min(x.size, (blk + 1) * _RBLOCK)):
-            x[i] += alpha * p[i]
-            ri = r[i] - alpha * q[i]
-            r[i] = ri
-            s += ri * ri
-        part[blk] = s
-    s = 0.0
-    for blk in range(nb):
-        s += part[blk]
-    return s
-
-
-@njit(cache=True, parallel=True)
-def _cg_direction_kernel(beta, z, p):
-    """``p = z + beta p``."""
-    for i in prange(p.size):
-        p[i] = z[i] + beta * p[i]
-
-
-def _colour_classes(node_shape) -> list[NDArray[np.int64]]:
-    """The 8 parity classes ``(i % 2, j % 2, k % 2)`` of a structured grid (27-point stencil colouring)."""
-    nnz_, nny, nnx = node_shape
-    K, J, I = np.meshgrid(np.arange(nnz_), np.arange(nny), np.arange(nnx), indexing="ij")
-    col = ((K % 2) * 4 + (J % 2) * 2 + (I % 2)).ravel()
-    return [np.nonzero(col == c)[0].astype(np.int64) for c in range(8)]
 
 
 # --------------------------------------------------------------------------------------------------
@@ -635,14 +350,6 @@ def max_aspect_ratio(mesh: LayeredMesh) -> float:
     return float(max(r, 1.0))
 
 
-def _mem_available() -> int:
-    """MemAvailable [bytes]: the one probe, :func:`pavement.runtime.available_memory` (a name of its own here
-    so the memory-limit test can patch it)."""
-    from pavement.runtime import available_memory
-
-    return available_memory()
-
-
 def estimate_memory(mesh: LayeredMesh, method: str) -> int:
     """Estimated peak memory [bytes] of :func:`solve_static` with ``method`` (``direct``/``amg-cg``).
 
@@ -701,7 +408,7 @@ def assemble_bsr(
         fx[:] = np.asarray(fixed, dtype=bool).reshape(3, N).T
     indices = np.empty(nnzb, dtype=np.int64)
     data = np.empty((nnzb, 3, 3))
-    _assemble_bsr_kernel(mesh.x, mesh.y, mesh.z, mesh.slab_layer.astype(np.int64), A6, fx, indptr, indices, data)
+    assemble_bsr_kernel(mesh.x, mesh.y, mesh.z, mesh.slab_layer.astype(np.int64), A6, fx, indptr, indices, data)
     it = _index_dtype(max(nnzb, N))
     return sp.bsr_matrix((data, indices.astype(it), indptr.astype(it)), shape=(3 * N, 3 * N))
 
@@ -727,163 +434,9 @@ def assemble_stiffness(
     nnz = int(indptr[-1])
     indices = np.empty(nnz, dtype=np.int64)
     data = np.empty(nnz)
-    _bsr_to_cm_csr_kernel(bindptr, K.indices.astype(np.int64), K.data, N, indptr, indices, data)
+    bsr_to_cm_csr_kernel(bindptr, K.indices.astype(np.int64), K.data, N, indptr, indices, data)
     it = _index_dtype(max(nnz, 3 * N))
     return sp.csr_matrix((data, indices.astype(it), indptr.astype(it)), shape=(3 * N, 3 * N))
-
-
-# --------------------------------------------------------------------------------------------------
-# multigrid preconditioner: pyamg's smoothed-aggregation hierarchy, our numba cycle
-# --------------------------------------------------------------------------------------------------
-class _Level:
-    def __init__(self, A, P=None, R=None, colours=None):
-        A = A.tobsr() if not sp.issparse(A) or A.format != "bsr" else A
-        if A.blocksize[0] != A.blocksize[1]:
-            A = A.tobsr(blocksize=(1, 1))
-        A.sort_indices()
-        self.A = A
-        self.nb = A.shape[0] // A.blocksize[0]
-        self.bs = A.blocksize[0]
-        self.indptr = A.indptr.astype(np.int64)
-        self.indices = A.indices.astype(np.int64)
-        self.data = np.ascontiguousarray(A.data)
-        diag = np.zeros((self.nb, self.bs, self.bs))
-        rows = np.repeat(np.arange(self.nb), np.diff(self.indptr))
-        on = rows == self.indices
-        diag[rows[on]] = self.data[on]
-        try:
-            self.dinv = np.linalg.inv(diag)
-        except np.linalg.LinAlgError:  # rank-deficient coarse blocks
-            self.dinv = np.linalg.pinv(diag, hermitian=True)
-        self.P = None if P is None else P.tocsr()
-        self.R = None if R is None else R.tocsr()
-        self.colours = colours
-
-    def smooth(self, x, b):
-        X = x.reshape(self.nb, self.bs)
-        Bv = b.reshape(self.nb, self.bs)
-        if self.colours is None:
-            _gs_symmetric_kernel(self.indptr, self.indices, self.data, self.dinv, X, Bv)
-        else:
-            for c in self.colours:
-                _gs_colour_pass(c, self.indptr, self.indices, self.data, self.dinv, X, Bv)
-            for c in self.colours[::-1]:
-                _gs_colour_pass(c, self.indptr, self.indices, self.data, self.dinv, X, Bv)
-
-    def residual(self, x, b):
-        out = np.empty_like(b)
-        _bsr_residual_kernel(self.indptr, self.indices, self.data, x.reshape(self.nb, self.bs), b.reshape(self.nb, self.bs), out.reshape(self.nb, self.bs))
-        return out
-
-    def matvec(self, x):
-        out = np.empty(self.A.shape[0])
-        _bsr_matvec_kernel(self.indptr, self.indices, self.data, x.reshape(self.nb, self.bs), out.reshape(self.nb, self.bs))
-        return out
-
-
-class _VCycle:
-    """Symmetric V(1,1) cycle (symmetric block Gauss-Seidel pre/post, exact coarsest solve).
-
-    The fine level uses the 8-colour parity ordering of the structured grid (parallel, race
-    free) when that measures faster than a sequential sweep at setup; coarser levels
-    (unstructured aggregates) use lexicographic sweeps.
-    """
-
-    def __init__(self, ml, node_shape):
-        lv = ml.levels
-        self.levels = [
-            _Level(lv[i].A, lv[i].P, lv[i].R, _colour_classes(node_shape) if i == 0 else None) for i in range(len(lv) - 1)
-        ]
-        if self.levels:
-            if _FINE_SMOOTHER == "auto":
-                self._pick_fine_smoother(self.levels[0])
-            elif _FINE_SMOOTHER == "lexicographic":
-                self.levels[0].colours = None
-            elif _FINE_SMOOTHER != "colour":
-                raise ValueError(f"_FINE_SMOOTHER={_FINE_SMOOTHER!r} must be 'auto', 'colour' or 'lexicographic'")
-        Ac = lv[-1].A.tocsc()
-        try:
-            lu = spla.splu(Ac)
-            self._coarse = lu.solve
-        except RuntimeError:  # singular coarsest operator (rank-deficient aggregates): pseudo-inverse
-            import scipy.linalg
-
-            Pinv = scipy.linalg.pinvh(Ac.toarray())
-            self._coarse = lambda r: Pinv @ r
-        self.n = lv[0].A.shape[0]
-
-    @staticmethod
-    def _pick_fine_smoother(L):
-        """Keep the parallel colour sweep only if it is faster here and now: on a loaded 2-core
-        machine its 16 barriers per smoothing made it 2.6x slower than the sequential sweep
-        (quiet: 1.8x faster)."""
-        rng = np.random.default_rng(0)
-        b = rng.standard_normal(L.A.shape[0])
-        times = {}
-        cols = L.colours
-        for name, c in (("colour", cols), ("lexicographic", None)):
-            L.colours = c
-            best = np.inf
-            for _ in range(2):
-                x = np.zeros_like(b)
-                t = time.perf_counter()
-                L.smooth(x, b)
-                best = min(best, time.perf_counter() - t)
-            times[name] = best
-        L.colours = cols if times["colour"] < times["lexicographic"] else None
-        logger.info("fine-level Gauss-Seidel: %s (colour %.3f s, lexicographic %.3f s per smoothing)",
-                    "colour" if L.colours is not None else "lexicographic", times["colour"], times["lexicographic"])
-
-    def _cycle(self, lvl, b):
-        L = self.levels[lvl]
-        x = np.zeros_like(b)
-        L.smooth(x, b)
-        r = L.residual(x, b)
-        rc = L.R @ r
-        if lvl + 1 == len(self.levels):
-            ec = self._coarse(rc)
-        else:
-            ec = self._cycle(lvl + 1, rc)
-        x += L.P @ ec
-        L.smooth(x, b)
-        return x
-
-    def apply(self, b):
-        if not self.levels:
-            return self._coarse(b)
-        return self._cycle(0, np.ascontiguousarray(b, dtype=float))
-
-    def operator(self):
-        return spla.LinearOperator((self.n, self.n), matvec=self.apply, dtype=float)
-
-
-def _pcg(matvec, precond, b, rtol, maxiter, x0=None):
-    """Preconditioned conjugate gradients with numba vector kernels (no BLAS threads in the loop,
-    which on 2 cores fight numba's threads). Starts from ``x0`` (zero if None; not modified) and
-    stops at ``|r| <= rtol |b|``; returns (x, iterations, converged)."""
-    bnorm = math.sqrt(_dot_kernel(b, b))
-    if x0 is None:
-        x = np.zeros_like(b)
-        r = b.copy()
-    else:
-        x = np.array(x0, dtype=float)
-        r = b - matvec(x)
-        if math.sqrt(_dot_kernel(r, r)) <= rtol * bnorm:
-            return x, 0, True
-    z = precond(r)
-    p = z.copy()
-    rz = _dot_kernel(r, z)
-    for it in range(1, maxiter + 1):
-        q = matvec(p)
-        alpha = rz / _dot_kernel(p, q)
-        rr = _cg_update_kernel(alpha, p, q, x, r)
-        if math.sqrt(rr) <= rtol * bnorm:
-            return x, it, True
-        z = precond(r)
-        rz_new = _dot_kernel(r, z)
-        _cg_direction_kernel(rz_new / rz, z, p)
-        rz = rz_new
-    return x, maxiter, False
 
 
 # --------------------------------------------------------------------------------------------------
@@ -1025,7 +578,7 @@ class StaticSolver:
             raise ValueError("boundary='none' leaves the stiffness singular; choose a constraint set")
         N = mesh.n_nodes
         n = 3 * N
-        avail = _mem_available()
+        avail = runtime.available_memory()
         aspect = max_aspect_ratio(mesh)
         if method == "auto":
             if n <= DIRECT_MAX_DOFS or aspect > ANISOTROPIC_ASPECT and n <= ANISOTROPIC_DIRECT_MAX_DOFS and estimate_memory(mesh, "direct") < 0.5 * avail:
@@ -1135,7 +688,7 @@ class StaticSolver:
             B = rigid_body_modes(self.mesh)
             B[self._fixed_nm] = 0.0
             opts = {"symmetry": "hermitian", "strength": ("symmetric", {"theta": 0.0}), "max_coarse": 1000, "improve_candidates": None}
-            opts.update(_AMG_OPTIONS)
+            opts.update(amg.AMG_OPTIONS)
             # pyamg draws random start vectors (spectral-radius estimates of the smoothers) from NumPy's
             # global generator: seed it for the setup so the solve is reproducible, then restore it
             rng_state = np.random.get_state()
@@ -1144,8 +697,8 @@ class StaticSolver:
                 ml = pyamg.smoothed_aggregation_solver(A, B=B, coarse_solver="splu", **opts)
             finally:
                 np.random.set_state(rng_state)
-            self._vcyc = _VCycle(ml, self.mesh.node_shape)
-            self._fine = self._vcyc.levels[0] if self._vcyc.levels else _Level(A)
+            self._vcyc = VCycle(ml, self.mesh.node_shape)
+            self._fine = self._vcyc.levels[0] if self._vcyc.levels else AmgLevel(A)
             logger.info("AMG hierarchy: %d levels, operator complexity %.2f", len(ml.levels), ml.operator_complexity())
             del ml
         self._ready = True
@@ -1201,7 +754,7 @@ class StaticSolver:
                         raise ValueError(f"x0 has shape {x0.shape}; expected {(3,) + mesh.node_shape}")
                     xs = to_node_major(x0)
                     xs[fixed_nm] = 0.0
-                x, iterations, ok = _pcg(self._matvec, self._vcyc.apply, b, self.rtol, self.maxiter, xs)
+                x, iterations, ok = pcg(self._matvec, self._vcyc.apply, b, self.rtol, self.maxiter, xs)
                 if not ok:
                     raise RuntimeError(f"AMG-CG did not reach rtol={self.rtol:g} in {self.maxiter} iterations")
             if self._ff_op is not None and self.method == "direct":
@@ -1210,7 +763,7 @@ class StaticSolver:
                     z = np.empty(n)
                     z[self._perm] = self._lu.solve(r[self._perm])
                     return z
-                x, iterations, ok = _pcg(self._matvec, lu_apply, b, self.rtol, self.maxiter, x)
+                x, iterations, ok = pcg(self._matvec, lu_apply, b, self.rtol, self.maxiter, x)
                 if not ok:
                     raise RuntimeError(f"CG with the coarse far field did not reach rtol={self.rtol:g} in {self.maxiter} iterations")
             t3 = time.perf_counter()
@@ -1221,7 +774,7 @@ class StaticSolver:
         # reactions R = K_full u - f at the constrained nodes
         cnodes = self._cnodes
         Ku = np.empty((cnodes.size, 3))
-        _row_products_kernel(cnodes, mesh.x, mesh.y, mesh.z, self._slab_layer, self._A6, x.reshape(N, 3), Ku)
+        row_products_kernel(cnodes, mesh.x, mesh.y, mesh.z, self._slab_layer, self._A6, x.reshape(N, 3), Ku)
         R = np.zeros((N, 3))
         R[cnodes] = Ku - f.reshape(3, N).T[cnodes]
         keep = self._mask.reshape(3, N).T.copy()

@@ -47,14 +47,7 @@ def test_cosim_interfaces_reexports_the_same_objects():
 
 
 #: module-level private names used across modules on purpose, with the reason (each one is a debt to pay)
-ALLOWED_PRIVATE = {
-    # pavement/static.py is being reworked by its owner this session (infinite elements); its smoother switch
-    # stays private until that lands: the test and the benchmark set it to compare the smoothers
-    ("tests/test_static.py", "pavement.static._FINE_SMOOTHER"),
-    ("benchmarks/bench_static.py", "pavement.static._FINE_SMOOTHER"),
-    # the same file's MemAvailable probe, monkeypatched by its memory-limit test
-    ("tests/test_static.py", "pavement.static._mem_available"),
-}
+ALLOWED_PRIVATE: set[tuple[str, str]] = set()  # (file, "module._name") pairs allowed, each with its reason
 
 
 def _private_uses(path: Path) -> list[tuple[int, str]]:

@@ -12,6 +12,7 @@ import math
 import numpy as np
 import pytest
 
+from pavement import amg, runtime
 from pavement import static as st
 from pavement.contact import Patches, patch_weights, spread
 from pavement.element import brick_stiffness
@@ -152,7 +153,7 @@ def test_surface_force_shape_and_bad_input():
 def test_refuses_when_memory_is_short(monkeypatch):
     """The solver estimates memory before assembling and refuses with a clear message."""
     m = preset_mesh("tiny")
-    monkeypatch.setattr(st, "_mem_available", lambda: 1000)
+    monkeypatch.setattr(runtime, "available_memory", lambda: 1000)
     with pytest.raises(MemoryError, match="GiB"):
         solve_static(m, table1_layers(), np.zeros(m.node_shape[1:]))
 
@@ -234,7 +235,7 @@ def test_reused_setup_is_the_fresh_setup(monkeypatch, smoother):
     StaticSolver after another load is bit-for-bit the fresh solve_static result: the kept hierarchy
     is the one a fresh setup builds (seeded pyamg setup, deterministic kernels), and a solve leaves
     no state behind. An unknown order is refused."""
-    monkeypatch.setattr(st, "_FINE_SMOOTHER", smoother)
+    monkeypatch.setattr(amg, "FINE_SMOOTHER", smoother)
     m = _multilevel_mesh()
     layers = table1_layers()
     f1, f2 = _two_loads(m)
@@ -245,8 +246,8 @@ def test_reused_setup_is_the_fresh_setup(monkeypatch, smoother):
     assert r.info["iterations"] == fresh.info["iterations"] > 5
     assert np.array_equal(r.u, fresh.u) and np.array_equal(r.reactions, fresh.reactions)
     assert (solver._fine.colours is None) == (smoother == "lexicographic")
-    monkeypatch.setattr(st, "_FINE_SMOOTHER", "jacobi")
-    with pytest.raises(ValueError, match="_FINE_SMOOTHER"):
+    monkeypatch.setattr(amg, "FINE_SMOOTHER", "jacobi")
+    with pytest.raises(ValueError, match=r"pavement\.amg\.FINE_SMOOTHER='jacobi' must be"):
         StaticSolver(m, layers, method="amg-cg").solve(f2)
 
 
