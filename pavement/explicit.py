@@ -416,7 +416,7 @@ class ExplicitSolver:
         # state and loads
         self.u = np.zeros((3, nnz, nny, nnx))
         self.v = np.zeros((3, nnz, nny, nnx))
-        self._fzs = np.zeros(npl)
+        self._fzs = np.zeros((3, npl))  # surface nodal forces x, y, z
         self._fc = np.zeros((3, 1, 1, 1))
         self._has_fc = False
         self._fc0 = None  # the user's constant forces when branch forces share _fc (viscoelastic)
@@ -724,7 +724,7 @@ class ExplicitSolver:
         the property (copied).
         """
         nnz, nny, nnx = self.mesh.node_shape
-        return self._fzs.reshape(nny, nnx)
+        return self._fzs[2].reshape(nny, nnx)
 
     @f_surface.setter
     def f_surface(self, value: NDArray) -> None:
@@ -732,7 +732,25 @@ class ExplicitSolver:
         nnz, nny, nnx = self.mesh.node_shape
         if value.shape != (nny, nnx):
             raise ValueError(f"f_surface must have shape {(nny, nnx)}, got {value.shape}")
-        self._fzs[:] = value.ravel()
+        self._fzs[2] = value.ravel()
+
+    @property
+    def f_surface_xy(self) -> NDArray[np.float64]:
+        """External tangential nodal forces on the surface nodes [N], view (2, nny, nnx): x then y.
+
+        Zero unless set (tyre shear: rolling resistance, braking, traction).
+        Kept until changed, like :attr:`f_surface`.
+        """
+        nnz, nny, nnx = self.mesh.node_shape
+        return self._fzs[:2].reshape(2, nny, nnx)
+
+    @f_surface_xy.setter
+    def f_surface_xy(self, value: NDArray) -> None:
+        value = np.asarray(value, dtype=float)
+        nnz, nny, nnx = self.mesh.node_shape
+        if value.shape != (2, nny, nnx):
+            raise ValueError(f"f_surface_xy must have shape {(2, nny, nnx)}, got {value.shape}")
+        self._fzs[:2] = value.reshape(2, -1)
 
     @property
     def f_ext(self) -> NDArray[np.float64] | None:
@@ -853,7 +871,7 @@ class ExplicitSolver:
         (its reference energy is the strain energy of ``u0``). ``f_const``
         (3, nnz, nny, nnx) [N] becomes :attr:`f_ext` (e.g. gravity). With
         ``boundary="absorbing"`` the reactions of the static state at the
-        (formerly fixed) boundary nodes, ``K u0 - f_surface - f_const``, are
+        (formerly fixed) boundary nodes, ``K u0 - f_surface - f_surface_xy - f_const``, are
         applied there as constant forces and the springs are anchored at
         ``u0``, so ``u0`` is an equilibrium of the dynamic model under the
         current ``f_surface``. Viscoelastic branches start relaxed (zero
@@ -870,7 +888,7 @@ class ExplicitSolver:
         self.f_ext = f_const
         if self.boundary in ("absorbing", "farfield"):
             r = self.internal_forces(self.u)
-            r[2, -1] -= self.f_surface
+            r[:, -1] -= self._fzs.reshape(3, *r.shape[2:])
             if self.f_ext is not None:
                 r -= self.f_ext
             self._scatter_boundary(3, r)
@@ -902,7 +920,8 @@ class ExplicitSolver:
             "time": np.array(self.time),
             "n_steps": np.array(self.n_steps),
             "dt": np.array(self._dt),
-            "f_surface": self._fzs.copy(),
+            "f_surface": self._fzs[2].copy(),
+            "f_surface_xy": self._fzs[:2].copy(),
             "f_ext": np.zeros(0) if self.f_ext is None else self.f_ext.copy(),
             "boundary_coef": np.concatenate([g[3:].ravel() for g in self._group_views()]),
             "eacc": self._eacc.copy(),
@@ -924,7 +943,9 @@ class ExplicitSolver:
         dt = float(state["dt"])
         if dt != self._dt:
             self.dt = dt
-        self._fzs[:] = state["f_surface"]
+        self._fzs[2] = state["f_surface"]
+        # states written before the tangential surface forces existed carry none
+        self._fzs[:2] = state["f_surface_xy"] if "f_surface_xy" in state else 0.0
         if self._ve is not None:
             if "ve_Q" not in state:
                 raise ValueError("state has no viscoelastic histories ('ve_Q') but this model has viscoelastic layers")
@@ -1133,7 +1154,7 @@ class ExplicitSolver:
             + nb * _N_BUF * 3 * npl  # force-part planes
             + nb * nny * 12          # x-face scratch
             + 3 * npl                # zero plane
-            + 10 * npl               # plane-position arrays (incl. f_surface)
+            + 12 * npl               # plane-position arrays (incl. the 3 surface-force rows)
             + 15 * (npl + nnz * 2 * nnx + nnz * nny * 2)  # boundary coefficients
             + 16 * nz + 6 * nnz + nnx + nny + 4 * nnz + 3  # slab/plane constants, tributary lengths, energies
         )

@@ -619,9 +619,11 @@ def plane_update(u, v, kp, p0, p1, qa, qb, cz, dt, t0, t1, b0, b1, fz, fzero, fc
         Time step [s].
     t0, t1, b0, b1 : ndarray (3, nny * nnx)
         Force parts from the slab below (its top-plane buffers) and above.
-    fz, fzero : ndarray (nny * nnx,)
-        External vertical nodal force on this plane [N] (zeros unless top
-        plane) and zeros (the other components).
+    fz : ndarray (3, nny * nnx)
+        External nodal forces on this plane [N], components x, y, z (zeros
+        unless top plane).
+    fzero : ndarray (nny * nnx,)
+        Zeros (stand-in for ``fc`` when ``has_fc`` is False).
     fc : ndarray (3, nnz, nny, nnx)
         Constant external nodal forces [N], used if ``has_fc``.
     inv_mxy, emxy, emask : ndarray (nny * nnx,)
@@ -644,7 +646,7 @@ def plane_update(u, v, kp, p0, p1, qa, qb, cz, dt, t0, t1, b0, b1, fz, fzero, fc
         tb = t1[c, p0:]
         ba = b0[c, p0:]
         bb = b1[c, p0:]
-        fe_c = fz[p0:] if c == 2 else fzero[p0:]
+        fe_c = fz[c, p0:]
         if has_fc:
             fcc = fc[c, kp].ravel()[p0:]
         else:
@@ -708,7 +710,7 @@ def coef_update(u, v, kp, p0, n, coef, mz, cz, dt, t0, t1, b0, b1, fz, fzero, fc
         tb = t1[c, p0:]
         ba = b0[c, p0:]
         bb = b1[c, p0:]
-        fe_c = fz[p0:] if c == 2 else fzero[p0:]
+        fe_c = fz[c, p0:]
         if has_fc:
             fcc = fc[c, kp].ravel()[p0:]
         else:
@@ -765,9 +767,7 @@ def xend_update(u, v, kp, ja, jb, coef, mz, cz, dt, t0, t1, b0, b1, fz, fc, has_
             ca = mxy[p] * cz
             for c in range(3):
                 fi = (t0[c, p] + t1[c, p]) + (b0[c, p] + b1[c, p])
-                fe = 0.0
-                if c == 2:
-                    fe += fz[p]
+                fe = fz[c, p]
                 if has_fc:
                     fe += fc[c, kp, j, i]
                 cd = coef[j, sd, 1, c]
@@ -882,12 +882,15 @@ def _finish_rows(u, v, kp, ja, jb, nnz_top, qa, qb, mz, cz, dt, t0, t1, b0, b1, 
                  inv_mxy, mxy, emxy, emask, bot_coef, yrow_coef, xend_coef, track, eacc, scratch, hist):
     """Update node rows ``ja <= j < jb`` of plane ``kp`` once their four force parts are complete.
 
+    ``fzs`` (3, nny * nnx): the surface plane's nodal forces; ``fzero``: the
+    zero plane (3, nny * nnx).
     ``hist``: the fused branch histories ``(has, hq, ha, hb, hg, hka, hbeta, hc, w)``
     (see :func:`history_rows`), advanced on these rows afterwards when ``has``.
     """
     nnx = u.shape[3]
     nny = u.shape[2]
     fz = fzs if kp == nnz_top else fzero
+    f0 = fzero[0]
     has_h, hq, ha, hb, hg, hka, hbeta, hc, hw = hist
     if has_h and hka <= kp < hka + hq.shape[2]:
         p0h = ja * nnx
@@ -897,22 +900,22 @@ def _finish_rows(u, v, kp, ja, jb, nnz_top, qa, qb, mz, cz, dt, t0, t1, b0, b1, 
         p1h = 0
     if kp == 0:  # the bottom plane: every node is a boundary node
         p0 = ja * nnx
-        coef_update(u, v, 0, p0, (jb - ja) * nnx, bot_coef[:, :, p0:], mz, cz, dt, t0, t1, b0, b1, fz, fzero, fc, has_fc,
+        coef_update(u, v, 0, p0, (jb - ja) * nnx, bot_coef[:, :, p0:], mz, cz, dt, t0, t1, b0, b1, fz, f0, fc, has_fc,
                     mxy, track, eacc)
         if p1h > p0h:
             history_rows(v, kp, p0h, p1h, hq, ha, hb, hg, hka, hbeta, hc, hw)
         return
     if ja == 0:  # y-face row j = 0
-        coef_update(u, v, kp, 0, nnx, yrow_coef[kp, 0], mz, cz, dt, t0, t1, b0, b1, fz, fzero, fc, has_fc, mxy, track, eacc)
+        coef_update(u, v, kp, 0, nnx, yrow_coef[kp, 0], mz, cz, dt, t0, t1, b0, b1, fz, f0, fc, has_fc, mxy, track, eacc)
         ja = 1
     if jb == nny:  # y-face row j = nny - 1
-        coef_update(u, v, kp, (nny - 1) * nnx, nnx, yrow_coef[kp, 1], mz, cz, dt, t0, t1, b0, b1, fz, fzero, fc, has_fc,
+        coef_update(u, v, kp, (nny - 1) * nnx, nnx, yrow_coef[kp, 1], mz, cz, dt, t0, t1, b0, b1, fz, f0, fc, has_fc,
                     mxy, track, eacc)
         jb = nny - 1
     if ja < jb:
         xc = xend_coef[kp]
         xend_update(u, v, kp, ja, jb, xc, mz, cz, dt, t0, t1, b0, b1, fz, fc, has_fc, mxy, track, eacc, scratch)
-        plane_update(u, v, kp, ja * nnx, jb * nnx, qa, qb, cz, dt, t0, t1, b0, b1, fz, fzero, fc, has_fc, inv_mxy, emxy,
+        plane_update(u, v, kp, ja * nnx, jb * nnx, qa, qb, cz, dt, t0, t1, b0, b1, fz, f0, fc, has_fc, inv_mxy, emxy,
                      emask, track, eacc)
         apply_xend_scratch(u, v, kp, ja, jb, scratch)
     if p1h > p0h:
@@ -956,8 +959,9 @@ def explicit_steps(nsteps, u, v, beta, ex_r, ex_h, ey_r, ey_h, rz, hz, lam, mu, 
         Plane update factors (see :func:`plane_update`, :func:`coef_update`).
     dt : float
         Time step [s].
-    fzs : ndarray (nny * nnx,)
-        Vertical nodal forces on the surface plane [N].
+    fzs : ndarray (3, nny * nnx)
+        Nodal forces on the surface plane [N], components x, y, z (the
+        tangential rows cost nothing extra: the other planes read zeros there).
     fc, has_fc :
         Optional constant nodal forces (3, nnz, nny, nnx) [N].
     inv_mxy, mxy, emxy, emask : ndarray (nny * nnx,)
@@ -993,7 +997,7 @@ def explicit_steps(nsteps, u, v, beta, ex_r, ex_h, ey_r, ey_h, rz, hz, lam, mu, 
     npl = inv_mxy.size
     ne = npl - nnx - 1
     nb = kblock.size - 1
-    fzero = zero_plane[0]
+    fzero = zero_plane
     for _step in range(nsteps):
         for b in prange(nb):
             k0 = kblock[b]

@@ -388,6 +388,72 @@ def test_preloaded_absorbing_model_stays_static():
     assert abs(e["balance_error_rel"]) < 1e-6
 
 
+def test_tangential_surface_forces_match_assembled_recurrence():
+    """Surface nodal forces with x, y and z components (tyre shear): 30 steps of the solver equal the
+    central-difference recurrence ``v += dt M^-1 (f - K u)``, ``u += dt v`` on the free dofs of the assembled
+    brick_stiffness (fixed boundary, no damping) to round-off (rtol 1e-10: only the summation order
+    differs). The load covers interior nodes, y-face rows (u_x free there) and x-face nodes (u_y free), so
+    each of the kernel's three update paths carries a tangential force."""
+    mesh = _box(6, 5, 4)
+    layers = [_layer("L0", E=3e8), _layer("L1")]
+    s = ExplicitSolver(mesh, layers, boundary="fixed", threads=1, track_energy=False)
+    nnz, nny, nnx = mesh.node_shape
+    rng = np.random.default_rng(3)
+    fxy = rng.uniform(-300.0, 300.0, (2, nny, nnx))
+    fz = rng.uniform(-800.0, 0.0, (nny, nnx))
+    s.f_surface_xy = fxy
+    s.f_surface = fz
+    assert np.array_equal(s.f_surface_xy, fxy) and np.array_equal(s.f_surface, fz)
+    f = np.zeros((3, nnz, nny, nnx))
+    f[:2, -1] = fxy
+    f[2, -1] = fz
+    free = _free_mask(s)
+    m = np.broadcast_to(_mass(s)[None], s.u.shape)
+    Kg = _assemble(mesh, s)
+    u = np.zeros(f.size)
+    v = np.zeros(f.size)
+    fr, mr, fv = free.ravel(), m.ravel(), f.ravel()
+    for _ in range(30):
+        v = fr * (v + s.dt * (fv - Kg @ u) / mr)
+        u = u + s.dt * v
+    s.step(30)
+    scale = np.abs(u).max()
+    assert np.abs(s.u.ravel() - u).max() < 1e-10 * scale
+    assert np.abs(s.u[0, -1]).max() > 0.05 * scale  # the x forces did move the surface
+
+
+def test_preloaded_absorbing_model_with_shear_stays_static():
+    """As the vertical case above with a tangential (x and y) surface load added: the static reactions
+    include the tangential load, so the held state stays within 1e-6 of the static one over 1000 steps and
+    the energy balance (the tangential load's work counted) closes to 1e-6."""
+    mesh = _box(6, 6, 4, L=1.2, W=1.2, D=0.8)
+    layers = [_layer("L0", E=3e8), _layer("L1")]
+    s_fix = ExplicitSolver(mesh, layers, boundary="fixed", threads=1, track_energy=False)
+    nnz, nny, nnx = mesh.node_shape
+    f = np.zeros((3, nnz, nny, nnx))
+    f[2, -1, 2:5, 2:5] = -500.0
+    f[0, -1, 2:5, 2:5] = 150.0
+    f[1, -1, 2:5, 2:5] = -60.0
+    Kg = _assemble(mesh, s_fix)
+    fr = _free_mask(s_fix).ravel() > 0
+    u0 = np.zeros(f.size)
+    u0[fr] = spl.spsolve(Kg[fr][:, fr].tocsc(), f.ravel()[fr])
+    u0 = u0.reshape(f.shape)
+    s = ExplicitSolver(mesh, layers, boundary="absorbing", threads=1)
+    s.f_surface = f[2, -1]
+    s.f_surface_xy = f[:2, -1]
+    s.set_initial_state(u0)
+    s.step(1000)
+    dev = np.abs(s.u - u0).max() / np.abs(u0).max()
+    assert dev < 1e-6, dev
+    assert abs(s.energies()["balance_error_rel"]) < 1e-6
+    st = s.get_state()
+    assert np.array_equal(st["f_surface_xy"].reshape(2, nny, nnx), f[:2, -1])
+    old = {k: val for k, val in st.items() if k != "f_surface_xy"}  # a state from before the tangential forces
+    s.set_state(old)
+    assert np.all(s.f_surface_xy == 0.0) and np.array_equal(s.f_surface, f[2, -1])
+
+
 def test_absorbing_springs_stop_drift():
     """A net vertical load held on an absorbing box: with the boundary springs the response settles (the
     velocity decays, ratio late/early < 0.2); with dashpots only the box keeps sinking (reference: a
@@ -484,9 +550,13 @@ def test_api_and_validation():
     s = ExplicitSolver(mesh, layers, threads=1)
     assert np.shares_memory(s.surface_uz(), s.u) and np.shares_memory(s.surface_vz(), s.v)
     s.f_surface[1, 1] = -10.0
-    assert s._fzs[1 * mesh.node_shape[2] + 1] == -10.0
+    assert s._fzs[2, 1 * mesh.node_shape[2] + 1] == -10.0
+    s.f_surface_xy[0, 1, 2] = 4.0
+    assert s._fzs[0, 1 * mesh.node_shape[2] + 2] == 4.0 and s.f_surface[1, 2] == 0.0
     with pytest.raises(ValueError, match="f_surface"):
         s.f_surface = np.zeros((2, 2))
+    with pytest.raises(ValueError, match="f_surface_xy"):
+        s.f_surface_xy = np.zeros(mesh.node_shape[1:])
     with pytest.raises(ValueError, match="boundary"):
         ExplicitSolver(mesh, layers, boundary="open")
     with pytest.raises(ValueError, match="formulation"):
