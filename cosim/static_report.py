@@ -4,9 +4,10 @@ The truck stands on the pavement (coupled static equilibrium, implicit static
 solves with the Table 1 *compressive* moduli, as the paper's static analysis).
 Three sets of responses are compared with our Burmister solver
 (:mod:`pavement.layered_elastic`, each tyre an equal-area circle at its
-inflation pressure), in two columns: *rigid* (the same layers on a base 1000x
-stiffer than the bottom layer at the mesh depth, like the FE's fixed bottom)
-and *half-space* (the bottom layer continuing to infinite depth):
+inflation pressure), in two columns: *half-space* (the bottom layer continuing
+to infinite depth: the reference of the default far-field boundary) and *rigid*
+(the same layers on a base 1000x stiffer than the bottom layer at the mesh
+depth: the reference of ``pavement.boundary = "fixed"``):
 
 * the deflection at each tyre centre;
 * the critical strains of a design check under each tyre centre: horizontal
@@ -134,8 +135,9 @@ class StaticReport:
                 lines.append(f"{r.name:<28}{r.where:<18}{fe:>11.2f}{lr:>11.2f}{_pct(fe, lr):>9.2f}"
                              f"{le:>13.2f}{_pct(fe, le):>9.2f}")
         lines.append("")
-        lines.append(f"LET rigid: the same layers on a (1000x stiffer) base at the mesh depth {self.depth:g} m, like the FE's"
-                     " fixed bottom; LET half-space: the bottom layer continues to infinite depth")
+        lines.append(f"LET half-space: the bottom layer continues to infinite depth (the reference of the far-field"
+                     f" boundary, the default); LET rigid: the same layers on a (1000x stiffer) base at the mesh depth"
+                     f" {self.depth:g} m (the reference of pavement.boundary = \"fixed\")")
         lines.extend(f"warning: {w}" for w in self.warnings)
         return "\n".join(lines)
 
@@ -169,7 +171,7 @@ def _fe_values(sim, u: np.ndarray, points: np.ndarray, quantities: list[str], la
     for choice in sorted(set(layers), key=lambda s: "" if s is None else s):
         idx = [i for i, s in enumerate(layers) if s == choice]
         ps = ProbeSet(sim.mesh, sim.layers, points[idx], layer=choice, analysis="static",
-                      formulation=sim.scenario.solver.formulation)
+                      formulation=sim.formulation)
         qs = sorted({quantities[i] for i in idx})
         vals = quantity_values(ps, u, np.zeros_like(u), qs)
         for j, i in enumerate(idx):
@@ -250,8 +252,8 @@ def static_analysis(scn: Scenario | str | os.PathLike, out_dir: str | os.PathLik
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     save_resolved(scn, out / resolved_scenario_name(out, source))
-    res = sim.coupling.static_equilibrium(static_solver(sim, "static"), tol=scn.static.tolerance,
-                                          max_iterations=scn.static.max_iterations)
+    res = sim.coupling.static_equilibrium(static_solver(sim, "static"), tol=sim.static.tolerance,
+                                          max_iterations=sim.static.max_iterations)
     u = sim.pavement.u
     xy = np.asarray(sim.vehicle.contact_xy(0.0), float)
     tyres = sim.vehicle.tyres()
@@ -282,18 +284,19 @@ def static_analysis(scn: Scenario | str | os.PathLike, out_dir: str | os.PathLik
 
     # the scenario's probes
     probe_rows: list[ResponseRow] = []
-    if scn.probes:
-        pts = np.array([[p.x, p.y, p.z] for p in scn.probes], float)
-        qs, lays = [p.quantity for p in scn.probes], [p.layer for p in scn.probes]
+    probes = sim.output.probes
+    if probes:
+        pts = np.array([[p.x, p.y, p.z] for p in probes], float)
+        qs, lays = [p.quantity for p in probes], [p.layer for p in probes]
         v = _fe_values(sim, u, pts, qs, lays)
         lh, lr = _let_values((half, rigid), loads, sim, pts, qs, lays)
-        for i, p in enumerate(scn.probes):
+        for i, p in enumerate(probes):
             probe_rows.append(ResponseRow(p.name, p.quantity, p.x, p.y, p.z, p.layer or "", float(v[i]),
                                           float(lh[i]), float(lr[i]), where=f"x={p.x:g}, y={p.y:g}"))
 
     report = StaticReport(tuple(names), res.forces, fe, let, let_rigid, float(-u[2, -1].min()), res.iterations,
                           float(sim.mesh.depth), critical, probe_rows, warnings)
-    ds = _dataset(sim, scn, res, u, report)
+    ds = _dataset(sim, res, u, report)
     ds.to_netcdf(out / STATIC_FILE)
     (out / STATIC_TABLE).write_text(report.table() + "\n")
     logger.info("static analysis: %d iterations, largest deflection %.4f mm -> %s", res.iterations,
@@ -301,11 +304,10 @@ def static_analysis(scn: Scenario | str | os.PathLike, out_dir: str | os.PathLik
     return report
 
 
-def _dataset(sim, scn, res, u, report: StaticReport):
+def _dataset(sim, res, u, report: StaticReport):
     import xarray as xr
 
     from cosim.build import PlaneSampler
-    from cosim.jobs import plane_layer
     from cosim.results import quantity_long_name, quantity_units
 
     contacts = list(report.contact_names)
@@ -336,13 +338,12 @@ def _dataset(sim, scn, res, u, report: StaticReport):
         data[f"{kind}_where"] = ((kind,), [r.where for r in rows], {"long_name": "tyre or position of the point"})
         for c in ("x", "y", "z"):
             data[f"{kind}_{c}"] = ((kind,), [getattr(r, c) for r in rows], {"units": "m", "long_name": f"{c} of the {kind} point"})
-    for plane in scn.output.snapshot_planes:
-        ps = PlaneSampler(sim.mesh, sim.layers, scn.pavement.plane_z(plane), plane_layer(sim, plane), analysis="static",
-                          formulation=scn.solver.formulation)
-        for f, arr in ps.fields(u, np.zeros_like(u), list(scn.output.snapshot_fields)).items():
+    for plane, (z, layer) in sim.output.planes.items():
+        ps = PlaneSampler(sim.mesh, sim.layers, z, layer, analysis="static", formulation=sim.formulation)
+        for f, arr in ps.fields(u, np.zeros_like(u), list(sim.output.snapshot_fields)).items():
             data[f"plane_{plane}_{f}"] = (("y", "x"), arr, {"units": quantity_units(f), "z": ps.z,
                                                             "long_name": f"{quantity_long_name(f)} on plane {plane}"})
-    attrs = {"title": scn.title, "product": "vpcosim static analysis",
+    attrs = {"title": sim.output.title, "product": "vpcosim static analysis",
              "analysis": "static (Table 1 compressive moduli)", "iterations": res.iterations,
              "warnings": "\n".join(report.warnings)}
     return xr.Dataset(data, coords=coords, attrs=attrs)
