@@ -334,7 +334,7 @@ def test_whole_truck_on_model1_matches_layered_half_space(tmp_path):
     from cosim.config import load_builtin, override
     from cosim.jobs import static_analysis
 
-    scn = override(load_builtin("demo"), {"pavement.mesh.preset": "model1", "run.x_start": 5.6, "run.duration": 0.01,
+    scn = override(load_builtin("demo"), {"pavement.mesh.preset": "model1", "run.x_start": 5.6, "run.duration": 0.01, "output.snapshot_times": [],
                                           "probes": []})
     rep = static_analysis(scn, tmp_path)
     ratio = rep.fe_deflection / rep.let_deflection
