@@ -50,6 +50,7 @@ True
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -61,6 +62,8 @@ from numpy.typing import NDArray
 
 from pavement.materials import Layer, MaterialArrays, material_arrays
 from pavement.mesh import LayeredMesh
+
+logger = logging.getLogger(__name__)
 
 __all__ = [
     "FACE_SETS",
@@ -421,15 +424,28 @@ def add_forces(u, nodes, axes, geom, lame, out):
 COARSE_FRACTION = 0.5
 
 
-def coarse_lines(coords: NDArray, h: float) -> NDArray[np.int64]:
-    """Indices of a subset of the node lines ``coords`` (both ends kept) about ``h`` [m] apart."""
+def coarse_lines(coords: NDArray, h: float, forced: Sequence[int] = ()) -> NDArray[np.int64]:
+    """Indices of a subset of the node lines ``coords`` (both ends kept) about ``h`` [m] apart.
+
+    The ``forced`` line indices are kept too; the spacing rule applies between consecutive kept ones.
+    """
     coords = np.asarray(coords, dtype=float)
+    stops = sorted({0, coords.size - 1} | {int(i) for i in forced if 0 < int(i) < coords.size - 1})
     keep = [0]
-    for i in range(1, coords.size - 1):
-        if coords[i] - coords[keep[-1]] >= h - 1e-12 and coords[-1] - coords[i] >= 0.5 * h:
-            keep.append(i)
-    keep.append(coords.size - 1)
+    for s0, s1 in zip(stops[:-1], stops[1:]):
+        for i in range(s0 + 1, s1):
+            if coords[i] - coords[keep[-1]] >= h - 1e-12 and coords[s1] - coords[i] >= 0.5 * h:
+                keep.append(i)
+        keep.append(s1)
     return np.array(keep, dtype=np.int64)
+
+
+def contrast_interfaces(mesh: LayeredMesh, mat: MaterialArrays, ratio: float) -> NDArray[np.int64]:
+    """Node lines ``k`` (along z) between slabs whose shear moduli differ by more than ``ratio``."""
+    mu = np.asarray(mat.mu, dtype=float)[mesh.slab_layer]
+    k = np.arange(1, mu.size)
+    c = np.maximum(mu[k], mu[k - 1]) / np.minimum(mu[k], mu[k - 1])
+    return k[c > ratio].astype(np.int64)
 
 
 def _interp_1d(n_fine: int, lines: NDArray, coords: NDArray):
@@ -468,6 +484,14 @@ def load_centroid(xy: NDArray, forces: NDArray) -> tuple[float, float]:
 
 #: the offset of a coarse cell from the moving pole is clipped to CAP times the cell's pole distance
 CAP = 3.0
+#: coarse z lines are kept at every interface where the shear modulus jumps by more than this factor
+INTERFACE_CONTRAST = 4.0
+#: the interface lines are kept where they shorten the explicit step by at most this fraction
+INTERFACE_STEP_COST = 0.03
+#: pole positions at which each cell's condensed matrix is tabulated (linear interpolation between them)
+N_TABLE = 33
+#: bubble modes of a coarse cell, condensed out: (1 - s_a^2)^pa (1 - s_b^2)^pb for each (pa, pb)
+BUBBLES = ((1, 0), (0, 1), (1, 1))
 
 
 @dataclass(frozen=True)
@@ -557,11 +581,33 @@ class CoarseFarField:
 
     @classmethod
     def of(cls, mesh: LayeredMesh, layers, pole_y: float | None = None, fraction: float = COARSE_FRACTION,
-           cap: float = CAP) -> CoarseFarField:
+           cap: float = CAP, interfaces: bool | None = None) -> CoarseFarField:
         """Coarse far field of ``mesh`` (dynamic moduli of ``layers``) with cells of ``fraction * |d|``.
 
-        ``pole_y`` is the fixed ``y`` of the pole [m] (default the centreline of the mesh).
+        Parameters
+        ----------
+        mesh : LayeredMesh
+        layers : sequence of Layer or MaterialArrays
+        pole_y : float, optional
+            The fixed ``y`` of the pole [m] (default the centreline of the mesh).
+        fraction : float
+            Cell size as a fraction of the faces' pole distance.
+        cap : float
+            Clip of a cell's offset from the moving pole, in pole distances.
+        interfaces : bool, optional
+            Coarse z lines also at the interfaces of contrasting layers (:data:`INTERFACE_CONTRAST`).
+            Default (None): where they shorten the explicit step by at most :data:`INTERFACE_STEP_COST`
+            (estimated from the far field's largest eigenvalue against the bricks' stable step).
         """
+        if interfaces is None:
+            with_lines = cls.of(mesh, layers, pole_y, fraction, cap, interfaces=True)
+            if with_lines.lines[2].size == cls._z_lines(mesh, layers, fraction, pole_y).size:
+                return with_lines  # no contrast interface adds a line
+            without = cls.of(mesh, layers, pole_y, fraction, cap, interfaces=False)
+            cost = interface_step_cost(mesh, layers, with_lines, without)
+            logger.info("explicit far field: interface lines cost %.1f %% of the step (%s)", 100 * cost,
+                        "kept" if cost <= INTERFACE_STEP_COST else "dropped")
+            return with_lines if cost <= INTERFACE_STEP_COST else without
         if not (fraction >= 0 and math.isfinite(fraction)):
             raise ValueError(f"fraction={fraction!r} must be >= 0")
         if not (cap > 0 and math.isfinite(cap)):
@@ -578,7 +624,11 @@ class CoarseFarField:
         hx = fraction * min(dist.values())
         hy = fraction * min(dist["bottom"], margin)
         hz = fraction * min(dist["y0"], dist["y1"], margin)
-        L = {0: coarse_lines(x, hx), 1: coarse_lines(y, hy), 2: coarse_lines(z, hz)}
+        # coarse z lines also at every interface of strongly contrasting layers: a coarse cell across
+        # the stiff layers and the soil below locks (the field is nearly uniform through the stiff layers
+        # and strained in the soft ones), measured 5-10 % stiff for the whole truck (docs/farfield.md)
+        kinks = contrast_interfaces(mesh, mat, INTERFACE_CONTRAST) if interfaces else ()
+        L = {0: coarse_lines(x, hx), 1: coarse_lines(y, hy), 2: coarse_lines(z, hz, kinks)}
         coords = {0: x, 1: y, 2: z}
         nnz, nny, nnx = mesh.node_shape
         ncx, ncy = L[0].size, L[1].size
@@ -646,57 +696,47 @@ class CoarseFarField:
         cells[cell_of] = corners
         kind = np.zeros(ncell, dtype=np.int64)
         kind[cell_of] = np.where(n_ax == 0, np.where(ii == 0, 1, 2), 0)
-        # cell centre x (kind 0) from the coarse lines
-        xcell = np.zeros(ncell)
+        # the cell's bubble modes, condensed out (they cost no stable step: condensation only lowers the
+        # energy; a bilinear cell spanning the stiff layers locks in their bending, docs/farfield.md)
+        sa = 2.0 * ta - 1.0
+        sb = 2.0 * tb - 1.0
+        nmode = 4 + len(BUBBLES)
+        Wx = np.zeros((nf, 4, nmode))
+        Wx[:, :, :4] = W
+        for r, (ra, rb) in enumerate(((0, 0), (1, 0), (0, 1), (1, 1))):
+            for m_, (pa, pb) in enumerate(BUBBLES):
+                Wx[:, r, 4 + m_] = (1.0 - sa[:, ra] ** 2) ** pa * (1.0 - sb[:, rb] ** 2) ** pb
+        # the condensed matrix of every cell, tabulated over its clipped offset from the pole
         is_x = a_ax == 0
+        xe = n_ax == 0
         xl = coords[0][L[0][ca[is_x]]]
         xh = coords[0][L[0][ca[is_x] + 1]]
+        xcell = np.zeros(ncell)  # cell centre x (kind 0) from the coarse lines
         xcell[cell_of[is_x]] = 0.5 * (xl + xh)
         dface = np.abs(ff.geom[:, 4])
         lim = np.zeros(ncell)
-        lim[cell_of] = np.where(n_ax == 0, cap * margin, cap * dface)
-        # the three matrices of every cell
-        terms = np.zeros((ncell, 3, 12, 12))
-        geom = ff.geom.copy()
-        xf = geom[:, 2] + pxc  # face centre x for the a = x faces
-        evals = []
-        ds = np.array([margin, 2.0 * margin, 4.0 * margin])
-        for e in range(3):
-            g = geom.copy()
-            # kind 0: offset of the cell from the pole a = -1, 0, 1 [m]
-            g[is_x, 2] = (xf[is_x] - xcell[cell_of[is_x]]) + (e - 1.0)
-            # x-ends: |d| = margin, 2 margin, 4 margin with the sign of the face
-            xe = n_ax == 0
-            g[xe, 4] = np.sign(ff.geom[xe, 4]) * ds[e]
-            evals.append(g)
-        chunk = 20_000
-        for s0 in range(0, nf, chunk):
-            sl = slice(s0, s0 + chunk)
-            Kc = []
-            for g in evals:
+        lim[cell_of] = np.where(xe, cap * margin, cap * dface)
+        xf = ff.geom[:, 2] + pxc  # face centre x for the a = x faces
+        sgn = np.sign(ff.geom[:, 4])
+        lim_f = lim[cell_of]
+        terms = np.zeros((ncell, N_TABLE, 12, 12))
+        nx_ = Wx.shape[2]
+        for j, sj in enumerate(np.linspace(0.0, 1.0, N_TABLE)):
+            g = ff.geom.copy()
+            # kind 0: the cell's offset from the pole a = xc - px in [-lim, lim]
+            a = (2.0 * sj - 1.0) * lim_f
+            g[is_x, 2] = (xf[is_x] - xcell[cell_of[is_x]]) + a[is_x]
+            # x-ends: |d| in [margin, lim] with the sign of the face
+            g[xe, 4] = sgn[xe] * (margin + sj * (lim_f[xe] - margin))
+            Kc = np.zeros((ncell, 3 * nx_, 3 * nx_))
+            for s0 in range(0, nf, 20_000):
+                sl = slice(s0, s0 + 20_000)
                 sub = FarField(nodes[sl], ff.axes[sl], g[sl], ff.lame[sl], ff.pole, ff.sets, ff.node_shape)
                 Ke = face_stiffness(sub).reshape(-1, 4, 3, 4, 3)
-                Wl = W[sl]
-                Kc.append(np.einsum("frq,fricj,fcs->fqisj", Wl, Ke, Wl, optimize=True).reshape(-1, 12, 12))
-            km, k0, kp = Kc
-            xe = (n_ax[sl] == 0)[:, None, None]
-            # kind 0: K(a) = T0 + a T1 + a^2 T2 from a = -1, 0, 1
-            t0 = np.where(xe, 0.0, k0)
-            t1 = np.where(xe, 0.0, 0.5 * (kp - km))
-            t2 = np.where(xe, 0.0, 0.5 * (kp + km) - k0)
-            # x-ends: K(|d|) = |d| Ta + sgn Tb + Tc / |d| from |d| = m, 2m, 4m
-            A = np.column_stack([ds, np.ones(3), 1.0 / ds])
-            Ai = np.linalg.inv(A)
-            sg = np.sign(ff.geom[sl, 4])[:, None, None]
-            ta_ = Ai[0, 0] * km + Ai[0, 1] * k0 + Ai[0, 2] * kp
-            tb_ = (Ai[1, 0] * km + Ai[1, 1] * k0 + Ai[1, 2] * kp) * sg  # so that the sign multiplies it back
-            tc_ = Ai[2, 0] * km + Ai[2, 1] * k0 + Ai[2, 2] * kp
-            t0 = np.where(xe, ta_, t0)
-            t1 = np.where(xe, tb_, t1)
-            t2 = np.where(xe, tc_, t2)
-            np.add.at(terms, (cell_of[sl], 0), t0)
-            np.add.at(terms, (cell_of[sl], 1), t1)
-            np.add.at(terms, (cell_of[sl], 2), t2)
+                Wl = Wx[sl]
+                np.add.at(Kc, cell_of[sl], np.einsum("frq,fricj,fcs->fqisj", Wl, Ke, Wl, optimize=True)
+                          .reshape(-1, 3 * nx_, 3 * nx_))
+            terms[:, j] = condense(Kc, 12)
         P.sort_indices()
         cnt = np.diff(P.indptr)
         if cnt.max() > 4:
@@ -723,6 +763,14 @@ class CoarseFarField:
         return cls(bnodes=bn.astype(np.int64), P_idx=P_idx, P_w=P_w, PT_indptr=R.indptr.astype(np.int64),
                    PT_indices=R.indices.astype(np.int64), PT_w=R.data.astype(float), slot=slot, dinv=dinv, cells=cells, kind=kind, xc=xcell, lim=lim, terms=terms,
                    n_coarse=int(nc), lines=(L[0], L[1], L[2]), x_ends=(float(x[0]), float(x[-1])), margin=float(margin))
+
+    @staticmethod
+    def _z_lines(mesh: LayeredMesh, layers, fraction: float, pole_y: float | None) -> NDArray[np.int64]:
+        """Coarse z lines without the interface lines (the spacing rule of :meth:`of`)."""
+        (x0, x1), (y0, y1), _ = mesh.bounds
+        py = 0.5 * (y0 + y1) if pole_y is None else float(pole_y)
+        margin = pole_range(mesh)[0] - x0
+        return coarse_lines(mesh.z, fraction * min(py - y0, y1 - py, margin))
 
     def matrices(self, px: float) -> NDArray[np.float64]:
         """Cell matrices ``(ncell, 12, 12)`` [N/m] for the pole at ``x = px`` [m]."""
@@ -769,20 +817,80 @@ class CoarseFarField:
         return float(np.linalg.eigvalsh(T)[-1])
 
 
+def condense(K: NDArray, n: int) -> NDArray[np.float64]:
+    """Static condensation ``K_pp - K_pq K_qq^+ K_qp`` of the dofs after the first ``n`` (stack (nc, m, m)).
+
+    The pseudo-inverse drops bubble modes a cell cannot represent (no fine node inside it along
+    their direction, so they vanish at every node: zero rows and columns).
+    """
+    if K.shape[1] == n:
+        return K.copy()
+    Kpp, Kpq, Kqq = K[:, :n, :n], K[:, :n, n:], K[:, n:, n:]
+    scale = np.maximum(np.abs(np.diagonal(Kqq, axis1=1, axis2=2)).max(axis=1), 1e-300)[:, None, None]
+    Kqq_inv = np.linalg.pinv(Kqq / scale, rcond=1e-10, hermitian=True) / scale
+    out = Kpp - Kpq @ Kqq_inv @ np.swapaxes(Kpq, 1, 2)
+    return 0.5 * (out + np.swapaxes(out, 1, 2))
+
+
+def boundary_masses(mesh: LayeredMesh, layers, nodes: NDArray) -> NDArray[np.float64]:
+    """Lumped masses [kg] of the flat node indices ``nodes`` (each brick's mass in eighths to its corners)."""
+    mat = layers if isinstance(layers, MaterialArrays) else material_arrays(layers, "dynamic")
+    rho = np.asarray(mat.rho, dtype=float)[mesh.slab_layer]
+    mz = np.zeros(mesh.z.size)
+    mz[:-1] += 0.5 * rho * mesh.dz
+    mz[1:] += 0.5 * rho * mesh.dz
+    lx = np.zeros(mesh.x.size)
+    lx[:-1] += 0.5 * mesh.dx
+    lx[1:] += 0.5 * mesh.dx
+    ly = np.zeros(mesh.y.size)
+    ly[:-1] += 0.5 * mesh.dy
+    ly[1:] += 0.5 * mesh.dy
+    nny, nnx = mesh.y.size, mesh.x.size
+    k, rem = np.divmod(np.asarray(nodes, dtype=np.int64), nny * nnx)
+    j, i = np.divmod(rem, nnx)
+    return mz[k] * ly[j] * lx[i]
+
+
+def interface_step_cost(mesh: LayeredMesh, layers, a: CoarseFarField, b: CoarseFarField) -> float:
+    """Relative shortening of the explicit stable step by far field ``a`` against ``b`` (>= 0 when ``a`` costs).
+
+    ``omega^2`` of the bricks (:func:`pavement.explicit.stable_time_step` without safety) plus each far
+    field's largest eigenvalue (mid pole), the same sum the explicit solver's step uses.
+    """
+    from pavement.explicit import stable_time_step
+
+    lay = layers if not isinstance(layers, MaterialArrays) else None
+    if lay is None:
+        raise ValueError("interface_step_cost needs the layers, not MaterialArrays")
+    w2 = (2.0 / stable_time_step(mesh, lay, safety=1.0)) ** 2
+    px = 0.5 * sum(pole_range(mesh))
+    ka = a.omega2_max(boundary_masses(mesh, lay, a.bnodes), px)
+    kb = b.omega2_max(boundary_masses(mesh, lay, b.bnodes), px)
+    return float(1.0 - math.sqrt((w2 + kb) / (w2 + ka)))
+
+
 @njit(cache=True)
 def combine_cells(terms, kind, xc, lim, px, x0, x1, margin, out):
-    """Cell matrices for the pole at ``px`` (see :class:`CoarseFarField`) into ``out`` (ncell, 12, 12)."""
+    """Cell matrices for the pole at ``px`` (see :class:`CoarseFarField`) into ``out`` (ncell, 12, 12).
+
+    Linear interpolation in each cell's table ``terms[c]`` (nt, 12, 12) over its clipped offset
+    from the pole (kind 0: ``xc - px`` in ``[-lim, lim]``; x-ends: ``|d|`` in ``[margin, lim]``).
+    """
+    nt = terms.shape[1]
     for c in range(terms.shape[0]):
         if kind[c] == 0:
             a = min(max(xc[c] - px, -lim[c]), lim[c])
-            w0, w1, w2 = 1.0, a, a * a
+            s = 0.5 * (a / lim[c] + 1.0) if lim[c] > 0.0 else 0.5
         else:
             d = px - x0 if kind[c] == 1 else x1 - px
             d = min(max(d, margin), lim[c])
-            w0, w1, w2 = d, (-1.0 if kind[c] == 1 else 1.0), 1.0 / d
+            s = (d - margin) / (lim[c] - margin) if lim[c] > margin else 0.0
+        s *= nt - 1
+        j = min(int(s), nt - 2)
+        w = s - j
         for r in range(12):
-            for s in range(12):
-                out[c, r, s] = w0 * terms[c, 0, r, s] + w1 * terms[c, 1, r, s] + w2 * terms[c, 2, r, s]
+            for q in range(12):
+                out[c, r, q] = (1.0 - w) * terms[c, j, r, q] + w * terms[c, j + 1, r, q]
 
 
 @njit(cache=True, fastmath=True)

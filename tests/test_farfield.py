@@ -366,3 +366,46 @@ def test_far_field_no_late_time_growth():
     st = StaticSolver(m, layers, boundary="farfield", analysis="dynamic", pole=s.far_field.pole[:2],
                       far_field_operator=s.far_field_operator()).solve(f)
     assert np.abs(s.u - st.u).max() < 1e-6 * np.abs(st.u).max()
+
+
+def _study_quick_truck(position):
+    """The speed study's layout at quick resolution (13 x 4 m, fine band |y| < 1.35 m, Table 1 + natural
+    soil to 5.38 m, 2 640 elements) under the EQ1168G1's six static tyre loads (26.16 kN each,
+    0.233 x 0.160 m patches): rear axle over x = 6.5 m ("rear") or mid-wheelbase there ("mid")."""
+    from pavement.mesh import layered_mesh
+
+    m = layered_mesh((0.0, 13.0), 4.0, (0.15, 0.34, 0.20, 2.00, 2.69), ("asphalt", "base", "subbase", "subgrade", "natural_soil"),
+                     h_fine=0.25, h_max=1.0, h_surface=0.15, h_max_z=1.0, growth=1.5, fine_x=[(5.5, 7.5)],
+                     fine_y=[(-1.35, 1.35)], extension_from=2.69)
+    xr = 6.5 if position == "rear" else 3.7
+    xy = np.array([[xr + 5.6, 0.97], [xr + 5.6, -0.97], [xr, 1.095], [xr, 0.765], [xr, -0.765], [xr, -1.095]])
+    forces = np.full(6, 26160.0)
+    w = patch_weights(m, Patches(xy[:, 0], xy[:, 1], 0.23294, 0.16043, "rectangle", profile="uniform"))
+    f = np.zeros(m.node_shape[1:])
+    spread(w, -forces, f)
+    return m, f, F.clamp_pole(m, F.load_centroid(xy, forces)[0])
+
+
+@pytest.mark.parametrize("position, tol", [("rear", 0.02), ("mid", 0.05)])
+def test_coarse_far_field_matches_the_exact_elements_for_the_whole_truck(position, tol):
+    """The explicit solver's coarse far field (CoarseFarField, what a run starts from and carries the
+    load with) against the exact infinite elements, static, the whole truck on the speed study's narrow
+    layout (tyres 0.9 m from the sides): the deflection under the right rear outer tyre path within 2 %
+    (rear axle over the probe; measured -0.2 %) and 5 % (mid-wheelbase; measured -4.1 %) of the exact
+    elements with the same pole. Before the interface lines and condensed bubbles (docs/farfield.md)
+    the coarse far field was 9.4 % and 18 % stiff here (13 % and 27 % on the full-resolution layout).
+    The cells are built with their interface lines (interfaces=True): on this mesh they cost 1 % of the step."""
+    from pavement.static import StaticSolver
+
+    m, f, px = _study_quick_truck(position)
+    layers = table1_layers()
+    pole = (px, 0.0)
+    exact = solve_static(m, layers, f, boundary="farfield", analysis="dynamic", pole=pole, method="direct")
+    ffc = F.CoarseFarField.of(m, tuple(ly.long_term() for ly in layers), 0.0, interfaces=True)
+    mats = ffc.matrices(px)
+    coarse = StaticSolver(m, layers, boundary="farfield", analysis="dynamic", pole=pole,
+                          far_field_operator=lambda ub: -ffc.forces(np.asarray(ub).T, mats=mats).T).solve(f)
+    probe = ProbeSet(m, layers, [[6.5, -1.095, 0.0]])
+    ue = probe.displacement(exact.u)[0, 2]
+    uc = probe.displacement(coarse.u)[0, 2]
+    assert ue < 0 and abs(uc / ue - 1) < tol, (uc / ue, ue, uc)
