@@ -83,6 +83,10 @@ __all__ = [
     "load_centroid",
     "centroid_x",
     "coarse_lines",
+    "contrast_interfaces",
+    "condense",
+    "boundary_masses",
+    "interface_step_cost",
     "pre_step",
     "post_step",
 ]
@@ -506,19 +510,34 @@ class CoarseFarField:
     the mesh lines (the same along an edge two faces share, so the coarse field is continuous over
     the boundary), ``P`` interpolates bilinearly from them, ``D = diag(P^T 1)``. A coarse cell's
     element matrix is the exact far-field stiffness of its fine faces for fields bilinear on the cell
-    (Galerkin ``P_C^T K_F P_C`` summed over its faces: the layers' materials are kept). The force on
+    (Galerkin ``P_C^T K_F P_C`` summed over its faces: the layers' materials are kept; with the
+    bubble modes condensed out, see below). The force on
     the fine nodes is ``f = -P D^-1 K_c D^-1 P^T u``: ``S = P D^-1 P^T`` is a symmetric average
-    (``S 1 = 1``), so the operator is ``S^T K S`` (symmetric positive semi-definite, exact for
-    fields bilinear on the cells, blind to patterns shorter than a cell: the bricks carry those, the
-    dashpots absorb them).
+    (``S 1 = 1``), so the operator is ``S^T K S`` (symmetric positive semi-definite, blind to
+    patterns shorter than a cell: the bricks carry those, the dashpots absorb them).
 
     Why a moving pole: the elements are accurate when the pole is near the load (a pole 4 m from a
     tyre made the static deflection 9 % low), so for a travelling load the pole follows it along
-    ``x``. A cell's matrix is an exact quadratic in its offset from the pole, ``T0 + a T1 + a^2 T2``
-    (bottom, y-faces; ``a`` clipped to ``+-CAP |d|``: far from the load the far field carries
-    little, and an unclipped offset of 100 m made those cells stiff enough to shorten the step),
-    and ``|d| T0 + sign(d) T1 + T2 / |d|`` in its normal offset for the x-ends (``|d|`` kept in
-    ``[margin, CAP margin]``, see :func:`pole_range`); :meth:`matrices` combines them for a pole.
+    ``x``. A cell's matrix depends on its offset from the pole ``a = x_c - p_x`` (bottom, y-faces;
+    clipped to ``+-CAP |d|``: far from the load the far field carries little, and an unclipped offset
+    of 100 m made those cells stiff enough to shorten the step) or on its normal offset ``|d|``
+    (x-ends, kept in ``[margin, CAP margin]``, see :func:`pole_range`); it is tabulated at
+    :data:`N_TABLE` offsets and :meth:`matrices` interpolates linearly (a convex combination of
+    positive semi-definite matrices stays so; 17 points were 0.8 % stiffer than the exact offset).
+
+    Why not plain bilinear cells (issue 9): the whole truck on the speed study's 4 m wide layout,
+    tyres 0.9 m from the sides, made the coarse far field 13 % (rear axle over the probe) and 27 %
+    (mid-wheelbase) stiffer than the exact elements. Nearly all of it came from the side faces, and
+    it is locking: a coarse cell spanning the stiff bound layers (2.5-5 GPa) and the soil (80 MPa)
+    forces a through-thickness strain into the stiff layers that the real field puts in the soil, and
+    a bilinear cell across a bending plate carries parasitic shear. Two cures: coarse z lines at every
+    interface where the shear modulus jumps more than :data:`INTERFACE_CONTRAST` (kept only where
+    they shorten the step by at most :data:`INTERFACE_STEP_COST`: a thin stiff top cell raises the
+    far field's largest eigenvalue), and the cell's bubble modes :data:`BUBBLES`
+    (``1 - s_a^2``, ``1 - s_b^2`` and their product on the cell's local coordinates) condensed out of
+    its Galerkin matrix (:func:`condense`), which only lowers the energy and so cannot shorten the
+    step. The cell is then no stiffer than the exact elements for fields bilinear on it (it is
+    softer by what the bubbles relax).
 
     Attributes
     ----------
@@ -542,8 +561,9 @@ class CoarseFarField:
     xc, lim : ndarray (ncell,)
         Cell centre ``x`` [m] (kind 0) and the clip of its offset (kind 0) or the upper bound of
         ``|d|`` (kinds 1, 2) [m].
-    terms : ndarray (ncell, 3, 12, 12)
-        The three matrices of each cell [N/m] (dof ``3 q + c``, corner ``q``).
+    terms : ndarray (ncell, N_TABLE, 12, 12)
+        Each cell's condensed matrix [N/m] (dof ``3 q + c``, corner ``q``) at :data:`N_TABLE` offsets
+        from the pole, evenly spaced over ``[-lim, lim]`` (kind 0) or ``[margin, lim]`` (x-ends).
     n_coarse : int
     lines : tuple of ndarray
         Coarse line indices along x, y, z.
