@@ -89,7 +89,7 @@ def build_vehicle(scn: Scenario):
         contacts = [ContactMap(**{k: v for k, v in dataclasses.asdict(c).items() if v is not None}) for c in fc.contacts]
         return FmuVehicle(fc.path, causality=fc.causality, contacts=contacts, outputs=dict(fc.outputs),
                           start_values=dict(fc.start_values), speed=speed, x0=x0 + fc.reference_offset_x,
-                          y0=y0 + fc.reference_offset_y, step_multiple=fc.step_multiple)
+                          y0=y0 + fc.reference_offset_y, **fc.vehicle_options())
     from vehicle_models import params as P
 
     if vc.model == "quarter_car" or vc.kind == "quarter_car":
@@ -339,6 +339,8 @@ def build_simulation(scn: Scenario, *, check_memory: bool = True, static_analysi
         road = two_track_table(scn.road.roughness, scn.road.seed, scn.road.tracks, track_width(scn, vehicle),
                                x_lo - scn.run.approach - 10.0, x_hi + 10.0)
     every = scn.vehicle.fmu.step_multiple if scn.vehicle.kind == "fmu" else 1
+    if hasattr(vehicle, "set_communication_step"):  # an FMU settles with the run's communication step
+        vehicle.set_communication_step(float(pavement.dt) * every)
     n_steps = int(math.ceil(scn.duration_s / pavement.dt - 1e-9))
     if scn.coupling.mode == "one_way":
         # the indirect method: the vehicle on a rigid road first (lazily, on first need), its forces replayed

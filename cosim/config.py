@@ -72,13 +72,27 @@ Schema (SI units; defaults in brackets; "req." = required)
                          aspect = 0.8712/0.6 (L/W, 0.05..20; PCA rectangle), profile = "uniform"|"bowl",
                          bowl_peak_ratio = 2/0.7 (1..20), bowl_radius = 0.25 (0 < r <= 1)
       [vehicle.fmu]      (req. when kind = "fmu")
-        path (req., existing file), causality = "motion" | "force", step_multiple = 1 (>=1),
+        path (req., existing file), causality = "motion" | "force",
         reference_offset_x = 0.0, reference_offset_y = 0.0 [m]
+        FMU-vehicle options (vehicle_models.fmu_options.FMU_OPTIONS, the FmuVehicle keywords):
+        step_multiple = 1 (1..1e6): hint: step the FMU every n pavement steps
+        equilibrium = "settle" | "initial": run to rest on the fixed surface | the FMU starts at rest by itself
+        settle_time [s] (0..1e4; [30 for "settle", 0 for "initial"]): longest settling run
+        settle_step [s] (0 < h <= 1; [the run's communication step; before it is known the FMU's default-
+                    experiment step, at most 1 ms, halved on divergence]): communication step while settling
+        settle_tol = 1e-9 (0 <= tol < 1): relative contact-force spread over one window that counts as settled
+        settle_window = 0.5 [s] (0 < w <= 1e3): settling window, longer than the slowest vehicle period
+        outputs_from = "static" | "fmu": outputs as changes from the last static equilibrium | as the FMU gives them
+        strict = false: FMPy validation problems are errors (else warnings, listed once)
+        instance_name = [the model name]: FMI instance name
+        fmu_logging = false: the FMU's log messages (FMI loggingOn) to the Python logger
+        me_rtol = 1e-8 (0 < rtol <= 1e-2): CVODE relative tolerance of model-exchange-only FMUs
         [vehicle.fmu.start_values]  name = number | bool | string
         [vehicle.fmu.outputs]       our_name (cg_z, cg_az, pitch, roll, ...) = "fmu variable"
         [[vehicle.fmu.contacts]]    (>= 1) name (req.), x_offset, y_offset [m] (req.),
             motion: input_z (req.), input_vz, output_force (req.)
-            force:  input_force (req.), output_z (req.), output_vz, stiffness [N/m] (req.), damping [N s/m] (req.)
+            force:  input_force (req.), output_z (req.), output_vz, z_offset = 0.0 [m] (-radius when output_z
+                    is the wheel centre), stiffness [N/m] (req.), damping [N s/m] (req.)
             pressure = 0.7e6 [Pa], width = 0.22 [m]
     [run]
       speed [m/s] | speed_kmh (exactly one, >= 0), duration [s] | distance [m] (exactly one, > 0)
@@ -133,6 +147,7 @@ from cosim.schema import (  # the schema machinery: value specs, parsing, dumpin
     Prony,
     Scalar,
     ScenarioError,
+    Spec,
     Str,
     Table,
     TableArray,
@@ -144,6 +159,7 @@ from cosim.schema import (  # the schema machinery: value specs, parsing, dumpin
     suggest,
 )
 from cosim.toml_writer import dump_table
+from vehicle_models.fmu_options import FMU_OPTIONS, OPTION_NAMES, Option
 
 logger = logging.getLogger(__name__)
 
@@ -156,6 +172,7 @@ __all__ = [
     "SolverConfig",
     "TyreConfig",
     "FmuContactConfig",
+    "FmuOptionsConfig",
     "FmuConfig",
     "VehicleConfig",
     "RunConfig",
@@ -545,6 +562,7 @@ class FmuContactConfig:
     input_force: str | None = spec_field(_VARNAME)
     output_z: str | None = spec_field(_VARNAME)
     output_vz: str | None = spec_field(_VARNAME)
+    z_offset: float = spec_field(Num(lo=-1e3, hi=1e3, unit="m"), 0.0)
     stiffness: float | None = spec_field(Num(lo=0.0, lo_open=True, unit="N/m"))
     damping: float | None = spec_field(Num(lo=0.0, unit="N s/m"))
     pressure: float = spec_field(Num(lo=0.0, lo_open=True, unit="Pa"), 0.7e6)
@@ -559,19 +577,47 @@ _CONTACT_KEYS = {
 }
 
 
+def _option_spec(o: Option) -> Spec:
+    """The scenario spec of one FMU-vehicle option (:data:`vehicle_models.fmu_options.FMU_OPTIONS`)."""
+    if o.kind == "choice":
+        return Choice(o.choices)
+    if o.kind == "bool":
+        return Bool()
+    if o.kind == "str":
+        return Str()
+    return Num(integer=o.kind == "int", lo=o.lo, hi=o.hi, lo_open=o.lo_open, hi_open=o.hi_open, unit=o.unit)
+
+
+#: the [vehicle.fmu] keys of the FMU-vehicle options, built from their one definition
+FmuOptionsConfig = dataclasses.make_dataclass(
+    "FmuOptionsConfig",
+    [(o.name, Any, spec_field(_option_spec(o), o.default, doc=o.doc)) for o in FMU_OPTIONS],
+    frozen=True,
+)
+FmuOptionsConfig.__module__ = __name__
+FmuOptionsConfig.__doc__ = "The FMU-vehicle options of ``[vehicle.fmu]`` (:data:`vehicle_models.fmu_options.FMU_OPTIONS`)."
+
+
 @dataclass(frozen=True)
-class FmuConfig:
-    """A co-simulation FMU vehicle (:mod:`vehicle_models.fmu_vehicle`)."""
+class FmuConfig(FmuOptionsConfig):
+    """A co-simulation or model-exchange FMU vehicle (:mod:`vehicle_models.fmu_vehicle`).
+
+    Its own fields plus the options of :class:`FmuOptionsConfig`; :meth:`vehicle_options`
+    gives those as the keyword arguments of :class:`~vehicle_models.fmu_vehicle.FmuVehicle`.
+    """
 
     path: Path = spec_field(File(), required=True, doc="path to the .fmu file")
     causality: str = spec_field(Choice(("motion", "force")), "motion")
-    step_multiple: int = spec_field(Num(integer=True, lo=1), 1)
     reference_offset_x: float = spec_field(Num(unit="m"), 0.0)
     reference_offset_y: float = spec_field(Num(unit="m"), 0.0)
     start_values: tuple[tuple[str, Any], ...] = spec_field(Map(Scalar(), identifier_keys=False), ())
     outputs: tuple[tuple[str, str], ...] = spec_field(Map(_VARNAME), ())
     contacts: tuple[FmuContactConfig, ...] = spec_field(TableArray(FmuContactConfig, min_len=1), required=True,
                                                 doc="[[vehicle.fmu.contacts]] entries")
+
+    def vehicle_options(self) -> dict[str, Any]:
+        """``{option: value}`` of every FMU-vehicle option (``None``: derived at run time)."""
+        return {name: getattr(self, name) for name in OPTION_NAMES}
 
     @classmethod
     def resolve_fields(cls, vals: dict, key: str, ctx: ParseContext) -> None:

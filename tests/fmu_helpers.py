@@ -36,6 +36,8 @@ __all__ = [
     "CAR_B",
     "quarter_car_source",
     "model_exchange_source",
+    "STIFF",
+    "stiff_euler_source",
     "build_test_fmu",
     "copy_without_binary",
     "copy_as_model_exchange_only",
@@ -192,6 +194,62 @@ def model_exchange_source(class_name: str) -> str:
             def get_continuous_state_derivatives(self):
                 self.derx = -self.k * self.x
                 return [self.derx]
+        """)
+
+
+STIFF = dict(m=500.0, f=120.0, zeta=0.04)
+"""The stiff test FMU: natural frequency 120 Hz, damping ratio 4 %."""
+
+
+def stiff_euler_source(class_name: str, *, m: float, f: float, zeta: float, default_step: float = 2e-3) -> str:
+    """A stiff, lightly damped one-mass FMU with a fixed-step forward-Euler solver (PythonFMU, FMI 2.0).
+
+    The failure mode of a tool-exported FMU whose internal solver takes one
+    explicit Euler step per communication step (as OpenModelica's default
+    co-simulation solver does): the mass ``m`` on a bilateral spring-damper
+    ``k = m (2 pi f)^2``, ``c = 2 zeta sqrt(k m)`` to the surface input::
+
+        m z'' = F - m g,   F = k (z_r - z) + c (v_r - v)   (output ``tyre.fz``, force on the mass)
+
+    Forward Euler is stable only for ``h < 2 zeta / omega`` (1.06e-4 s for
+    120 Hz, 4 %). Inputs ``tyre.z``, ``tyre.vz``; outputs ``tyre.fz``,
+    ``cg_z`` = ``z``; parameters ``m, k, c, g, z0, v0``. The default
+    experiment's step is ``default_step`` (an OpenModelica export writes one).
+    """
+    w = 2.0 * 3.141592653589793 * f
+    k = m * w * w
+    c = 2.0 * zeta * (k * m) ** 0.5
+    return textwrap.dedent(f"""\
+        from pythonfmu import Fmi2Slave, Fmi2Causality as C, Fmi2Variability as V, Real
+        from pythonfmu.default_experiment import DefaultExperiment
+
+
+        class {class_name}(Fmi2Slave):
+            description = "stiff lightly damped mass, forward Euler at the communication step"
+            default_experiment = DefaultExperiment(start_time=0.0, stop_time=1.0, step_size={default_step!r})
+
+            def __init__(self, **kwargs):
+                super().__init__(**kwargs)
+                self.m, self.k, self.c, self.g = {m!r}, {k!r}, {c!r}, 9.81
+                self.z0, self.v0 = 0.0, 0.0
+                self.z, self.v, self.zr, self.vr = 0.0, 0.0, 0.0, 0.0
+                for name in ("m", "k", "c", "g", "z0", "v0"):
+                    self.register_variable(Real(name, causality=C.parameter, variability=V.fixed))
+                self.register_variable(Real("tyre.z", causality=C.input, start=0.0, getter=lambda: self.zr, setter=lambda x: setattr(self, "zr", x)), nested=False)
+                self.register_variable(Real("tyre.vz", causality=C.input, start=0.0, getter=lambda: self.vr, setter=lambda x: setattr(self, "vr", x)), nested=False)
+                self.register_variable(Real("tyre.fz", causality=C.output, getter=self._force), nested=False)
+                self.register_variable(Real("cg_z", causality=C.output, getter=lambda: self.z))
+
+            def _force(self):
+                return self.k * (self.zr - self.z) + self.c * (self.vr - self.v)
+
+            def exit_initialization_mode(self):
+                self.z, self.v = self.z0, self.v0
+
+            def do_step(self, current_time, step_size):
+                a = self._force() / self.m - self.g
+                self.z, self.v = self.z + step_size * self.v, self.v + step_size * a
+                return True
         """)
 
 

@@ -190,7 +190,7 @@ def test_static_sag_series_springs(fmus, kind, ground):
     car = CAR_A
     kp = KP if ground == "winkler" else None
     ref = static_state(car, kp)
-    veh = make(fmus, f"{kind}_a", car, settle_tol=1e-10)
+    veh = make(fmus, f"{kind}_a", car, settle_tol=1e-10, outputs_from="fmu")
     try:
         s = np.zeros(1)
         for _ in range(10):
@@ -557,14 +557,35 @@ def test_error_no_binary_for_platform(fmus, tmp_path):
         _motion(nobin)
 
 
-def test_error_validation_problems(fmus):
-    """PythonFMU 0.7 omits ModelStructure/InitialUnknowns; FMPy's validation catches it."""
-    with pytest.raises(FmuError, match="(?s)fails FMPy's validation .*InitialUnknowns"):
-        _motion(fmus["unfixed"])
-    v = _motion(fmus["unfixed"], validate=False)  # usable on request
+def test_validation_problems_are_warnings_listed_once(fmus, caplog):
+    """PythonFMU 0.7 omits ModelStructure/InitialUnknowns: FMPy's validation reports it, the FMU stays usable.
+
+    Real failure mode: the FMU as PythonFMU writes it. Lenient (default): one
+    warning listing the problem, logged once per file however many vehicles
+    open it; the FMU runs. ``strict=True``: an error naming the problem and
+    the switch. No message tells the user to pass a keyword a scenario
+    file cannot give.
+    """
+    import logging
+
+    from vehicle_models import fmu_description
+
+    fmu_description._WARNED.clear()
+    with caplog.at_level(logging.WARNING, logger="vehicle_models"):
+        v = _motion(fmus["unfixed"])
+        w = _motion(fmus["unfixed"])
+    warnings = [r for r in caplog.records if "FMPy's validation" in r.getMessage()]
+    assert len(warnings) == 1
+    assert "InitialUnknowns" in warnings[0].getMessage() and "strict = true" in warnings[0].getMessage()
+    assert v.validation_problems and v.validation_problems == w.validation_problems
     v.initialize(0.0)
     v.step(0.0, 1e-3)
     v.terminate()
+    w.terminate()
+    with pytest.raises(FmuError, match="(?s)fails FMPy's validation .*strict = true makes them errors.*InitialUnknowns") as exc:
+        _motion(fmus["unfixed"], strict=True)
+    assert "validate=False" not in str(exc.value)
+    assert _motion(fmus["motion_a"], strict=True).validation_problems == ()
 
 
 def test_error_refused_step(fmus):
@@ -786,7 +807,7 @@ def test_exported_fmu_mapping_and_checkpoint(exported):
         np.testing.assert_array_equal(run(20), a)
         text = inspect_fmu(path)
         cfg = tomllib.loads(text[text.index("[vehicle.fmu]") :])["vehicle"]["fmu"]
-        assert '# equilibrium = "initial"' in text
+        assert cfg["equilibrium"] == "initial"  # our exported FMUs start at rest: the template says so
         assert [c["name"] for c in cfg["contacts"]] == list(ref.contact_names)
         np.testing.assert_allclose(
             [[c["x_offset"], c["y_offset"]] for c in cfg["contacts"]], ref.system.contact_offsets, rtol=1e-15

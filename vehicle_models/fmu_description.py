@@ -7,10 +7,13 @@ problem is an :class:`FmuError` naming the file and what to do.
 
 from __future__ import annotations
 
+import logging
 import os
 import zipfile
 from pathlib import Path
 from typing import Any
+
+logger = logging.getLogger(__name__)
 
 __all__ = ["FmuError", "REAL_TYPES", "binary_names", "check_cosimulation", "check_platform", "fmu_label",
            "open_model_description", "validate_fmu_file", "variable_listing"]
@@ -93,16 +96,60 @@ def check_platform(path: Path, md: Any) -> None:
     )
 
 
-def validate_fmu_file(path: Path) -> None:
+_WARNED: set[tuple[str, int, int]] = set()
+
+
+def validate_fmu_file(path: Path, *, strict: bool = False) -> list[str]:
+    """FMPy's validation problems of an FMU: warnings, or errors with ``strict``.
+
+    The checks that make an FMU unusable (not a zip, unreadable
+    ``modelDescription.xml``, no binary for this platform, mapped variables
+    missing or of the wrong causality or type) are the adapter's own and
+    always errors. Everything else FMPy's ``validate_fmu`` reports (naming
+    conventions, missing ``InitialUnknowns``, schema details) leaves the FMU
+    usable: it is logged as one warning per file and process (listing every
+    problem) and returned.
+
+    Parameters
+    ----------
+    path : Path
+        The ``.fmu`` file.
+    strict : bool
+        Raise instead of warning (``[vehicle.fmu] strict = true``).
+
+    Returns
+    -------
+    list of str
+        The problems (empty: valid).
+
+    Raises
+    ------
+    FmuError
+        With ``strict`` and any problem.
+    """
     from fmpy.validation import validate_fmu
 
-    problems = validate_fmu(str(path))
-    if problems:
-        listing = "\n  - ".join(problems)
+    try:
+        problems = [str(p) for p in validate_fmu(str(path))]
+    except Exception as exc:  # noqa: BLE001 - FMPy's validator itself failed: report it like a problem
+        problems = [f"FMPy's validator could not run: {exc}"]
+    if not problems:
+        return problems
+    listing = "\n  - ".join(problems)
+    if strict:
         raise FmuError(
-            f"{fmu_label(path)} fails FMPy's validation ({len(problems)} problem(s)):\n  - {listing}\n"
-            "(pass validate=False to use it anyway)"
+            f"{fmu_label(path)} fails FMPy's validation ({len(problems)} problem(s)); "
+            f"[vehicle.fmu] strict = true makes them errors:\n  - {listing}"
         )
+    st = path.stat()
+    key = (str(path.resolve()), st.st_size, st.st_mtime_ns)
+    if key not in _WARNED:
+        _WARNED.add(key)
+        logger.warning(
+            "%s: FMPy's validation reports %d problem(s) that leave the FMU usable (strict = true makes "
+            "them errors):\n  - %s", fmu_label(path), len(problems), listing
+        )
+    return problems
 
 
 REAL_TYPES = {"Real", "Float64"}

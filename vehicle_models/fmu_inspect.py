@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from .fmu_description import REAL_TYPES, binary_names, open_model_description
+from .fmu_options import template_lines
 
 __all__ = ["inspect_fmu"]
 
@@ -102,7 +103,8 @@ def inspect_fmu(path: str | os.PathLike) -> str:
     else:
         lines.append("default experiment: none")
     problems = validate_fmu(str(p))
-    lines.append("validation: " + ("ok" if not problems else f"{len(problems)} problem(s)"))
+    lines.append("validation: " + ("ok" if not problems else (
+        f"{len(problems)} problem(s) (warnings: the FMU stays usable; [vehicle.fmu] strict = true makes them errors)")))
     lines += [f"  - {pr}" for pr in problems]
 
     def unit(v: Any) -> str:
@@ -157,11 +159,8 @@ def _toml_template(p: Path, md: Any) -> str:
         "[vehicle.fmu]",
         f'path = "{p.name}"',
         f'causality = "{causality}"   # "motion": the FMU contains its tyres; "force": the tyres live in the coupling',
-        "step_multiple = 1  # hint: step the FMU every n pavement steps",
-        "# FmuVehicle options (keyword arguments; in a scenario only where its schema has them):",
-        f'# equilibrium = "{"initial" if generated else "settle"}"   # "settle": run to rest on the fixed surface; '
-        '"initial": the FMU starts at rest',
-        "# settle_time = 30.0",
+        "# FMU-vehicle options (vehicle_models.fmu_options; commented: the default):",
+        *template_lines({"equilibrium": '"initial"'} if generated else None),
         "",
         "[vehicle.fmu.outputs]",
     ]
@@ -220,7 +219,7 @@ def _toml_template(p: Path, md: Any) -> str:
                 f'output_vz = "{c}.vz"' if f"{c}.vz" in outs else "# output_vz = ...  (else finite difference)"
             )
             lines += [
-                "# z_offset = 0.0   # FmuVehicle option: -radius if output_z is the wheel centre",
+                "# z_offset = 0.0   # -radius if output_z is the wheel centre [m]",
                 f"stiffness = {const(c + '.stiffness') or 1.0e6!r}   # tyre law of the coupling [N/m]",
                 f"damping = {const(c + '.damping') or 2.0e3!r}",
             ]

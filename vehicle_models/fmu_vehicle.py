@@ -95,6 +95,7 @@ one FMU in one process keep separate states even when the FMU says
 
 from __future__ import annotations
 
+import inspect
 import logging
 import math
 import os
@@ -121,9 +122,10 @@ from .fmu_description import (
     variable_listing,
 )
 from .fmu_inspect import inspect_fmu  # noqa: F401  (re-exported: the inspection lives in fmu_inspect)
+from .fmu_options import FMU_OPTIONS, OPTION_NAMES, check_options, describe_option
 from .interfaces import Causality, TyreSet
 
-__all__ = ["FmuError", "ContactMap", "FmuVehicle", "inspect_fmu", "fmu_vehicle_from_config"]
+__all__ = ["FmuError", "ContactMap", "FmuVehicle", "inspect_fmu", "config_keys", "fmu_vehicle_from_config"]
 
 logger = logging.getLogger(__name__)
 
@@ -195,6 +197,10 @@ _MOTION_FIELDS = ("input_z", "input_vz", "output_force")
 _FORCE_FIELDS = ("input_force", "output_z", "output_vz")
 
 
+class _Diverged(Exception):
+    """Settling diverged (internal: the message says how)."""
+
+
 # --------------------------------------------------------------------------- fast real I/O
 class _RealIO:
     """Pre-built value-reference and value buffers for repeated get/set of doubles."""
@@ -251,30 +257,19 @@ class FmuVehicle:
         + x_offset``).
     x0, y0 : float
         Reference-point position at ``t = 0`` [m].
-    step_multiple : int
-        Hint for the master: step this FMU every ``step_multiple`` pavement
-        steps (``step`` accepts whatever ``dt`` it is given).
-    equilibrium : {"settle", "initial"}
-        How :meth:`static_equilibrium` finds the rest state (module docstring).
-    settle_time : float or None
-        Longest settling run [s]; default 30 s for ``"settle"``, 0 for ``"initial"``.
-    settle_dt : float
-        Communication step while settling [s] (must be accepted by the FMU).
-    settle_tol : float
-        Relative spread of the contact forces over one window that counts as settled.
-    settle_window : float
-        Window length [s]; longer than the slowest vehicle period.
-    validate : bool
-        Run FMPy's ``validate_fmu`` and refuse the FMU if it reports problems.
-    instance_name : str, optional
-        FMI instance name (default: the model name).
+    **options
+        The FMU-vehicle options of :data:`vehicle_models.fmu_options.FMU_OPTIONS`
+        (the ``[vehicle.fmu]`` keys of a scenario; values checked there):
+
+{options}
 
     Raises
     ------
     FmuError
         Before any run, for: a missing file, a file that is not a zip or has
         no ``modelDescription.xml``, an FMU without co-simulation interface or
-        without a binary for this platform, validation problems, a mapped
+        without a binary for this platform, FMPy validation problems with
+        ``strict=True`` (else they are warnings), a mapped
         variable that does not exist (the message lists the FMU's inputs,
         outputs and parameters), of the wrong causality, type or
         variability, a contact mapping incomplete for the causality.
@@ -291,34 +286,23 @@ class FmuVehicle:
         speed: float = 0.0,
         x0: float = 0.0,
         y0: float = 0.0,
-        step_multiple: int = 1,
-        equilibrium: str = "settle",
-        settle_time: float | None = None,
-        settle_dt: float = 1e-3,
-        settle_tol: float = 1e-9,
-        settle_window: float = 0.5,
-        validate: bool = True,
-        instance_name: str | None = None,
+        **options: Any,
     ) -> None:
         if causality not in ("motion", "force"):
             raise ValueError(f"FmuVehicle causality = {causality!r} is not one of ['force', 'motion']")
-        if equilibrium not in ("settle", "initial"):
-            raise ValueError(f"FmuVehicle equilibrium = {equilibrium!r} is not one of ['initial', 'settle']")
-        if not isinstance(step_multiple, (int, np.integer)) or step_multiple < 1:
-            raise ValueError(f"FmuVehicle step_multiple = {step_multiple!r} must be an integer >= 1")
         for name, v, lo, hi in (("speed", speed, -100.0, 100.0), ("x0", x0, -1e6, 1e6), ("y0", y0, -1e6, 1e6)):
             if not (math.isfinite(float(v)) and lo <= float(v) <= hi):
                 raise ValueError(f"FmuVehicle {name} = {v!r} is outside the allowed range [{lo:g}, {hi:g}]")
+        opts = check_options(options)
+        #: the keywords this vehicle was built from (a worker process can build the same one from them)
+        self.keywords: dict[str, Any] = dict(
+            path=str(path), causality=causality, contacts=tuple(contacts), outputs=dict(outputs or {}),
+            start_values=dict(start_values or {}), speed=float(speed), x0=float(x0), y0=float(y0), **opts
+        )
+        equilibrium = opts["equilibrium"]
+        settle_time = opts["settle_time"]
         if settle_time is None:
             settle_time = 30.0 if equilibrium == "settle" else 0.0
-        for name, v, lo, hi in (
-            ("settle_time", settle_time, 0.0, 1e4),
-            ("settle_dt", settle_dt, 1e-9, 1.0),
-            ("settle_tol", settle_tol, 0.0, 1.0),
-            ("settle_window", settle_window, 1e-6, 1e3),
-        ):
-            if not (math.isfinite(float(v)) and lo <= float(v) <= hi):
-                raise ValueError(f"FmuVehicle {name} = {v!r} is outside the allowed range [{lo:g}, {hi:g}]")
         contacts = list(contacts)
         if not contacts:
             raise ValueError("FmuVehicle contacts is empty: give at least one ContactMap")
@@ -331,17 +315,24 @@ class FmuVehicle:
         self.contact_names: tuple[str, ...] = tuple(names)
         self.contacts: tuple[ContactMap, ...] = tuple(contacts)
         self.speed, self.x0, self.y0 = float(speed), float(x0), float(y0)
-        self.step_multiple = int(step_multiple)
+        self.step_multiple = int(opts["step_multiple"])
         self.equilibrium = equilibrium
-        self.settle_time, self.settle_dt = float(settle_time), float(settle_dt)
-        self.settle_tol, self.settle_window = float(settle_tol), float(settle_window)
-        self.instance_name = instance_name or self._md.modelName
+        self.settle_time = float(settle_time)
+        self.settle_step: float | None = opts["settle_step"]
+        self.settle_tol, self.settle_window = float(opts["settle_tol"]), float(opts["settle_window"])
+        self.outputs_from: str = opts["outputs_from"]
+        self.strict = bool(opts["strict"])
+        self.fmu_logging = bool(opts["fmu_logging"])
+        self.me_rtol = float(opts["me_rtol"])
+        self.instance_name = opts["instance_name"] or self._md.modelName
+        #: the run's communication step [s] (:meth:`set_communication_step`; ``None`` until the run sets it)
+        self.communication_step: float | None = None
 
         md = self._md
         check_cosimulation(self.path, md)
         check_platform(self.path, md)
-        if validate:
-            validate_fmu_file(self.path)
+        #: FMPy's validation problems (warnings; errors with ``strict``)
+        self.validation_problems: tuple[str, ...] = tuple(validate_fmu_file(self.path, strict=self.strict))
         self.fmi3 = md.fmiVersion.startswith("3")
         cs = md.coSimulation
         self.model_name: str = md.modelName
@@ -422,6 +413,7 @@ class FmuVehicle:
         self._vz = np.zeros(n)
         self._handles: list[Any] = []
         self._in_step_mode = False
+        self._out_ref = np.zeros(len(self._out_named))  # mapped outputs at the last static equilibrium
 
     # ------------------------------------------------------------------ mapping helpers
     def _label(self) -> str:
@@ -516,12 +508,12 @@ class FmuVehicle:
                 from fmpy.fmi3 import FMU3Slave
 
                 fmu = FMU3Slave(**common)
-                fmu.instantiate()
+                fmu.instantiate(loggingOn=self.fmu_logging, logMessage=self._fmi3_log)
             else:
                 from fmpy.fmi2 import FMU2Slave
 
                 fmu = FMU2Slave(**common)
-                fmu.instantiate()
+                fmu.instantiate(callbacks=self._fmi2_callbacks(), loggingOn=self.fmu_logging)
                 fmu.setupExperiment(startTime=start_time)
         except Exception as exc:
             raise FmuError(f"{self._label()}: instantiation failed: {exc}") from exc
@@ -552,6 +544,48 @@ class FmuVehicle:
         if self.causality == "force":
             self._z = self._read_z()
             self._vz = self._io_vz.get() if self._io_vz.n else np.zeros(len(self.contacts))
+
+    # FMU log messages -> the Python logger (FMPy's default callbacks print)
+    _LOG_LEVELS = (logging.DEBUG, logging.WARNING, logging.WARNING, logging.ERROR, logging.ERROR, logging.DEBUG)
+
+    def _fmu_log(self, status: int, category: bytes | None, message: bytes | None) -> None:
+        level = self._LOG_LEVELS[status] if 0 <= status < len(self._LOG_LEVELS) else logging.ERROR
+        if level == logging.DEBUG and self.fmu_logging:
+            level = logging.INFO
+        text = (message or b"").decode("utf-8", "replace")
+        cat = (category or b"").decode("utf-8", "replace")
+        logger.log(level, "%s [%s] %s", self._label(), cat, text)
+
+    def _fmi3_log(self, _env: Any, status: int, category: bytes, message: bytes) -> None:
+        self._fmu_log(int(status), category, message)
+
+    def _fmi2_callbacks(self) -> Any:
+        from fmpy.fmi2 import (
+            fmi2CallbackAllocateMemoryTYPE,
+            fmi2CallbackFreeMemoryTYPE,
+            fmi2CallbackFunctions,
+            fmi2CallbackLoggerTYPE,
+        )
+        from fmpy.fmi2 import calloc as fmi_calloc
+        from fmpy.fmi2 import free as fmi_free
+
+        def log(_component: Any, _instance: bytes, status: int, category: bytes, message: bytes) -> None:
+            self._fmu_log(int(status), category, message)
+
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(log)
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(fmi_calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(fmi_free)
+        try:  # FMPy's proxy formats the variadic message before it reaches Python
+            from ctypes import byref
+
+            from fmpy.logging import addLoggerProxy
+
+            addLoggerProxy(byref(cb))
+        except Exception:  # noqa: BLE001 - without the proxy the unformatted message is logged
+            logger.debug("FMPy logger proxy not available", exc_info=True)
+        self._log_callback = cb  # kept alive as long as the instance
+        return cb
 
     def _set_start_values(self) -> None:
         fmu = self._fmu
@@ -750,10 +784,34 @@ class FmuVehicle:
             self._vz = self._io_vz.get() if self._io_vz.n else (z - self._z) / dt
             self._z = z
 
+    def set_communication_step(self, dt: float) -> None:
+        """The run's communication step [s]: the default settling step from now on.
+
+        The coupled run calls this once the pavement's step is known
+        (``dt * step_multiple``). An FMU that cannot handle variable
+        communication steps and has already stepped with another step is
+        re-instantiated at the next :meth:`static_equilibrium`.
+        """
+        dt = float(dt)
+        if not (dt > 0.0 and math.isfinite(dt)):
+            raise ValueError(f"FmuVehicle communication step = {dt!r} must be a positive finite step [s]")
+        self.communication_step = dt
+        if not self.variable_step and self._dt_fixed is not None and abs(self._dt_fixed - dt) > 1e-12 * dt:
+            self._free_instance()
+            self._dt_fixed = None
+
     def static_equilibrium(self, surface_z: NDArray[np.float64]) -> NDArray[np.float64]:
         """Bring the vehicle to rest on the fixed surface and return the contact forces [N].
 
-        See the module docstring for the two methods (``equilibrium``).
+        See the module docstring for the two methods (``equilibrium``) and
+        the settling step. The mapped outputs at the state reached are the
+        reference of :meth:`outputs` (``outputs_from = "static"``).
+
+        Raises
+        ------
+        FmuError
+            If settling diverges (the message names the step used) or does
+            not settle within ``settle_time``.
         """
         s = np.asarray(surface_z, dtype=float).reshape(-1)
         if s.shape != (len(self.contacts),):
@@ -765,10 +823,13 @@ class FmuVehicle:
         if self.causality == "motion":
             self.set_surface_motion(s, np.zeros_like(s))
         if self.settle_time > 0.0:
-            self._settle(s)
+            self._settle_adaptive(s)
         f = self._forces_on(s)
         if self.causality == "force":
             self.set_contact_forces(f)
+        self._out_ref[:] = 0.0
+        if self.outputs_from == "static":
+            self._out_ref[:] = self._io_named.get()
         return f
 
     def _forces_on(self, s: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -779,47 +840,136 @@ class FmuVehicle:
         t = self._tyres
         return np.asarray(tyre_force(s - self._z, -self._vz, t.stiffness, t.damping), dtype=float)
 
-    def _settle(self, s: NDArray[np.float64]) -> None:
-        dt = self.settle_dt
+    def settle_steps(self) -> tuple[float, bool]:
+        """The first settling step [s] and whether smaller ones may be tried after a divergence.
+
+        ``settle_step`` if given (fixed); else the run's communication step
+        (fixed: the run itself steps with it); else, before the run's step is
+        known, the FMU's default-experiment step capped at 1 ms (or 1 ms), halved
+        on divergence down to 1 us.
+        """
+        if self.settle_step is not None:
+            return float(self.settle_step), False
+        if self.communication_step is not None:
+            return float(self.communication_step), False
+        de = self._md.defaultExperiment
+        h = 1e-3
+        if de is not None and de.stepSize:
+            try:
+                h = min(h, float(de.stepSize))
+            except (TypeError, ValueError):
+                pass
+        return h, True
+
+    def _settle_adaptive(self, s: NDArray[np.float64]) -> None:
+        h, adaptive = self.settle_steps()
+        while True:
+            saved = self._settle_start()
+            try:
+                self._settle(s, h)
+                return
+            except _Diverged as exc:
+                if not adaptive or h / 2.0 < 1e-6:
+                    how = (
+                        "settle_step given" if self.settle_step is not None
+                        else "the run's communication step" if self.communication_step is not None
+                        else "halved down to 1 us"
+                    )
+                    raise FmuError(
+                        f"{self._label()}: settling on the fixed surface diverged with settle step {h:.6g} s "
+                        f"({how}): {exc}. The FMU is not stable at this communication step: give a smaller "
+                        "settle_step (and a run step the FMU is stable at), add damping, or use "
+                        "equilibrium = 'initial' for an FMU that starts at rest"
+                    ) from None
+                logger.info("%s: settling diverged at step %.3g s (%s); retrying at %.3g s", self._label(), h, exc, h / 2)
+                h /= 2.0
+                self._settle_restore(saved, s)
+
+    def _settle_start(self) -> Any:
+        """What a retry starts from: the FMU state where it can be saved, else a fresh instance."""
+        if self.can_checkpoint:
+            return self.get_state()
+        return None
+
+    def _settle_restore(self, saved: Any, s: NDArray[np.float64]) -> None:
+        if saved is not None:
+            self.set_state(saved)
+            if not self.can_serialize:  # the in-process handle of this retry is not needed any more
+                h = saved["fmu_state"][0]
+                self._handles = [x for x in self._handles if x is not h]
+                self._fmu.freeFMUState(h)
+        else:
+            self._instantiate(self._start_time, s if self.causality == "motion" else None)
+        self._dt_fixed = None
+        if self.causality == "motion":
+            self.set_surface_motion(s, np.zeros_like(s))
+
+    def _settle(self, s: NDArray[np.float64], dt: float) -> None:
         n_total = int(math.ceil(self.settle_time / dt - 1e-9))
         n_window = max(2, int(math.ceil(self.settle_window / dt - 1e-9)))
         f_lo = np.full(len(self.contacts), np.inf)
         f_hi = -f_lo
         spread = math.inf
+        first_peak = None  # largest |F| of the first window [N]
+        growing = 0
+        last_spread = math.inf
+        peak = 0.0
         for k in range(1, n_total + 1):
             f = self._forces_on(s)
             if self.causality == "force":
                 self.set_contact_forces(f)
             self._check_dt(dt)
-            self._do_step(self._t_fmu, dt)
+            try:
+                self._do_step(self._t_fmu, dt)
+            except FmuError as exc:
+                raise _Diverged(f"the FMU failed at t = {k * dt:.4g} s of settling: {exc}") from None
             self._offset += dt  # the master clock stands still while the FMU clock runs on
             f = self._forces_on(s)
+            if not np.all(np.isfinite(f)):
+                raise _Diverged(f"contact force {f.tolist()} N is not finite after {k * dt:.4g} s")
             np.minimum(f_lo, f, out=f_lo)
             np.maximum(f_hi, f, out=f_hi)
+            peak = max(peak, float(np.max(np.abs(f))))
+            if first_peak is not None and peak > 1e4 * max(first_peak, 1.0):
+                raise _Diverged(
+                    f"contact force grew to {peak:.3e} N, 1e4 x the {first_peak:.3e} N of the first "
+                    f"{n_window * dt:.3g} s, after {k * dt:.4g} s"
+                )
             if k % n_window == 0:
+                if first_peak is None:
+                    first_peak = peak
                 scale = max(float(np.max(np.abs(f))), 1e-300)
                 spread = float(np.max(f_hi - f_lo)) / scale
                 if spread <= self.settle_tol:
                     logger.info(
-                        "%s: settled in %.3f s (force spread %.2e over %.3f s)",
+                        "%s: settled in %.3f s at step %.3g s (force spread %.2e over %.3f s)",
                         self._label(),
                         k * dt,
+                        dt,
                         spread,
                         n_window * dt,
                     )
                     return
+                growing = growing + 1 if spread > 2.0 * last_spread and spread > 1e-3 else 0
+                if growing >= 3:
+                    raise _Diverged(
+                        f"the force spread over {n_window * dt:.3g} s windows doubled 3 times in a row "
+                        f"(now {spread:.3e} of the force) after {k * dt:.4g} s"
+                    )
+                last_spread = spread
                 f_lo[:] = np.inf
                 f_hi[:] = -np.inf
         raise FmuError(
             f"{self._label()}: did not settle on the fixed surface within settle_time={self.settle_time} s "
-            f"(relative force spread {spread:.3e} over the last {n_window * dt:.3f} s > settle_tol={self.settle_tol:g}); "
-            "increase settle_time, add damping, or use an FMU that starts at rest (equilibrium='initial')"
+            f"at settle step {dt:.6g} s (relative force spread {spread:.3e} over the last {n_window * dt:.3f} s "
+            f"> settle_tol={self.settle_tol:g}); increase settle_time, add damping, or use an FMU that starts "
+            "at rest (equilibrium = 'initial')"
         )
 
     def outputs(self) -> dict[str, float]:
         """Mapped scalar outputs ``{our name: value}`` [SI]."""
         self._ensure()
-        return dict(zip(self._output_names, self._io_named.get().tolist(), strict=True))
+        return dict(zip(self._output_names, (self._io_named.get() - self._out_ref).tolist(), strict=True))
 
     def get_state(self) -> dict[str, NDArray[np.float64]]:
         """FMU state (serialized bytes as ``uint8`` where possible) plus the adapter's own state."""
@@ -848,6 +998,7 @@ class FmuVehicle:
             "surface": np.stack([self._surface, self._surface_vz]),
             "forces": self._forces.copy(),
             "z": np.stack([self._z, self._vz]),
+            "out_ref": self._out_ref.copy(),
         }
 
     def set_state(self, state: dict[str, NDArray[np.float64]]) -> None:
@@ -880,6 +1031,8 @@ class FmuVehicle:
         self._surface[:], self._surface_vz[:] = np.asarray(state["surface"], dtype=float)
         self._forces[:] = np.asarray(state["forces"], dtype=float)
         self._z[:], self._vz[:] = np.asarray(state["z"], dtype=float)
+        if "out_ref" in state:
+            self._out_ref[:] = np.asarray(state["out_ref"], dtype=float)
         if self.causality == "motion":
             self._set_surface()
         else:
@@ -905,42 +1058,46 @@ class FmuVehicle:
         )
 
 
+FmuVehicle.__doc__ = (FmuVehicle.__doc__ or "").replace(
+    "{options}",
+    "\n".join(f"        ``{o.name}`` ({describe_option(o)}{'' if o.default is None else f'; default {o.default!r}'}): "
+              f"{o.doc}" for o in FMU_OPTIONS),
+)
+
+
 # --------------------------------------------------------------------------- config
-_CONFIG_KEYS = {
-    "path",
-    "causality",
-    "contacts",
-    "outputs",
-    "start_values",
-    "speed",
-    "x0",
-    "y0",
-    "step_multiple",
-    "equilibrium",
-    "settle_time",
-    "settle_dt",
-    "settle_tol",
-    "settle_window",
-    "validate",
-    "instance_name",
-}
+def config_keys() -> tuple[str, ...]:
+    """The keys of a ``[vehicle.fmu]`` table :func:`fmu_vehicle_from_config` takes.
+
+    Derived from the :class:`FmuVehicle` signature (``path`` and its named
+    keywords) and :data:`~vehicle_models.fmu_options.FMU_OPTIONS`: no list of its own.
+    """
+    named = [
+        p.name
+        for p in inspect.signature(FmuVehicle.__init__).parameters.values()
+        if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY) and p.name != "self"
+    ]
+    return (*named, *OPTION_NAMES)
 
 
 def fmu_vehicle_from_config(section: Mapping[str, Any], base_dir: str | os.PathLike | None = None) -> FmuVehicle:
-    """Build an :class:`FmuVehicle` from a scenario's ``[vehicle.fmu]`` table.
+    """Build an :class:`FmuVehicle` from a ``[vehicle.fmu]`` table (a plain mapping).
+
+    The scenario loader (``cosim.config``) validates the same keys with ranges
+    before any run; this is the path for a table read without it.
 
     Parameters
     ----------
     section : mapping
-        The parsed TOML table (keys: the :class:`FmuVehicle` keywords plus
-        ``path``; ``contacts`` an array of tables with :class:`ContactMap`
-        fields). Unknown keys are errors.
+        The parsed TOML table: :func:`config_keys` (``contacts`` an array of
+        tables with :class:`ContactMap` fields). Unknown keys are errors.
     base_dir : path, optional
         Directory a relative ``path`` is resolved against (the scenario file's).
     """
-    unknown = sorted(set(section) - _CONFIG_KEYS)
+    allowed_keys = config_keys()
+    unknown = sorted(set(section) - set(allowed_keys))
     if unknown:
-        raise ValueError(f"[vehicle.fmu] has unknown key(s) {unknown}; allowed: {sorted(_CONFIG_KEYS)}")
+        raise ValueError(f"[vehicle.fmu] has unknown key(s) {unknown}; allowed: {sorted(allowed_keys)}")
     if "path" not in section or "causality" not in section or "contacts" not in section:
         raise ValueError("[vehicle.fmu] needs 'path', 'causality' and [[vehicle.fmu.contacts]]")
     allowed = {f.name for f in fields(ContactMap)}
