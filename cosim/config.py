@@ -86,7 +86,7 @@ Schema (SI units; defaults in brackets; "req." = required)
         strict = false: FMPy validation problems are errors (else warnings, listed once)
         instance_name = [the model name]: FMI instance name
         fmu_logging = false: the FMU's log messages (FMI loggingOn) to the Python logger
-        me_rtol = 1e-8 (0 < rtol <= 1e-2): CVODE relative tolerance of model-exchange-only FMUs
+        me_rtol = 1e-10 (0 < rtol <= 1e-2): CVODE relative tolerance of model-exchange-only FMUs
         [vehicle.fmu.start_values]  name = number | bool | string
         [vehicle.fmu.outputs]       our_name (cg_z, cg_az, pitch, roll, ...) = "fmu variable"
         [[vehicle.fmu.contacts]]    (>= 1) name (req.), x_offset, y_offset [m] (req.),

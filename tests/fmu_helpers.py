@@ -35,12 +35,13 @@ __all__ = [
     "CAR_A",
     "CAR_B",
     "quarter_car_source",
-    "model_exchange_source",
+    "quarter_car_me_source",
     "STIFF",
     "stiff_euler_source",
     "build_test_fmu",
     "copy_without_binary",
     "copy_as_model_exchange_only",
+    "copy_without_interfaces",
     "copy_without_model_description",
     "write_not_a_zip",
 ]
@@ -173,30 +174,6 @@ def quarter_car_source(class_name: str, causality: str, *, fmi: int = 2, **param
     )
 
 
-def model_exchange_source(class_name: str) -> str:
-    """A PythonFMU3 model-exchange-only FMU (``x' = -k x``)."""
-    return textwrap.dedent(f"""\
-        from pythonfmu3 import Fmi3Causality, Fmi3Initial, Fmi3SlaveBase, Fmi3Variability, Float64, ModelExchange
-
-
-        class {class_name}(Fmi3SlaveBase, ModelExchange):
-            def __init__(self, **kwargs):
-                super().__init__(**kwargs)
-                self.time = 0.0
-                self.k = 1.0
-                self.x = 1.0
-                self.derx = 0.0
-                self.register_variable(Float64("time", causality=Fmi3Causality.independent, variability=Fmi3Variability.continuous))
-                self.register_variable(Float64("x", causality=Fmi3Causality.output, start=1.0, variability=Fmi3Variability.continuous, initial=Fmi3Initial.exact))
-                self.register_variable(Float64("derx", causality=Fmi3Causality.local, variability=Fmi3Variability.continuous, derivative=1))
-                self.register_variable(Float64("k", causality=Fmi3Causality.parameter, variability=Fmi3Variability.fixed))
-
-            def get_continuous_state_derivatives(self):
-                self.derx = -self.k * self.x
-                return [self.derx]
-        """)
-
-
 STIFF = dict(m=500.0, f=120.0, zeta=0.04)
 """The stiff test FMU: natural frequency 120 Hz, damping ratio 4 %."""
 
@@ -251,6 +228,57 @@ def stiff_euler_source(class_name: str, *, m: float, f: float, zeta: float, defa
                 self.z, self.v = self.z + step_size * self.v, self.v + step_size * a
                 return True
         """)
+
+
+def quarter_car_me_source(class_name: str, **params: float) -> str:
+    """The "motion" quarter car of :func:`quarter_car_source` as a model-exchange-only FMU (PythonFMU3).
+
+    The same equations (module docstring) with the states ``zs, zu, vs, vu``
+    left to the importer's integrator; inputs ``tyre.z``, ``tyre.vz``,
+    outputs ``tyre.fz``, ``cg_z``, ``wheel_z``; parameters ``ms, mu, ks, cs,
+    kt, ct, g`` and the initial state ``zs0, zu0``.
+    """
+    p = dict(CAR_A)
+    p.update(g=9.81, zs0=0.0, zu0=0.0)
+    p.update(params)
+    init_params = "\n".join(f"        self.{k} = {float(v)!r}" for k, v in p.items())
+    names = ", ".join(repr(k) for k in p)
+    return (
+        "from pythonfmu3 import Fmi3Causality as C, Fmi3Initial as I, Fmi3SlaveBase, Fmi3Variability as V, "
+        "Float64, ModelExchange\n\n\n"
+        f"class {class_name}(Fmi3SlaveBase, ModelExchange):\n"
+        "    description = 'test quarter car containing its tyre, model exchange only'\n\n"
+        "    def __init__(self, **kwargs):\n"
+        "        super().__init__(**kwargs)\n"
+        "        self.time = 0.0\n"
+        f"{init_params}\n"
+        "        self.zr, self.vr = 0.0, 0.0\n"
+        "        self.zs, self.zu, self.vs, self.vu = 0.0, 0.0, 0.0, 0.0\n"
+        "        self.d_zs, self.d_zu, self.d_vs, self.d_vu = 0.0, 0.0, 0.0, 0.0\n"
+        '        self.register_variable(Float64("time", causality=C.independent, variability=V.continuous))\n'
+        "        for name in ('zs', 'zu', 'vs', 'vu'):  # value references 1..4\n"
+        "            self.register_variable(Float64(name, causality=C.local, variability=V.continuous, start=0.0, initial=I.exact))\n"
+        "        for i, name in enumerate(('d_zs', 'd_zu', 'd_vs', 'd_vu')):\n"
+        "            self.register_variable(Float64(name, causality=C.local, variability=V.continuous, derivative=i + 1))\n"
+        f"        for name in ({names}):\n"
+        "            self.register_variable(Float64(name, causality=C.parameter, variability=V.fixed))\n"
+        '        self.register_variable(Float64("tyre.z", causality=C.input, variability=V.continuous, start=0.0, getter=lambda: self.zr, setter=lambda v: setattr(self, "zr", v)), nested=False)\n'
+        '        self.register_variable(Float64("tyre.vz", causality=C.input, variability=V.continuous, start=0.0, getter=lambda: self.vr, setter=lambda v: setattr(self, "vr", v)), nested=False)\n'
+        '        self.register_variable(Float64("tyre.fz", causality=C.output, variability=V.continuous, getter=lambda: self._tyre(self.zu, self.vu)), nested=False)\n'
+        '        self.register_variable(Float64("cg_z", causality=C.output, variability=V.continuous, getter=lambda: self.zs))\n'
+        '        self.register_variable(Float64("wheel_z", causality=C.output, variability=V.continuous, getter=lambda: self.zu))\n\n'
+        "    def exit_initialization_mode(self):\n"
+        "        self.zs, self.zu, self.vs, self.vu = self.zs0, self.zu0, 0.0, 0.0\n\n"
+        "    def _tyre(self, zu, vu):\n"
+        "        d = self.zr - zu\n"
+        "        return 0.0 if d <= 0.0 else max(0.0, self.kt * d + self.ct * (self.vr - vu))\n\n"
+        "    def get_continuous_state_derivatives(self):\n"
+        "        fs = self.ks * (self.zs - self.zu) + self.cs * (self.vs - self.vu)\n"
+        "        self.d_zs, self.d_zu = self.vs, self.vu\n"
+        "        self.d_vs = (-fs - self.ms * self.g) / self.ms\n"
+        "        self.d_vu = (fs - self.mu * self.g + self._tyre(self.zu, self.vu)) / self.mu\n"
+        "        return [self.d_zs, self.d_zu, self.d_vs, self.d_vu]\n"
+    )
 
 
 def build_test_fmu(
@@ -329,6 +357,15 @@ def copy_as_model_exchange_only(src: Path, dst: Path) -> Path:
         for attr in ("canHandleVariableCommunicationStepSize", "canInterpolateInputs"):
             text = text.replace(f'{attr}="true"', "").replace(f'{attr}="false"', "")
         return text.replace("<CoSimulation", "<ModelExchange").encode()
+
+    return _rewrite(src, dst, edit=edit)
+
+
+def copy_without_interfaces(src: Path, dst: Path) -> Path:
+    """The FMI 2.0 FMU with its ``<CoSimulation>`` element renamed (neither CS nor ME left)."""
+
+    def edit(name: str, data: bytes) -> bytes:
+        return data.replace(b"<CoSimulation", b"<Unknown") if name == "modelDescription.xml" else data
 
     return _rewrite(src, dst, edit=edit)
 

@@ -23,9 +23,9 @@ from fmu_helpers import (
     CAR_B,
     build_test_fmu,
     copy_as_model_exchange_only,
+    copy_without_interfaces,
     copy_without_binary,
     copy_without_model_description,
-    model_exchange_source,
     quarter_car_source,
     write_not_a_zip,
 )
@@ -118,7 +118,6 @@ def fmus3(tmp_path_factory):
         "motion_a": build_test_fmu(
             quarter_car_source("QcMotionA3", "motion", fmi=3, **CAR_A), "qc_motion_a3", d, fmi=3
         ),
-        "me_only": build_test_fmu(model_exchange_source("DahlquistME"), "dahlquist_me", d, fmi=3),
     }
 
 
@@ -529,21 +528,20 @@ def test_error_wrong_type(fmus):
         _motion(fmus["motion_a"], start_values={"cg_z": 1.0})
 
 
-def test_error_model_exchange_only(fmus, tmp_path):
+def test_error_model_exchange_binary_that_cannot(fmus, tmp_path):
+    """Model exchange is driven with CVODE (tests/test_fmu_me.py); an FMU that only *claims* it (the
+    PythonFMU 2 binary implements co-simulation only) fails at the start with a clear error."""
     me2 = copy_as_model_exchange_only(fmus["motion_a"], tmp_path / "me2.fmu")
-    with pytest.raises(
-        FmuError,
-        match=r"me2.fmu' \(model 'QcMotionA', FMI 2.0\) has no co-simulation interface \(model exchange only\)",
-    ):
-        _motion(me2)
+    v = _motion(me2)
+    assert v.model_exchange
+    with pytest.raises(FmuError, match=r"me2.fmu': (instantiation|initialization) failed"):
+        v.initialize(0.0)
+    v.terminate()
 
 
-def test_error_model_exchange_only_fmi3(fmus3):
-    """A genuine model-exchange-only FMU (PythonFMU3)."""
-    with pytest.raises(
-        FmuError, match=r"\(model 'DahlquistME', FMI 3.0\) has no co-simulation interface \(model exchange only\)"
-    ):
-        _motion(fmus3["me_only"])
+def test_error_no_interface(fmus, tmp_path):
+    with pytest.raises(FmuError, match=r"\(model 'QcMotionA', FMI 2.0\) has neither a co-simulation nor a model-exchange"):
+        _motion(copy_without_interfaces(fmus["motion_a"], tmp_path / "none.fmu"))
 
 
 def test_error_no_binary_for_platform(fmus, tmp_path):

@@ -15,7 +15,7 @@ from typing import Any
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["FmuError", "REAL_TYPES", "binary_names", "check_cosimulation", "check_platform", "fmu_label",
+__all__ = ["FmuError", "REAL_TYPES", "binary_names", "interface_of", "check_platform", "fmu_label",
            "open_model_description", "validate_fmu_file", "variable_listing"]
 
 
@@ -60,28 +60,28 @@ def binary_names(path: Path, md: Any) -> tuple[list[str], bool]:
     return folders, sources
 
 
-def check_cosimulation(path: Path, md: Any) -> None:
-    if md.coSimulation is None:
-        kinds = "model exchange only" if md.modelExchange is not None else "neither co-simulation nor model exchange"
-        try:  # older FMPy releases shipped an ME -> CS wrapper
-            import fmpy.cswrapper  # noqa: F401
+def interface_of(path: Path, md: Any) -> Any:
+    """The interface FmuVehicle drives: co-simulation where present, else model exchange (CVODE).
 
-            hint = "add one with fmpy.cswrapper.add_cswrapper(), or re-export the model with a co-simulation interface"
-        except ImportError:
-            hint = (
-                "re-export the model with a co-simulation interface (the installed FMPy has no ME->CS "
-                "wrapper; older FMPy releases offered fmpy.cswrapper.add_cswrapper)"
-            )
-        raise FmuError(
-            f"{fmu_label(path)} (model '{md.modelName}', FMI {md.fmiVersion}) has no co-simulation interface "
-            f"({kinds}); FmuVehicle drives co-simulation FMUs only: {hint}"
-        )
+    Raises
+    ------
+    FmuError
+        If the FMU has neither.
+    """
+    if md.coSimulation is not None:
+        return md.coSimulation
+    if md.modelExchange is not None:
+        return md.modelExchange
+    raise FmuError(
+        f"{fmu_label(path)} (model '{md.modelName}', FMI {md.fmiVersion}) has neither a co-simulation nor a "
+        "model-exchange interface"
+    )
 
 
 def check_platform(path: Path, md: Any) -> None:
     import fmpy
 
-    ident = md.coSimulation.modelIdentifier
+    ident = interface_of(path, md).modelIdentifier
     folder = fmpy.platform_tuple if md.fmiVersion.startswith("3") else fmpy.platform
     binary = f"binaries/{folder}/{ident}{fmpy.sharedLibraryExtension}"
     with zipfile.ZipFile(path) as zf:
@@ -90,8 +90,9 @@ def check_platform(path: Path, md: Any) -> None:
         return
     folders, sources = binary_names(path, md)
     src = " It ships C sources: compile a binary with fmpy.util.compile_platform_binary()." if sources else ""
+    kind = "co-simulation" if md.coSimulation is not None else "model-exchange"
     raise FmuError(
-        f"{fmu_label(path)} has no co-simulation binary for this platform: expected {binary}; "
+        f"{fmu_label(path)} has no {kind} binary for this platform: expected {binary}; "
         f"binaries present for: {folders or 'none'}.{src}"
     )
 

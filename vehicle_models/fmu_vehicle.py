@@ -1,4 +1,4 @@
-"""FMI co-simulation vehicles (FMI 2.0 and 3.0) through FMPy.
+"""FMI vehicles (FMI 2.0 and 3.0; co-simulation, or model exchange with CVODE) through FMPy.
 
 This is the FMU adapter; with :mod:`vehicle_models.fmu_description` (the
 opening checks) and :mod:`vehicle_models.fmu_inspect` (the inspection and its
@@ -56,27 +56,46 @@ that does not move sees constant inputs: no hold error at all.
 
 Model-exchange-only FMUs
 ------------------------
-Refused, with a message naming the FMU. FmuVehicle drives co-simulation
-interfaces only: an ME FMU needs an integrator with event handling that would
-make this adapter a solver; export the model with a co-simulation interface
-(every FMI tool offers it), or wrap it with a tool that adds a CS interface.
+An FMU with a model-exchange but no co-simulation interface is integrated
+between communication points by CVODE (FMPy's ``fmpy.sundials``, BDF,
+relative tolerance ``me_rtol``, absolute ``me_rtol`` x the state nominals),
+with the inputs held as for a co-simulation FMU and FMI events handled as
+FMPy's ``simulate_fmu`` does (:mod:`vehicle_models.fmu_me`, where the
+accuracy is stated). An FMU with both interfaces runs as co-simulation.
 
 Static equilibrium
 ------------------
 ``equilibrium="settle"`` (default): the FMU is run on the fixed surface with
 its own damping (causality "motion") or through the tyre springs of the
-coupling, tyre damping included (causality "force"), in steps of
-``settle_dt`` until the contact forces vary by less than ``settle_tol``
-(relative) over a window of ``settle_window`` seconds, at most
-``settle_time`` seconds. The FMU's clock runs on meanwhile: the FMU time is
-the master time plus the time spent settling (irrelevant for autonomous
-vehicle models; a time-dependent FMU sees the shift).
+coupling, tyre damping included (causality "force"), until the contact
+forces vary by less than ``settle_tol`` (relative) over a window of
+``settle_window`` seconds, at most ``settle_time`` seconds. The settling
+step is ``settle_step`` if given; else the run's communication step
+(:meth:`FmuVehicle.set_communication_step`, which the coupled run calls: a
+stiff FMU whose own solver is only stable at small steps settles at the step
+the run will use); before the run's step is known, the FMU's
+default-experiment step (at most 1 ms), halved after each divergence down
+to 1 us. Divergence (a non-finite force, a force 1e4 x the first window's,
+the force spread doubling over three windows in a row, or the FMU failing a
+step) is an :class:`FmuError` naming the step used where no smaller one may
+be tried. The FMU's clock runs on meanwhile: the FMU time is the master
+time plus the time spent settling (irrelevant for autonomous vehicle
+models; a time-dependent FMU sees the shift).
 ``equilibrium="initial"``: the FMU starts at rest by itself (the FMUs written
 by :func:`cosim.fmu_export.export_vehicle_fmu` solve their static equilibrium
 in ``exitInitializationMode`` from the surface inputs set during
 initialization). Every :meth:`FmuVehicle.static_equilibrium` call then
 re-instantiates the FMU with the new surface inputs at the start time, and
 settles further only if ``settle_time > 0`` was given explicitly.
+
+Outputs
+-------
+With ``outputs_from="static"`` (default) every mapped output is reported as
+its change from its value at the end of the last
+:meth:`FmuVehicle.static_equilibrium` (for a coupled run: the coupled static
+state on the pavement), as the built-in vehicles report ``cg_z``, ``pitch``
+and their axle outputs; before any static equilibrium, and with
+``outputs_from="fmu"``, the FMU's values as they are.
 
 Checkpoints
 -----------
@@ -114,7 +133,7 @@ from numpy.typing import NDArray
 from .fmu_description import (
     REAL_TYPES,
     FmuError,
-    check_cosimulation,
+    interface_of,
     check_platform,
     fmu_label,
     open_model_description,
@@ -329,16 +348,18 @@ class FmuVehicle:
         self.communication_step: float | None = None
 
         md = self._md
-        check_cosimulation(self.path, md)
+        iface = interface_of(self.path, md)
+        #: a model-exchange-only FMU, integrated with CVODE between communication points (:mod:`.fmu_me`)
+        self.model_exchange = md.coSimulation is None
         check_platform(self.path, md)
         #: FMPy's validation problems (warnings; errors with ``strict``)
         self.validation_problems: tuple[str, ...] = tuple(validate_fmu_file(self.path, strict=self.strict))
         self.fmi3 = md.fmiVersion.startswith("3")
-        cs = md.coSimulation
+        cs = iface
         self.model_name: str = md.modelName
         self.can_checkpoint = bool(cs.canGetAndSetFMUstate)
         self.can_serialize = bool(cs.canSerializeFMUstate)
-        self.variable_step = bool(cs.canHandleVariableCommunicationStepSize)
+        self.variable_step = self.model_exchange or bool(cs.canHandleVariableCommunicationStepSize)
         self._vars = {v.name: v for v in md.modelVariables}
 
         # ----- contact mapping
@@ -413,6 +434,7 @@ class FmuVehicle:
         self._vz = np.zeros(n)
         self._handles: list[Any] = []
         self._in_step_mode = False
+        self._me: Any = None  # the CVODE stepper of a model-exchange FMU
         self._out_ref = np.zeros(len(self._out_named))  # mapped outputs at the last static equilibrium
 
     # ------------------------------------------------------------------ mapping helpers
@@ -500,19 +522,19 @@ class FmuVehicle:
         common = dict(
             guid=md.guid,
             unzipDirectory=self._unzip_dir,
-            modelIdentifier=md.coSimulation.modelIdentifier,
+            modelIdentifier=interface_of(self.path, md).modelIdentifier,
             instanceName=self.instance_name,
         )
         try:
             if self.fmi3:
-                from fmpy.fmi3 import FMU3Slave
+                from fmpy.fmi3 import FMU3Model, FMU3Slave
 
-                fmu = FMU3Slave(**common)
+                fmu = (FMU3Model if self.model_exchange else FMU3Slave)(**common)
                 fmu.instantiate(loggingOn=self.fmu_logging, logMessage=self._fmi3_log)
             else:
-                from fmpy.fmi2 import FMU2Slave
+                from fmpy.fmi2 import FMU2Model, FMU2Slave
 
-                fmu = FMU2Slave(**common)
+                fmu = (FMU2Model if self.model_exchange else FMU2Slave)(**common)
                 fmu.instantiate(callbacks=self._fmi2_callbacks(), loggingOn=self.fmu_logging)
                 fmu.setupExperiment(startTime=start_time)
         except Exception as exc:
@@ -532,6 +554,11 @@ class FmuVehicle:
             elif self.causality == "force":
                 self._io_in.set(self._forces)
             fmu.exitInitializationMode()
+            if self.model_exchange:
+                from .fmu_me import MeStepper, initialize_model_exchange
+
+                self._me = MeStepper(fmu, md, start_time, self.me_rtol, self._held_inputs,
+                                     initialize_model_exchange(fmu, self.fmi3))
         except Exception as exc:
             self._free_instance()
             if isinstance(exc, FmuError):
@@ -619,6 +646,7 @@ class FmuVehicle:
         if self._fmu is None:
             return
         fmu, self._fmu = self._fmu, None
+        self._me = None  # the solver goes before the instance it calls
         for h in self._handles:
             try:
                 fmu.freeFMUState(h)
@@ -646,6 +674,12 @@ class FmuVehicle:
         self._io_in.set(self._surface)
         if self._io_in_vz.n:
             self._io_in_vz.set(self._surface_vz[self._in_vz_idx])
+
+    def _held_inputs(self) -> NDArray[np.float64]:
+        """The inputs held over the next step (a change restarts a model-exchange FMU's solver)."""
+        if self.causality == "motion":
+            return np.concatenate([self._surface, self._surface_vz])
+        return self._forces.copy()
 
     def _read_z(self) -> NDArray[np.float64]:
         return self._io_out.get() + self._z_offset
@@ -752,7 +786,9 @@ class FmuVehicle:
         """``doStep`` from the FMU time ``tc`` [s]; refresh the contact motion (causality "force")."""
         fmu = self._fmu
         try:
-            if self.fmi3:
+            if self.model_exchange:
+                self._me.advance(tc, dt)
+            elif self.fmi3:
                 _event, terminate, early, last = fmu.doStep(tc, dt)
                 if terminate:
                     raise FmuError(f"{self._label()}: doStep(t={tc!r}, dt={dt!r}) asked to terminate the simulation")
@@ -764,7 +800,7 @@ class FmuVehicle:
             raise
         except Exception as exc:
             status = getattr(exc, "status", None)
-            fixed = self._md.coSimulation.fixedInternalStepSize
+            fixed = getattr(self._md.coSimulation, "fixedInternalStepSize", None)
             de = self._md.defaultExperiment
             hint = []
             if status == 2:
@@ -1037,6 +1073,8 @@ class FmuVehicle:
             self._set_surface()
         else:
             self._io_in.set(self._forces)
+        if self.model_exchange:
+            self._me.reset(self._t_fmu)
 
     def terminate(self) -> None:
         """Terminate and free the FMU instance, delete the extracted files."""
