@@ -203,3 +203,62 @@ def test_inspect_template_lists_every_option(car_fmu):
     text = inspect_fmu(car_fmu)
     for o in FMU_OPTIONS:
         assert f"# {o.name} = " in text, o.name
+
+
+STIFF_SCENARIO = """
+title = "stiff third-party-like FMU from a scenario file"
+[pavement]
+layers_preset = "table1"
+boundary = "absorbing"
+[pavement.mesh]
+length = 9.0
+width = 4.0
+h_fine = 0.2
+h_max = 0.6
+growth = 1.4
+fine_y = [[-1.4, 1.4]]
+[vehicle]
+kind = "fmu"
+[vehicle.fmu]
+path = "stiff.fmu"
+causality = "motion"
+[vehicle.fmu.outputs]
+cg_z = "cg_z"
+[[vehicle.fmu.contacts]]
+name = "tyre"
+x_offset = 0.0
+y_offset = 0.0
+input_z = "tyre.z"
+input_vz = "tyre.vz"
+output_force = "tyre.fz"
+[run]
+speed_kmh = 60.0
+duration = 0.002
+x_start = 4.5
+[output]
+sample_every = 5
+"""
+
+
+def test_stiff_fmu_runs_from_a_scenario_file(stiff_fmu, tmp_path):
+    """`cosim run` of a scenario file that maps the stiff FMU (no Python code, default options): the
+    coupled static start settles it at the run's communication step; the contact force at t = 0 is
+    m g to 1e-6 (the static iteration's tolerance) and cg_z is reported from that coupled static
+    state (exactly 0 at t = 0)."""
+    import shutil
+    import subprocess
+    import sys
+
+    import xarray as xr
+
+    shutil.copy2(stiff_fmu, tmp_path / "stiff.fmu")
+    scn = tmp_path / "stiff.toml"
+    scn.write_text(STIFF_SCENARIO)
+    out = tmp_path / "run"
+    r = subprocess.run([sys.executable, "-m", "cosim", "run", str(scn), "--out", str(out), "-q"],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    with xr.open_dataset(out / "results.nc") as ds:
+        f0 = float(ds.contact_force.isel(time=0).values.sum())
+        assert f0 == pytest.approx(STIFF["m"] * G, rel=1e-6)
+        assert float(ds.cg_z.isel(time=0)) == 0.0
