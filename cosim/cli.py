@@ -169,7 +169,7 @@ def _cmd_inspect(args) -> int:
 def _cmd_export(args) -> int:
     from cosim.fmu_export import export_vehicle_fmu
 
-    path = export_vehicle_fmu(vehicle=args.vehicle, out=args.out, load=args.load)
+    path = export_vehicle_fmu(vehicle=args.vehicle, out=args.out, load=args.load, fmi=args.fmi)
     print(path)
     return 0
 
@@ -282,6 +282,7 @@ def build_parser() -> argparse.ArgumentParser:
     fe.add_argument("--vehicle", default="eq1168g1", choices=["eq1168g1", "half_truck", "quarter_car"])
     fe.add_argument("--load", default="standard", choices=["standard", "overload"])
     fe.add_argument("--out", required=True)
+    fe.add_argument("--fmi", type=int, default=2, choices=[2, 3], help="FMI version: 2 (pythonfmu) or 3 (pythonfmu3) [2]")
     common(fe)
     fe.set_defaults(execute=_cmd_export)
 

@@ -1,16 +1,17 @@
-"""Export our Exudyn vehicles as FMI 2.0 co-simulation FMUs (PythonFMU).
+"""Export our Exudyn vehicles as FMI 2.0 (PythonFMU) or FMI 3.0 (PythonFMU3) co-simulation FMUs.
 
 >>> from cosim.fmu_export import export_vehicle_fmu, exported_fmu_vehicle
 >>> path = export_vehicle_fmu("eq1168g1", out="truck.fmu", load="standard")   # doctest: +SKIP
 >>> truck = exported_fmu_vehicle(path, speed=20.0)                           # doctest: +SKIP
 
-``pythonfmu`` is imported only inside :func:`export_vehicle_fmu` (optional
-dependency, ``pip install vpcosim[export]``).
+``pythonfmu`` / ``pythonfmu3`` are imported only inside :func:`export_vehicle_fmu`
+(optional dependencies, ``pip install vpcosim[export]``).
 
 What the exported FMU is
 ------------------------
-A PythonFMU slave (``resources/vpcosim_vehicle_slave.py``, the vehicle
-definition in ``resources/vehicle.json``) wrapping
+A PythonFMU slave (``resources/vpcosim_vehicle_slave.py``, FMI 3.0:
+``vpcosim_vehicle_slave3.py``; the logic in :mod:`cosim.fmu_slave_core`, the
+vehicle definition in ``resources/vehicle.json``) wrapping
 :class:`vehicle_models.exudyn_vehicle.ExudynTruck`, ``ExudynHalfTruck`` or
 ``ExudynQuarterCar`` built from the :mod:`vehicle_models.params` presets. It
 has causality (a) = our ``"motion"``: it contains the tyres.
@@ -55,6 +56,14 @@ serialize its state (JSON of the Exudyn state).
 
 Run-time requirements
 ---------------------
+Written into the FMU as ``documentation/requirements.txt`` (Python version,
+packages and their versions at export; :func:`requirements_text`) and shown
+by ``cosim inspect-fmu``. Without vpcosim or exudyn in the host Python the
+FMU fails to instantiate with an ``ImportError`` naming what is missing
+(FmuVehicle's error quotes it; PythonFMU3 0.3.4 prints it and then crashes the
+host process when vpcosim itself is missing, a bug of its binary).
+Every Real/Float64 variable carries its SI unit (:func:`unit_of`, with the
+``UnitDefinitions``) and a description.
 PythonFMU's binary (``binaries/linux64/*.so``, ``binaries/win64/*.dll``)
 embeds no interpreter: it uses the Python C API of the process that loads it.
 Loaded by FMPy (or anything else running in Python) it uses that Python; in
@@ -92,6 +101,9 @@ __all__ = [
     "exported_fmu_vehicle",
     "compare_with_in_process",
     "add_initial_unknowns",
+    "add_units",
+    "unit_of",
+    "requirements_text",
 ]
 
 VEHICLES = ("eq1168g1", "half_truck", "quarter_car")
@@ -163,55 +175,148 @@ def vehicle_from_spec(spec: dict[str, Any], *, speed: float = 0.0, x0: float = 0
 
 
 # --------------------------------------------------------------------------- the slave script
-#: the slave script: a real module (:mod:`cosim.fmu_slave`), copied verbatim into each FMU
+#: the slave scripts: real modules (:mod:`cosim.fmu_slave`, :mod:`cosim.fmu_slave3`), copied verbatim into each FMU
 SLAVE_SOURCE_PATH = Path(__file__).with_name("fmu_slave.py")
+SLAVE3_SOURCE_PATH = Path(__file__).with_name("fmu_slave3.py")
+
+#: SI units of the exported variables, by name (``<contact>.<field>`` by field)
+UNITS = {"z": "m", "vz": "m/s", "fz": "N", "x_offset": "m", "y_offset": "m", "pressure": "Pa", "width": "m",
+         "stiffness": "N/m", "damping": "N.s/m", "max_substep": "s", "cg_z": "m", "cg_vz": "m/s",
+         "cg_az": "m/s2", "pitch": "rad", "roll": "rad", "time": "s"}
+_BASE_UNITS = {"m": {"m": 1}, "m/s": {"m": 1, "s": -1}, "m/s2": {"m": 1, "s": -2}, "N": {"kg": 1, "m": 1, "s": -2},
+               "Pa": {"kg": 1, "m": -1, "s": -2}, "N/m": {"kg": 1, "s": -2}, "N.s/m": {"kg": 1, "s": -1},
+               "rad": {"rad": 1}, "s": {"s": 1}}
 
 
-# --------------------------------------------------------------------------- model-structure fix
+def unit_of(name: str) -> str | None:
+    """The SI unit of an exported variable (``None``: dimensionless or a flag)."""
+    if name in UNITS:
+        return UNITS[name]
+    field = name.rsplit(".", 1)[-1]
+    if field in UNITS and "." in name:
+        return UNITS[field]
+    if name.endswith("_z"):
+        return "m"
+    if name.endswith(("_roll", "_pitch")):
+        return "rad"
+    return None
+
+
+def requirements_text(fmi: int) -> str:
+    """What the host of an exported FMU needs (written to ``documentation/requirements.txt``)."""
+    import platform
+    import sys
+    from importlib.metadata import PackageNotFoundError, version
+
+    def ver(pkg: str) -> str:
+        try:
+            return version(pkg)
+        except PackageNotFoundError:
+            return "?"
+
+    py = f"{sys.version_info.major}.{sys.version_info.minor}"
+    fmu_pkg = "pythonfmu" if fmi == 2 else "pythonfmu3"
+    return (
+        "vpcosim vehicle FMU: run-time requirements\n"
+        f"FMI version: {'2.0' if fmi == 2 else '3.0'} (co-simulation)\n"
+        f"Python: {py} (the FMU uses the Python C API of the process that loads it; built with "
+        f"{platform.python_implementation()} {platform.python_version()})\n"
+        "Python packages in that interpreter:\n"
+        f"  vpcosim >= {ver('vpcosim')}\n"
+        f"  exudyn >= {ver('exudyn')}\n"
+        f"  numpy >= {ver('numpy')}\n"
+        f"  {fmu_pkg} >= {ver(fmu_pkg)}\n"
+        "Platforms: those the PythonFMU binaries cover (Linux x86-64, Windows x86-64) where exudyn installs.\n"
+        "Without vpcosim or exudyn the FMU fails to instantiate with an ImportError naming the missing package.\n"
+    )
+
+
+# --------------------------------------------------------------------------- model-description fixes
+def _rewrite_fmu(fmu: Path, edit_root: Callable[[ET.Element], None], extra: dict[str, bytes] | None = None) -> None:
+    """Rewrite an FMU in place: ``edit_root`` changes the parsed model description; ``extra`` adds files."""
+    with zipfile.ZipFile(fmu) as zf:
+        entries = [(i, zf.read(i.filename)) for i in zf.infolist()]
+    md_entry = next(e for e in entries if e[0].filename == "modelDescription.xml")
+    root = ET.fromstring(md_entry[1])
+    edit_root(root)
+    ET.indent(root)
+    xml = b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8")
+    extra = dict(extra or {})
+    tmp = fmu.with_suffix(".tmp.fmu")
+    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as out:
+        for info, data in entries:
+            if info.filename in extra:
+                continue
+            out.writestr(info.filename, xml if info.filename == "modelDescription.xml" else data)
+        for name, data in extra.items():
+            out.writestr(name, data)
+    os.replace(tmp, fmu)
+
+
 def add_initial_unknowns(fmu: str | os.PathLike) -> None:
     """Add the ``ModelStructure/InitialUnknowns`` that PythonFMU omits (FMI 2.0).
 
     FMI 2.0 requires every output with ``initial`` calculated (the default)
     and every calculated parameter to be listed there; PythonFMU 0.7 writes
-    none, so FMPy's ``validate_fmu`` rejects its FMUs. The archive is
+    none, so FMPy's ``validate_fmu`` reports its FMUs. The archive is
     rewritten in place with the corrected ``modelDescription.xml``.
     """
+
+    def edit(root: ET.Element) -> None:
+        variables = root.find("ModelVariables")
+        unknowns = []
+        for idx, sv in enumerate(variables.findall("ScalarVariable"), start=1):
+            caus = sv.get("causality", "local")
+            init = sv.get("initial")
+            if (
+                caus == "output" and init in (None, "calculated", "approx") and sv.get("variability") != "constant"
+            ) or caus == "calculatedParameter":
+                unknowns.append(idx)
+        structure = root.find("ModelStructure")
+        if structure is None:
+            structure = ET.SubElement(root, "ModelStructure")
+        old = structure.find("InitialUnknowns")
+        if old is not None:
+            structure.remove(old)
+        if unknowns:
+            iu = ET.SubElement(structure, "InitialUnknowns")
+            for idx in unknowns:
+                ET.SubElement(iu, "Unknown", attrib={"index": str(idx)})
+
     fmu = Path(fmu)
     with zipfile.ZipFile(fmu) as zf:
-        entries = [(i, zf.read(i.filename)) for i in zf.infolist()]
-    md_entry = next(e for e in entries if e[0].filename == "modelDescription.xml")
-    root = ET.fromstring(md_entry[1])
-    if root.get("fmiVersion", "").startswith("3"):
-        return
+        if ET.fromstring(zf.read("modelDescription.xml")).get("fmiVersion", "").startswith("3"):
+            return
+    _rewrite_fmu(fmu, edit)
+
+
+def add_units(root: ET.Element) -> None:
+    """Put the SI unit of :func:`unit_of` on every exported Real/Float64 variable, with its definition."""
+    fmi3 = root.get("fmiVersion", "").startswith("3")
+    used = set()
     variables = root.find("ModelVariables")
-    unknowns = []
-    for idx, sv in enumerate(variables.findall("ScalarVariable"), start=1):
-        caus = sv.get("causality", "local")
-        init = sv.get("initial")
-        if (
-            caus == "output" and init in (None, "calculated", "approx") and sv.get("variability") != "constant"
-        ) or caus == "calculatedParameter":
-            unknowns.append(idx)
-    structure = root.find("ModelStructure")
-    if structure is None:
-        structure = ET.SubElement(root, "ModelStructure")
-    old = structure.find("InitialUnknowns")
+    if fmi3:
+        items = [(v.get("name"), v) for v in variables if v.tag == "Float64"]
+    else:
+        items = [(sv.get("name"), sv.find("Real")) for sv in variables.findall("ScalarVariable")]
+    for name, el in items:
+        u = unit_of(name or "")
+        if el is not None and u is not None:
+            el.set("unit", u)
+            used.add(u)
+    if not used:
+        return
+    old = root.find("UnitDefinitions")
     if old is not None:
-        structure.remove(old)
-    if unknowns:
-        iu = ET.SubElement(structure, "InitialUnknowns")
-        for idx in unknowns:
-            ET.SubElement(iu, "Unknown", attrib={"index": str(idx)})
-        # schema order: Outputs, Derivatives, InitialUnknowns
-        structure.remove(iu)
-        structure.append(iu)
-    ET.indent(root)
-    xml = b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8")
-    tmp = fmu.with_suffix(".tmp.fmu")
-    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as out:
-        for info, data in entries:
-            out.writestr(info.filename, xml if info.filename == "modelDescription.xml" else data)
-    os.replace(tmp, fmu)
+        root.remove(old)
+    defs = ET.Element("UnitDefinitions")
+    for u in sorted(used):
+        ET.SubElement(ET.SubElement(defs, "Unit", {"name": u}), "BaseUnit", {k: str(v) for k, v in _BASE_UNITS[u].items()})
+    # schema order: (CoSimulation|ModelExchange)*, UnitDefinitions, TypeDefinitions, LogCategories, ...
+    kids = list(root)
+    pos = max((i for i, k in enumerate(kids) if k.tag in ("ModelExchange", "CoSimulation", "ScheduledExecution")),
+              default=-1) + 1
+    root.insert(pos, defs)
 
 
 # --------------------------------------------------------------------------- export
@@ -228,9 +333,10 @@ def export_vehicle_fmu(
     equilibrium_at_init: bool = True,
     model_name: str | None = None,
     default_step: float = 2.0e-5,
+    fmi: int = 2,
     **overrides: Any,
 ) -> Path:
-    """Write one of our Exudyn vehicles as an FMI 2.0 co-simulation FMU.
+    """Write one of our Exudyn vehicles as an FMI 2.0 or 3.0 co-simulation FMU.
 
     Parameters
     ----------
@@ -257,6 +363,9 @@ def export_vehicle_fmu(
         FMI model name / identifier (default ``vpcosim_<vehicle>_<load>``).
     default_step : float
         Default experiment step size [s].
+    fmi : {2, 3}
+        FMI version: PythonFMU (2.0) or PythonFMU3 (3.0); the variables, their
+        SI units and descriptions are the same, FMI 3.0 adds ``time``.
     **overrides
         Fields of the parameter dataclass to replace (``dataclasses.replace``),
         e.g. ``sprung_mass=3000.0`` for the quarter car.
@@ -266,10 +375,16 @@ def export_vehicle_fmu(
     Path
         The FMU written.
     """
+    if fmi not in (2, 3):
+        raise ValueError(f"export_vehicle_fmu fmi = {fmi!r} is not one of [2, 3]")
     try:
-        from pythonfmu import FmuBuilder
+        if fmi == 2:
+            from pythonfmu import FmuBuilder
+        else:
+            from pythonfmu3 import FmuBuilder
     except ImportError as exc:  # optional dependency
-        raise ImportError("export_vehicle_fmu needs pythonfmu: pip install 'vpcosim[export]'") from exc
+        need = "pythonfmu" if fmi == 2 else "pythonfmu3"
+        raise ImportError(f"export_vehicle_fmu(fmi={fmi}) needs {need}: pip install 'vpcosim[export]'") from exc
     from vehicle_models.exudyn_vehicle import EXPLICIT_INTEGRATORS
 
     if integrator not in EXPLICIT_INTEGRATORS:
@@ -297,6 +412,12 @@ def export_vehicle_fmu(
         "pitch": "body pitch from its static equilibrium [rad], positive nose down",
         "roll": "body roll from its static equilibrium [rad], positive left side up",
     }
+    for key in output_keys:  # the axle outputs of the Exudyn vehicles
+        if key not in descriptions:
+            part = key.rsplit("_", 1)[0].replace("_", " ")
+            descriptions[key] = (f"{part} vertical displacement from its static position [m]" if key.endswith("_z")
+                                 else f"{part} roll from the static equilibrium [rad]" if key.endswith("_roll")
+                                 else f"{key.replace('_', ' ')} (Exudyn vehicle output)")
     tyres = system.tyres
     spec = {
         "vehicle": vehicle,
@@ -330,20 +451,20 @@ def export_vehicle_fmu(
     out.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="vpcosim_export_") as tmp:
         tmp = Path(tmp)
-        script = tmp / f"{SLAVE_MODULE}.py"
-        script.write_text(SLAVE_SOURCE_PATH.read_text(encoding="utf-8"), encoding="utf-8")
+        module = SLAVE_MODULE if fmi == 2 else SLAVE_MODULE + "3"
+        script = tmp / f"{module}.py"
+        script.write_text((SLAVE_SOURCE_PATH if fmi == 2 else SLAVE3_SOURCE_PATH).read_text(encoding="utf-8"),
+                          encoding="utf-8")
         spec_file = tmp / "vehicle.json"
         spec_file.write_text(json.dumps(spec, indent=1), encoding="utf-8")
-        built = FmuBuilder.build_FMU(
-            script,
-            dest=tmp / "build",
-            project_files=[spec_file],
-            needsExecutionTool="true",
-            canHandleVariableCommunicationStepSize="true",
-            canGetAndSetFMUstate="true",
-            canSerializeFMUstate="true",
-        )
+        options = dict(needsExecutionTool="true", canHandleVariableCommunicationStepSize="true")
+        if fmi == 2:
+            options.update(canGetAndSetFMUstate="true", canSerializeFMUstate="true")
+        else:
+            options.update(canGetAndSetFMUState="true", canSerializeFMUState="true")
+        built = Path(FmuBuilder.build_FMU(script, dest=tmp / "build", project_files=[spec_file], **options))
         add_initial_unknowns(built)
+        _rewrite_fmu(built, add_units, {"documentation/requirements.txt": requirements_text(fmi).encode()})
         shutil.move(str(built), out)
     logger.info("exported %s (%d contacts, %g kg) to %s", vehicle, len(system.contact_names), system.total_mass, out)
     return out

@@ -568,7 +568,7 @@ def test_validation_problems_are_warnings_listed_once(fmus, caplog):
 
     from vehicle_models import fmu_description
 
-    fmu_description._WARNED.clear()
+    fmu_description.WARNED_ONCE.clear()
     with caplog.at_level(logging.WARNING, logger="vehicle_models"):
         v = _motion(fmus["unfixed"])
         w = _motion(fmus["unfixed"])

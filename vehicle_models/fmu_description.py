@@ -15,7 +15,7 @@ from typing import Any
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["FmuError", "REAL_TYPES", "binary_names", "interface_of", "check_platform", "fmu_label",
+__all__ = ["FmuError", "REAL_TYPES", "WARNED_ONCE", "binary_names", "interface_of", "check_platform", "fmu_label",
            "open_model_description", "validate_fmu_file", "variable_listing"]
 
 
@@ -97,7 +97,8 @@ def check_platform(path: Path, md: Any) -> None:
     )
 
 
-_WARNED: set[tuple[str, int, int]] = set()
+WARNED_ONCE: set[tuple[str, int, int]] = set()
+"""Files (path, size, mtime) whose validation warning was logged in this process."""
 
 
 def validate_fmu_file(path: Path, *, strict: bool = False) -> list[str]:
@@ -144,8 +145,8 @@ def validate_fmu_file(path: Path, *, strict: bool = False) -> list[str]:
         )
     st = path.stat()
     key = (str(path.resolve()), st.st_size, st.st_mtime_ns)
-    if key not in _WARNED:
-        _WARNED.add(key)
+    if key not in WARNED_ONCE:
+        WARNED_ONCE.add(key)
         logger.warning(
             "%s: FMPy's validation reports %d problem(s) that leave the FMU usable (strict = true makes "
             "them errors):\n  - %s", fmu_label(path), len(problems), listing

@@ -5,6 +5,7 @@ ready ``[vehicle.fmu]`` TOML template (``cosim inspect-fmu``).
 from __future__ import annotations
 
 import os
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -48,12 +49,22 @@ def _toml_start(v: Any) -> str:
     return _toml_value(v.start)
 
 
+def _documentation(p: Path, name: str) -> str | None:
+    """A text file of the FMU's ``documentation/`` folder, or ``None``."""
+    with zipfile.ZipFile(p) as zf:
+        try:
+            return zf.read(f"documentation/{name}").decode("utf-8", "replace")
+        except KeyError:
+            return None
+
+
 def inspect_fmu(path: str | os.PathLike) -> str:
     """Describe an FMU and propose a ``[vehicle.fmu]`` mapping to start from.
 
     Lists the FMI version, model name, interfaces (co-simulation / model
     exchange), platforms, default experiment, inputs, outputs and parameters
-    (with start values and units), FMPy's validation problems and a TOML
+    (with start values and units), the run-time requirements an FMU states in
+    its ``documentation/requirements.txt``, FMPy's validation problems and a TOML
     template. Contacts are guessed from the naming convention of
     :mod:`cosim.fmu_export` (``<contact>.z``, ``<contact>.vz`` inputs and
     ``<contact>.fz`` outputs for causality "motion"; ``<contact>.fz`` inputs
@@ -102,6 +113,10 @@ def inspect_fmu(path: str | os.PathLike) -> str:
         )
     else:
         lines.append("default experiment: none")
+    req = _documentation(p, "requirements.txt")
+    if req:
+        lines.append("requirements (documentation/requirements.txt):")
+        lines += [f"  {line}" for line in req.strip().splitlines()]
     problems = validate_fmu(str(p))
     lines.append("validation: " + ("ok" if not problems else (
         f"{len(problems)} problem(s) (warnings: the FMU stays usable; [vehicle.fmu] strict = true makes them errors)")))

@@ -435,6 +435,7 @@ class FmuVehicle:
         self._handles: list[Any] = []
         self._in_step_mode = False
         self._me: Any = None  # the CVODE stepper of a model-exchange FMU
+        self._errors: list[str] = []  # error messages the FMU logged since the last instantiation
         self._out_ref = np.zeros(len(self._out_named))  # mapped outputs at the last static equilibrium
 
     # ------------------------------------------------------------------ mapping helpers
@@ -525,20 +526,17 @@ class FmuVehicle:
             modelIdentifier=interface_of(self.path, md).modelIdentifier,
             instanceName=self.instance_name,
         )
+        self._errors = []
         try:
-            if self.fmi3:
-                from fmpy.fmi3 import FMU3Model, FMU3Slave
-
-                fmu = (FMU3Model if self.model_exchange else FMU3Slave)(**common)
-                fmu.instantiate(loggingOn=self.fmu_logging, logMessage=self._fmi3_log)
-            else:
-                from fmpy.fmi2 import FMU2Model, FMU2Slave
-
-                fmu = (FMU2Model if self.model_exchange else FMU2Slave)(**common)
-                fmu.instantiate(callbacks=self._fmi2_callbacks(), loggingOn=self.fmu_logging)
-                fmu.setupExperiment(startTime=start_time)
+            fmu = self._new_instance(common, start_time, self.fmu_logging)
         except Exception as exc:
-            raise FmuError(f"{self._label()}: instantiation failed: {exc}") from exc
+            if not self.fmu_logging and not self._errors:  # ask again with logging on, for the FMU's reason
+                try:
+                    self._new_instance(common, start_time, True).freeInstance()
+                except Exception:  # noqa: BLE001 - expected: it fails again, now saying why
+                    pass
+            said = "; the FMU says: " + " | ".join(self._errors) if self._errors else ""
+            raise FmuError(f"{self._label()}: instantiation failed: {exc}{said}") from exc
         self._fmu = fmu
         try:
             self._set_start_values()
@@ -572,6 +570,20 @@ class FmuVehicle:
             self._z = self._read_z()
             self._vz = self._io_vz.get() if self._io_vz.n else np.zeros(len(self.contacts))
 
+    def _new_instance(self, common: dict, start_time: float, logging_on: bool) -> Any:
+        if self.fmi3:
+            from fmpy.fmi3 import FMU3Model, FMU3Slave
+
+            fmu = (FMU3Model if self.model_exchange else FMU3Slave)(**common)
+            fmu.instantiate(loggingOn=logging_on, logMessage=self._fmi3_log)
+        else:
+            from fmpy.fmi2 import FMU2Model, FMU2Slave
+
+            fmu = (FMU2Model if self.model_exchange else FMU2Slave)(**common)
+            fmu.instantiate(callbacks=self._fmi2_callbacks(), loggingOn=logging_on)
+            fmu.setupExperiment(startTime=start_time)
+        return fmu
+
     # FMU log messages -> the Python logger (FMPy's default callbacks print)
     _LOG_LEVELS = (logging.DEBUG, logging.WARNING, logging.WARNING, logging.ERROR, logging.ERROR, logging.DEBUG)
 
@@ -581,6 +593,8 @@ class FmuVehicle:
             level = logging.INFO
         text = (message or b"").decode("utf-8", "replace")
         cat = (category or b"").decode("utf-8", "replace")
+        if level >= logging.ERROR:
+            self._errors.append(" ".join(text.split())[:500])
         logger.log(level, "%s [%s] %s", self._label(), cat, text)
 
     def _fmi3_log(self, _env: Any, status: int, category: bytes, message: bytes) -> None:
