@@ -86,6 +86,8 @@ Schema (SI units; defaults in brackets; "req." = required)
         strict = false: FMPy validation problems are errors (else warnings, listed once)
         instance_name = [the model name]: FMI instance name
         fmu_logging = false: the FMU's log messages (FMI loggingOn) to the Python logger
+        interface = "auto" | "co-simulation" | "model-exchange": co-simulation where the FMU has it, else model
+                    exchange (CVODE between communication points) | insist on one
         me_rtol = 1e-10 (0 < rtol <= 1e-2): CVODE relative tolerance of model-exchange-only FMUs
         [vehicle.fmu.start_values]  name = number | bool | string
         [vehicle.fmu.outputs]       our_name (cg_z, cg_az, pitch, roll, ...) = "fmu variable"

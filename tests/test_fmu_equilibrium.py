@@ -169,7 +169,7 @@ def test_every_option_is_a_validated_scenario_key_with_its_range(car_fmu, tmp_pa
     data["vehicle"] = {"kind": "fmu", "fmu": {
         "path": "car.fmu", "causality": "motion", "equilibrium": "initial", "settle_time": 2.5, "settle_step": 1e-4,
         "settle_tol": 1e-8, "settle_window": 0.25, "outputs_from": "fmu", "strict": True, "instance_name": "car1",
-        "fmu_logging": True, "me_rtol": 1e-6, "step_multiple": 2,
+        "fmu_logging": True, "me_rtol": 1e-6, "step_multiple": 2, "interface": "co-simulation",
         "contacts": [{"name": "tyre", "x_offset": 0.0, "y_offset": 0.0, "input_z": "tyre.z", "output_force": "tyre.fz"}],
     }}
     s = config.scenario_from_dict(data, base_dir=tmp_path)
@@ -184,7 +184,7 @@ def test_every_option_is_a_validated_scenario_key_with_its_range(car_fmu, tmp_pa
         v.terminate()
     assert str(fmu).endswith("car.fmu")
     bad = {"settle_tol": 1.0, "settle_step": 0.0, "settle_time": -1.0, "equilibrium": "rest", "strict": "yes",
-           "settle_window": 0.0, "me_rtol": 0.1, "outputs_from": "raw", "step_multiple": 0}
+           "settle_window": 0.0, "me_rtol": 0.1, "outputs_from": "raw", "step_multiple": 0, "interface": "me"}
     for key, value in bad.items():
         d = dict(data, vehicle={"kind": "fmu", "fmu": dict(data["vehicle"]["fmu"], **{key: value})})
         with pytest.raises(config.ScenarioError, match=f"vehicle.fmu.{key} = "):

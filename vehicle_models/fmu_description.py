@@ -60,14 +60,24 @@ def binary_names(path: Path, md: Any) -> tuple[list[str], bool]:
     return folders, sources
 
 
-def interface_of(path: Path, md: Any) -> Any:
-    """The interface FmuVehicle drives: co-simulation where present, else model exchange (CVODE).
+def interface_of(path: Path, md: Any, choice: str = "auto") -> Any:
+    """The interface FmuVehicle drives: ``choice`` "auto" takes co-simulation where present, else model
+    exchange (CVODE); "co-simulation" / "model-exchange" insist on one.
 
     Raises
     ------
     FmuError
-        If the FMU has neither.
+        If the FMU has neither, or not the one asked for.
     """
+    have = {"co-simulation": md.coSimulation, "model-exchange": md.modelExchange}
+    if choice in have:
+        if have[choice] is None:
+            present = [k for k, v in have.items() if v is not None]
+            raise FmuError(
+                f"{fmu_label(path)} (model '{md.modelName}', FMI {md.fmiVersion}) has no {choice} interface "
+                f"(interface = {choice!r}); it has: {present or 'none'}"
+            )
+        return have[choice]
     if md.coSimulation is not None:
         return md.coSimulation
     if md.modelExchange is not None:
@@ -78,10 +88,11 @@ def interface_of(path: Path, md: Any) -> Any:
     )
 
 
-def check_platform(path: Path, md: Any) -> None:
+def check_platform(path: Path, md: Any, choice: str = "auto") -> None:
     import fmpy
 
-    ident = interface_of(path, md).modelIdentifier
+    iface = interface_of(path, md, choice)
+    ident = iface.modelIdentifier
     folder = fmpy.platform_tuple if md.fmiVersion.startswith("3") else fmpy.platform
     binary = f"binaries/{folder}/{ident}{fmpy.sharedLibraryExtension}"
     with zipfile.ZipFile(path) as zf:
@@ -90,7 +101,7 @@ def check_platform(path: Path, md: Any) -> None:
         return
     folders, sources = binary_names(path, md)
     src = " It ships C sources: compile a binary with fmpy.util.compile_platform_binary()." if sources else ""
-    kind = "co-simulation" if md.coSimulation is not None else "model-exchange"
+    kind = "co-simulation" if iface is md.coSimulation else "model-exchange"
     raise FmuError(
         f"{fmu_label(path)} has no {kind} binary for this platform: expected {binary}; "
         f"binaries present for: {folders or 'none'}.{src}"

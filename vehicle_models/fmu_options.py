@@ -80,6 +80,10 @@ FMU_OPTIONS: tuple[Option, ...] = (
     Option("instance_name", "str", None, "FMI instance name [default: the model name]"),
     Option("fmu_logging", "bool", False,
            "the FMU's own log messages (FMI loggingOn) go to the Python logger vehicle_models.fmu_vehicle"),
+    Option("interface", "choice", "auto",
+           '"auto": co-simulation where the FMU has it, else model exchange; "co-simulation" or '
+           '"model-exchange" to choose (model exchange: CVODE between communication points)',
+           choices=("auto", "co-simulation", "model-exchange")),
     Option("me_rtol", "float", 1e-10, "relative tolerance of CVODE for model-exchange-only FMUs",
            lo=0.0, hi=1e-2, lo_open=True),
 )

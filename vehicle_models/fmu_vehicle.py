@@ -61,7 +61,8 @@ between communication points by CVODE (FMPy's ``fmpy.sundials``, BDF,
 relative tolerance ``me_rtol``, absolute ``me_rtol`` x the state nominals),
 with the inputs held as for a co-simulation FMU and FMI events handled as
 FMPy's ``simulate_fmu`` does (:mod:`vehicle_models.fmu_me`, where the
-accuracy is stated). An FMU with both interfaces runs as co-simulation.
+accuracy is stated). An FMU with both interfaces runs as co-simulation
+unless ``interface="model-exchange"``.
 
 Static equilibrium
 ------------------
@@ -74,10 +75,11 @@ step is ``settle_step`` if given; else the run's communication step
 (:meth:`FmuVehicle.set_communication_step`, which the coupled run calls: a
 stiff FMU whose own solver is only stable at small steps settles at the step
 the run will use); before the run's step is known, the FMU's
-default-experiment step (at most 1 ms), halved after each divergence down
-to 1 us. Divergence (a non-finite force, a force 1e4 x the first window's,
-the force spread doubling over three windows in a row, or the FMU failing a
-step) is an :class:`FmuError` naming the step used where no smaller one may
+default-experiment step (at most 1 ms), halved after each divergence (or,
+there only, a force spread that does not shrink by 30 % over four windows)
+down to 1 us. Divergence (a non-finite force, a force 1e4 x the first
+window's, the force spread doubling over three windows in a row, or the FMU
+failing a step) is an :class:`FmuError` naming the step used where no smaller one may
 be tried. The FMU's clock runs on meanwhile: the FMU time is the master
 time plus the time spent settling (irrelevant for autonomous vehicle
 models; a time-dependent FMU sees the shift).
@@ -348,10 +350,11 @@ class FmuVehicle:
         self.communication_step: float | None = None
 
         md = self._md
-        iface = interface_of(self.path, md)
-        #: a model-exchange-only FMU, integrated with CVODE between communication points (:mod:`.fmu_me`)
-        self.model_exchange = md.coSimulation is None
-        check_platform(self.path, md)
+        self.interface: str = opts["interface"]
+        iface = interface_of(self.path, md, self.interface)
+        #: driven through model exchange, integrated with CVODE between communication points (:mod:`.fmu_me`)
+        self.model_exchange = iface is md.modelExchange
+        check_platform(self.path, md, self.interface)
         #: FMPy's validation problems (warnings; errors with ``strict``)
         self.validation_problems: tuple[str, ...] = tuple(validate_fmu_file(self.path, strict=self.strict))
         self.fmi3 = md.fmiVersion.startswith("3")
@@ -523,7 +526,7 @@ class FmuVehicle:
         common = dict(
             guid=md.guid,
             unzipDirectory=self._unzip_dir,
-            modelIdentifier=interface_of(self.path, md).modelIdentifier,
+            modelIdentifier=interface_of(self.path, md, self.interface).modelIdentifier,
             instanceName=self.instance_name,
         )
         self._errors = []
@@ -916,7 +919,7 @@ class FmuVehicle:
         while True:
             saved = self._settle_start()
             try:
-                self._settle(s, h)
+                self._settle(s, h, adaptive)
                 return
             except _Diverged as exc:
                 if not adaptive or h / 2.0 < 1e-6:
@@ -954,7 +957,7 @@ class FmuVehicle:
         if self.causality == "motion":
             self.set_surface_motion(s, np.zeros_like(s))
 
-    def _settle(self, s: NDArray[np.float64], dt: float) -> None:
+    def _settle(self, s: NDArray[np.float64], dt: float, adaptive: bool = False) -> None:
         n_total = int(math.ceil(self.settle_time / dt - 1e-9))
         n_window = max(2, int(math.ceil(self.settle_window / dt - 1e-9)))
         f_lo = np.full(len(self.contacts), np.inf)
@@ -963,9 +966,10 @@ class FmuVehicle:
         first_peak = None  # largest |F| of the first window [N]
         growing = 0
         last_spread = math.inf
+        spreads: list[float] = []
         peak = 0.0
+        f = self._forces_on(s)
         for k in range(1, n_total + 1):
-            f = self._forces_on(s)
             if self.causality == "force":
                 self.set_contact_forces(f)
             self._check_dt(dt)
@@ -1007,6 +1011,12 @@ class FmuVehicle:
                         f"(now {spread:.3e} of the force) after {k * dt:.4g} s"
                     )
                 last_spread = spread
+                spreads.append(spread)
+                if adaptive and len(spreads) >= 5 and spread > 0.7 * spreads[-5]:
+                    raise _Diverged(
+                        f"the force spread did not shrink ({spreads[-5]:.3e} -> {spread:.3e} of the force over "
+                        f"4 windows of {n_window * dt:.3g} s) after {k * dt:.4g} s"
+                    )
                 f_lo[:] = np.inf
                 f_hi[:] = -np.inf
         raise FmuError(
