@@ -917,7 +917,6 @@ class FmuVehicle:
     def _settle_adaptive(self, s: NDArray[np.float64]) -> None:
         h, adaptive = self.settle_steps()
         while True:
-            saved = self._settle_start()
             try:
                 self._settle(s, h, adaptive)
                 return
@@ -936,23 +935,11 @@ class FmuVehicle:
                     ) from None
                 logger.info("%s: settling diverged at step %.3g s (%s); retrying at %.3g s", self._label(), h, exc, h / 2)
                 h /= 2.0
-                self._settle_restore(saved, s)
+                self._settle_restart(s)
 
-    def _settle_start(self) -> Any:
-        """What a retry starts from: the FMU state where it can be saved, else a fresh instance."""
-        if self.can_checkpoint:
-            return self.get_state()
-        return None
-
-    def _settle_restore(self, saved: Any, s: NDArray[np.float64]) -> None:
-        if saved is not None:
-            self.set_state(saved)
-            if not self.can_serialize:  # the in-process handle of this retry is not needed any more
-                h = saved["fmu_state"][0]
-                self._handles = [x for x in self._handles if x is not h]
-                self._fmu.freeFMUState(h)
-        else:
-            self._instantiate(self._start_time, s if self.causality == "motion" else None)
+    def _settle_restart(self, s: NDArray[np.float64]) -> None:
+        """A retry starts from a fresh instance (an FMU's own saved state need not hold all of it)."""
+        self._instantiate(self._start_time, s if self.causality == "motion" else None)
         self._dt_fixed = None
         if self.causality == "motion":
             self.set_surface_motion(s, np.zeros_like(s))
