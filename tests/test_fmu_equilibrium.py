@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from fmu_helpers import CAR_A, STIFF, build_test_fmu, quarter_car_source, stiff_euler_source
+from scenario_text import coarse_pavement
 from vehicle_models.fmu_options import FMU_OPTIONS, OPTION_NAMES
 from vehicle_models.fmu_vehicle import ContactMap, FmuError, FmuVehicle, config_keys, fmu_vehicle_from_config
 
@@ -207,17 +208,7 @@ def test_inspect_template_lists_every_option(car_fmu):
 
 STIFF_SCENARIO = """
 title = "stiff third-party-like FMU from a scenario file"
-[pavement]
-layers_preset = "table1"
-boundary = "absorbing"
-[pavement.mesh]
-length = 9.0
-width = 4.0
-h_fine = 0.2
-h_max = 0.6
-growth = 1.4
-fine_y = [[-1.4, 1.4]]
-[vehicle]
+""" + coarse_pavement("absorbing") + """[vehicle]
 kind = "fmu"
 [vehicle.fmu]
 path = "stiff.fmu"

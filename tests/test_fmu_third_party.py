@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from scenario_text import coarse_pavement
 from vehicle_models.tyre_law import tyre_force
 
 pytestmark = pytest.mark.integration
@@ -34,17 +35,7 @@ KT, CT, C, D, M = 1.0e4, 20.0, 1.0e4, 10.0, 1.0
 
 SCENARIO = """
 title = "OpenModelica mass-damper FMU as a vehicle (no Python code)"
-[pavement]
-layers_preset = "table1"
-boundary = "absorbing"
-[pavement.mesh]
-length = 9.0
-width = 4.0
-h_fine = 0.2
-h_max = 0.6
-growth = 1.4
-fine_y = [[-1.4, 1.4]]
-[vehicle]
+""" + coarse_pavement("absorbing") + """[vehicle]
 kind = "fmu"
 [vehicle.fmu]
 path = "Mass_Damper.fmu"
