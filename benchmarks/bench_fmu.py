@@ -6,7 +6,11 @@ One "coupled step" is what the master does per explicit step for the vehicle:
   ``tyre_force``, ``set_contact_forces``, ``step``;
 * causality "motion" (FMUs through :class:`FmuVehicle`): ``set_surface_motion``,
   ``contact_forces``, ``step`` (= setReal, getReal, doStep);
-* "raw fmpy": the same three FMI calls on the exported FMU without the adapter.
+* "raw fmpy": the same three FMI calls on the exported FMU without the adapter;
+* the FMI 3.0 export, a model-exchange FMU through CVODE (the surface is fixed: no solver
+  restarts) and OpenModelica's ``Mass_Damper.fmu`` (tests/data/third_party) through its
+  co-simulation and its model-exchange interface (force causality: the held force changes
+  every step, so CVODE restarts every step).
 
 Usage::
 
@@ -107,7 +111,7 @@ def main(argv: list[str] | None = None) -> None:
     from vehicle_models.exudyn_vehicle import ExudynQuarterCar, ExudynTruck
 
     sys.path.insert(0, str(ROOT / "tests"))
-    from fmu_helpers import build_test_fmu, quarter_car_source
+    from fmu_helpers import build_test_fmu, quarter_car_me_source, quarter_car_source
     from vehicle_models.fmu_vehicle import ContactMap, FmuVehicle
 
     rows: list[tuple[str, str, float]] = []
@@ -115,7 +119,12 @@ def main(argv: list[str] | None = None) -> None:
         tmp = Path(tmp)
         qc_fmu = export_vehicle_fmu("quarter_car", out=tmp / "qc.fmu")
         truck_fmu = export_vehicle_fmu("eq1168g1", out=tmp / "truck.fmu")
+        qc3_fmu = export_vehicle_fmu("quarter_car", out=tmp / "qc3.fmu", fmi=3)
         py_fmu = build_test_fmu(quarter_car_source("BenchQcMotion", "motion"), "bench_qc_motion", tmp)
+        me_fmu = build_test_fmu(quarter_car_me_source("BenchQcMe"), "bench_qc_me", tmp, fmi=3)
+        om_fmu = ROOT / "tests" / "data" / "third_party" / "Mass_Damper.fmu"
+        tyre = [ContactMap("tyre", input_z="tyre.z", input_vz="tyre.vz", output_force="tyre.fz")]
+        om_tyre = [ContactMap("tyre", input_force="f", output_z="y", z_offset=0.49, stiffness=1e4, damping=20.0)]
 
         def best(make, timer, *a):
             res = []
@@ -157,6 +166,14 @@ def main(argv: list[str] | None = None) -> None:
                 min(_time_raw_fmpy(qc_fmu, n, dt) for _ in range(args.repeat)),
             )
         )
+        rows.append(("FMU: exported quarter car, FMI 3 (motion)", "qc",
+                     best(lambda: exported_fmu_vehicle(qc3_fmu), _time_motion)))
+        rows.append(("FMU: pure-Python quarter car, ME + CVODE (motion)", "qc",
+                     best(lambda: FmuVehicle(me_fmu, causality="motion", contacts=tyre), _time_motion)))
+        for iface in ("co-simulation", "model-exchange"):
+            rows.append((f"FMU: OpenModelica Mass_Damper, {iface} (force)", "qc",
+                         best(lambda iface=iface: FmuVehicle(om_fmu, causality="force", contacts=om_tyre,
+                                                             interface=iface), _time_force)))
         rows.append(("Exudyn truck in-process (force, 6 contacts)", "truck", best(ExudynTruck, _time_force)))
         rows.append(
             (
@@ -167,7 +184,7 @@ def main(argv: list[str] | None = None) -> None:
         )
 
     numpy_us = rows[0][2]
-    exu = {"qc": rows[1][2], "truck": rows[5][2]}
+    exu = {"qc": rows[1][2], "truck": next(us for name, _k, us in rows if name.startswith("Exudyn truck"))}
     print(
         f"coupled vehicle step, dt = {dt:g} s, {n} steps, best of {args.repeat}"
         f"{', outputs() every step' if args.outputs else ''}"

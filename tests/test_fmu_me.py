@@ -30,10 +30,17 @@ def pair(tmp_path_factory):
     return me, cs
 
 
+def static_start() -> dict[str, float]:
+    """The closed-form rest state (series springs) as start values: the FMUs start at rest."""
+    m = CAR_A["ms"] + CAR_A["mu"]
+    zu = -m * G / CAR_A["kt"]
+    return {"zs0": zu - CAR_A["ms"] * G / CAR_A["ks"], "zu0": zu}
+
+
 def road_run(path, n=1000, dt=1e-3, **kw):
     v = FmuVehicle(path, causality="motion", contacts=[ContactMap("tyre", input_z="tyre.z", input_vz="tyre.vz",
                                                                    output_force="tyre.fz")],
-                   outputs={"cg_z": "cg_z"}, settle_tol=1e-10, **kw)
+                   outputs={"cg_z": "cg_z"}, equilibrium="initial", start_values=static_start(), **kw)
     try:
         f0 = v.static_equilibrium(np.zeros(1))
         out = np.empty(n)
@@ -49,7 +56,8 @@ def road_run(path, n=1000, dt=1e-3, **kw):
 
 
 def test_model_exchange_fmu_matches_the_co_simulation_build(pair):
-    """An ME-only FMU runs as a vehicle (static start + 1 s of road) and matches the CS build.
+    """An ME-only FMU runs as a vehicle (started at rest, equilibrium = "initial"; 1 s of road) and
+    matches the CS build.
 
     Tolerances (measured values in vehicle_models.fmu_me): static force 1e-9 relative (closed form
     and CS); body displacement within 1e-6 of its amplitude at the default me_rtol = 1e-10 (measured

@@ -796,7 +796,7 @@ class FmuVehicle:
                     f"{self._label()}: communication step {dt!r} s differs from the first one "
                     f"({self._dt_fixed!r} s) and the FMU cannot handle variable communication step sizes "
                     "(canHandleVariableCommunicationStepSize=false); use one step size throughout "
-                    "(settle_dt included)"
+                    "(settle_step included)"
                 )
 
     def _do_step(self, tc: float, dt: float) -> None:
