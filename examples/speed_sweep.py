@@ -18,9 +18,12 @@ little overlap). Strains are reported as compression magnitudes ``-e_zz``.
 For a like-for-like check of the slow run, the same quantities are computed
 by static solves with the **dynamic** moduli on the same mesh (truck at rest
 with the front axle, the mid-point between the axles, and the rear axle over
-the probe line; the paper's Table 2 supports, ``pavement.static.StaticSolver``).
-The coupled runs use the absorbing (spring-dashpot) boundary of the scenario,
-so even a very slow run is not exactly the fixed-support static solution.
+the probe line, ``pavement.static.StaticSolver``): with the default far field
+(``--boundary farfield``) on the exact infinite elements (pole at the load
+centroid), otherwise on the paper's Table 2 supports. The coupled runs start
+from the static equilibrium of the explicit model's own boundary (for the far
+field its coarse operator), so even a very slow run is not exactly the static
+reference when the two boundaries differ.
 
 Layout (x forward; the vehicle reference point is the front axle, wheelbase
 5.6 m): probe line at ``x_p = 6.5 m``; the front axle starts ``LEAD = 0.5 m``
@@ -37,13 +40,20 @@ all-fine 13 m mesh the static probe values differ by -1.4 % (deflection, rear
 axle over the probe) and -6.5 % (base-top strain; the probe lies mid-element
 here and on an element face there).
 
-Damping: ``pavement.damping_ratio = 0`` by default. The stiffness-proportional
-Rayleigh term of the scenario's 2 % (2-100 Hz) lowers the stable time step
-from ~2.4e-5 s to ~4.9e-6 s (5x the steps); pass ``damping_ratio=0.02`` to
-include it. Without it the pavement is purely elastic, with wave radiation
-through the absorbing boundary as its only loss.
+Damping: ``pavement.damping_ratio = 0`` by default; ``--damping-ratio 0.02``
+gives the scenario default (2 % band damping over 2-100 Hz, the undamped stable
+step; with ``pavement.damping = "rayleigh"`` the stiffness term would cut the
+step 5x). Without it the pavement is purely elastic, with wave radiation
+through the boundary as its only loss.
 
-Measured (full mode, 1 thread, shared 2-core machine; see the report for all numbers):
+Measured with the default far field (full mode, 24 990 elements, 1 thread,
+loaded 2-core machine, 29 min): overlap 0.427, 0.423, 0.418, 0.411 at 5, 30, 60,
+90 km/h; rear peak 0.1968-0.1970 mm, equal to the static solution of the
+explicit model's own (coarse) far field to 0.05 % at 5 km/h, and 13 % below the
+exact infinite elements (0.2267 mm), which are 28.5 % below the layered
+half-space (0.317 mm) on this 4 m wide mesh (README, speed sweep).
+
+Measured before the far field existed (absorbing boundary, 21 420 elements):
 
 * 5 km/h vs the static solves: deflection peaks +2.7 % (front) / +0.8 % (rear),
   base-top strain -0.3 % / -2.7 %; with the fixed boundary (30 km/h) they agree
