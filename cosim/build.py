@@ -79,6 +79,7 @@ def build_vehicle(scn: Scenario):
     """The vehicle of a scenario (Exudyn, FMU or NumPy quarter car)."""
     vc = scn.vehicle
     speed = scn.speed_ms
+    prof = scn.run.profile()  # None at constant speed
     x0 = scn.run.x_start
     y0 = scn.run.lateral_offset
     if vc.kind == "fmu":
@@ -89,7 +90,7 @@ def build_vehicle(scn: Scenario):
         contacts = [ContactMap(**{k: v for k, v in dataclasses.asdict(c).items() if v is not None}) for c in fc.contacts]
         return FmuVehicle(fc.path, causality=fc.causality, contacts=contacts, outputs=dict(fc.outputs),
                           start_values=dict(fc.start_values), speed=speed, x0=x0 + fc.reference_offset_x,
-                          y0=y0 + fc.reference_offset_y, step_multiple=fc.step_multiple)
+                          y0=y0 + fc.reference_offset_y, step_multiple=fc.step_multiple, speed_profile=prof)
     from vehicle_models import params as P
 
     if vc.model == "quarter_car" or vc.kind == "quarter_car":
@@ -97,19 +98,19 @@ def build_vehicle(scn: Scenario):
         if vc.kind == "quarter_car":
             from vehicle_models.quarter_car import QuarterCar
 
-            return QuarterCar(params, speed=speed, x0=x0, y0=y0)
+            return QuarterCar(params, speed=speed, x0=x0, y0=y0, speed_profile=prof)
         from vehicle_models.exudyn_vehicle import ExudynQuarterCar
 
-        return ExudynQuarterCar(params, speed=speed, x0=x0, y0=y0)
+        return ExudynQuarterCar(params, speed=speed, x0=x0, y0=y0, speed_profile=prof)
     if vc.model == "half_truck":
         from vehicle_models.exudyn_vehicle import ExudynHalfTruck
 
         params = apply_param_overrides(P.half_truck(vc.load), vc.params_dict())
-        return ExudynHalfTruck(params, speed=speed, x0=x0, y0=y0)
+        return ExudynHalfTruck(params, speed=speed, x0=x0, y0=y0, speed_profile=prof)
     from vehicle_models.exudyn_vehicle import ExudynTruck
 
     params = apply_param_overrides(P.eq1168g1(vc.load), vc.params_dict())
-    return ExudynTruck(params, speed=speed, x0=x0, y0=y0)
+    return ExudynTruck(params, speed=speed, x0=x0, y0=y0, speed_profile=prof)
 
 
 def _patch_model(scn: Scenario):
@@ -117,7 +118,8 @@ def _patch_model(scn: Scenario):
 
     t = scn.vehicle.tyre
     return PatchModel(shape=t.patch_shape, length_rule=t.length_rule, aspect=t.aspect, profile=t.profile,
-                      bowl_peak_ratio=t.bowl_peak_ratio, bowl_radius=t.bowl_radius)
+                      bowl_peak_ratio=t.bowl_peak_ratio, bowl_radius=t.bowl_radius,
+                      rolling_resistance=t.rolling_resistance)
 
 
 def check_vehicle_path(scn: Scenario, mesh, vehicle, patch_model) -> None:
@@ -152,9 +154,11 @@ def check_vehicle_path(scn: Scenario, mesh, vehicle, patch_model) -> None:
             if x + hl > x_hi + 1e-9:
                 key = "run.duration" if when == "end" else "run.x_start"
                 limit = ""
-                if when == "end" and scn.speed_ms > 0:
+                prof = scn.run.profile()
+                v_end = scn.speed_ms if prof is None else prof.speed(t_end)
+                if when == "end" and v_end > 0:
                     front = float(np.max(xy[:, 0] + 0.5 * length))
-                    limit = f"; at most {t_end - (front - x_hi) / scn.speed_ms:.4g} s (or {front - x_hi:.3g} m less travel)"
+                    limit = f"; at most {t_end - (front - x_hi) / v_end:.4g} s (or {front - x_hi:.3g} m less travel)"
                 errors.append(
                     f"{key}: at the {when} (t = {t:g} s) tyre {name!r} is at x = {x:.3f} m, beyond the end of the pavement"
                     f" mesh x = {x_hi:g} m{limit}")

@@ -70,12 +70,14 @@ def load_with_overrides(source, items: list[str] | None):
         scn, base = load_scenario(source), Path(source).resolve().parent
     if not changes:
         return scn
-    # speed/duration come in exclusive pairs: setting one removes the other
-    for a, b in (("run.speed", "run.speed_kmh"), ("run.duration", "run.distance")):
-        if a in changes and b not in changes:
-            changes[b] = None
-        elif b in changes and a not in changes:
-            changes[a] = None
+    # speed/duration come in exclusive groups: setting one removes the others
+    for group in (("run.speed", "run.speed_kmh", "run.speed_profile", "run.speed_profile_kmh"),
+                  ("run.duration", "run.distance")):
+        set_ = [k for k in group if k in changes]
+        if len(set_) == 1:
+            for k in group:
+                if k not in changes:
+                    changes[k] = None
     try:
         return override(scn, changes, base_dir=base)
     except ScenarioError as exc:

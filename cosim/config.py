@@ -70,7 +70,8 @@ Schema (SI units; defaults in brackets; "req." = required)
       [vehicle.params]   name = float, ... (overrides, checked by the vehicle builder)
       [vehicle.tyre]     patch_shape = "rectangle"|"ellipse", length_rule = "ratio"|"width"|"paper"|"paper_sqrt",
                          aspect = 0.8712/0.6 (L/W, 0.05..20; PCA rectangle), profile = "uniform"|"bowl",
-                         bowl_peak_ratio = 2/0.7 (1..20), bowl_radius = 0.25 (0 < r <= 1)
+                         bowl_peak_ratio = 2/0.7 (1..20), bowl_radius = 0.25 (0 < r <= 1),
+                         rolling_resistance = 0.008 (0..0.1; f_r: the longitudinal force -f_r fz of a rolling tyre)
       [vehicle.fmu]      (req. when kind = "fmu")
         path (req., existing file), causality = "motion" | "force", step_multiple = 1 (>=1),
         reference_offset_x = 0.0, reference_offset_y = 0.0 [m]
@@ -81,7 +82,10 @@ Schema (SI units; defaults in brackets; "req." = required)
             force:  input_force (req.), output_z (req.), output_vz, stiffness [N/m] (req.), damping [N s/m] (req.)
             pressure = 0.7e6 [Pa], width = 0.22 [m]
     [run]
-      speed [m/s] | speed_kmh (exactly one, >= 0), duration [s] | distance [m] (exactly one, > 0)
+      speed [m/s] | speed_kmh | speed_profile | speed_profile_kmh (exactly one): a constant speed >= 0, or
+        [[t, v], ...] breakpoints [s], [m/s | km/h] (t from 0, strictly increasing, v >= 0; linear in between,
+        vehicle_models.travel.SpeedProfile; x(t) = x_start + int v dt; the profile must cover the run)
+      duration [s] | distance [m] (exactly one, > 0)
       x_start = 0.0 [m] (vehicle reference point at t = 0), lateral_offset = 0.0 [m], approach = 0.0 [m] (>= 0)
     [road]      roughness = "none" | "A" .. "H", seed = 0 (>= 0), tracks = "coherent" | "independent" | "same"
                 (how the right wheel track's profile relates to the left one: isotropic coherence, none,
@@ -527,6 +531,8 @@ class TyreConfig:
     profile: str = spec_field(Choice(("uniform", "bowl")), "uniform")
     bowl_peak_ratio: float = spec_field(Num(lo=1.0, hi=20.0), 2.0 / 0.7)
     bowl_radius: float = spec_field(Num(lo=0.0, hi=1.0, lo_open=True), 0.25)
+    rolling_resistance: float = spec_field(Num(lo=0.0, hi=0.1), 0.008,
+                                           doc="rolling-resistance coefficient f_r of the tyres [-] (cosim.tyre)")
 
 
 _VARNAME = Str()
@@ -627,12 +633,20 @@ class VehicleConfig:
 
 
 # =========================================================================== run and the rest
+_PROFILE_ROWS = List(List(Num(lo=0.0), length=2), min_len=2)
+_SPEED_KEYS = ("speed", "speed_kmh", "speed_profile", "speed_profile_kmh")
+
+
 @dataclass(frozen=True)
 class RunConfig:
-    """Travel: speed, how long, where the vehicle starts."""
+    """Travel: speed (constant or a profile), how long, where the vehicle starts."""
 
     speed: float | None = spec_field(Num(lo=0.0, unit="m/s"))
     speed_kmh: float | None = spec_field(Num(lo=0.0, unit="km/h"))
+    speed_profile: tuple[tuple[float, float], ...] | None = spec_field(
+        _PROFILE_ROWS, doc="[[t, v], ...] speed breakpoints [s], [m/s]: t from 0, increasing; v >= 0")
+    speed_profile_kmh: tuple[tuple[float, float], ...] | None = spec_field(
+        _PROFILE_ROWS, doc="[[t, v], ...] speed breakpoints [s], [km/h]")
     duration: float | None = spec_field(Num(lo=0.0, lo_open=True, unit="s"))
     distance: float | None = spec_field(Num(lo=0.0, lo_open=True, unit="m"))
     x_start: float = spec_field(Num(unit="m"), 0.0)
@@ -643,26 +657,74 @@ class RunConfig:
 
     @classmethod
     def resolve_fields(cls, vals: dict, key: str, ctx: ParseContext) -> None:
-        exactly_one(vals, "speed", "speed_kmh", key, ctx, "the speed")
+        given = [k for k in _SPEED_KEYS if vals[k] is not None]
+        if not given:
+            ctx.fail(f"{key}.speed", f"missing required key: give the speed as {key}.speed, {key}.speed_kmh,"
+                                     f" {key}.speed_profile or {key}.speed_profile_kmh")
+        elif len(given) > 1:
+            ctx.fail(f"{key}.{given[1]}", f"give only one of {', '.join(f'{key}.{k}' for k in _SPEED_KEYS)}"
+                                          f" (given: {', '.join(f'{key}.{k}' for k in given)})")
         exactly_one(vals, "duration", "distance", key, ctx, "the length of the run")
-        sk = "speed" if vals["speed"] is not None else "speed_kmh"
+        if len(given) != 1 or INVALID in (vals[given[0]], vals["duration"], vals["distance"]):
+            return
+        sk = given[0]
+        if sk.startswith("speed_profile"):
+            from vehicle_models.travel import SpeedProfile
+
+            scale = 1.0 if sk == "speed_profile" else 1.0 / 3.6
+            try:
+                prof = SpeedProfile([r[0] for r in vals[sk]], [r[1] * scale for r in vals[sk]])
+            except ValueError as exc:
+                ctx.fail(f"{key}.{sk}", f"{key}.{sk}: {exc}")
+                return
+            dur, dist = vals["duration"], vals["distance"]
+            if dist is not None:
+                try:
+                    dur = prof.time_at_distance(dist)
+                except ValueError as exc:
+                    ctx.fail(f"{key}.distance", f"{key}.distance = {dist:g} m: {exc} (see {key}.{sk})")
+                    return
+            if dur > prof.end_time * (1.0 + 1e-12):
+                what = f"{key}.duration = {dur:g} s" if vals["duration"] is not None else \
+                    f"{key}.distance = {dist:g} m takes {dur:.6g} s and"
+                ctx.fail(f"{key}.{sk}", f"{what} runs past the last breakpoint of {key}.{sk} (t = {prof.end_time:g} s);"
+                                        f" extend the profile to cover the run")
+            return
         v = vals[sk]
-        if vals["distance"] not in (None, INVALID) and v not in (None, INVALID) and v <= 0:
+        if vals["distance"] is not None and v <= 0:
             ctx.fail(f"{key}.distance", f"{key}.distance needs {key}.{sk} > 0, got {v!r}"
                                         f" (give {key}.duration for a vehicle at rest)")
-        if vals["speed"] not in (None, INVALID) and vals["speed"] > 50.0:
+        if vals["speed"] is not None and vals["speed"] > 50.0:
             logger.warning("%s.speed = %g m/s (%g km/h): did you mean speed_kmh?", key, vals["speed"],
                            vals["speed"] * 3.6)
 
+    def profile(self):
+        """The speed profile (:class:`vehicle_models.travel.SpeedProfile`, in m/s), or None at constant speed."""
+        from vehicle_models.travel import SpeedProfile
+
+        if self.speed_profile is not None:
+            return SpeedProfile.from_pairs(self.speed_profile)
+        if self.speed_profile_kmh is not None:
+            return SpeedProfile([r[0] for r in self.speed_profile_kmh], [r[1] / 3.6 for r in self.speed_profile_kmh])
+        return None
+
     @property
     def speed_ms(self) -> float:
-        """Speed [m/s]."""
+        """Speed [m/s] (with a speed profile: the speed at t = 0)."""
+        prof = self.profile()
+        if prof is not None:
+            return prof.speed(0.0)
         return float(self.speed) if self.speed is not None else float(self.speed_kmh) / 3.6
 
     @property
     def duration_s(self) -> float:
         """Duration of the dynamic run [s]."""
-        return float(self.duration) if self.duration is not None else float(self.distance) / self.speed_ms
+        if self.duration is not None:
+            return float(self.duration)
+        prof = self.profile()
+        if prof is not None:
+            return prof.time_at_distance(float(self.distance))
+        return float(self.distance) / self.speed_ms
 
 
 @dataclass(frozen=True)

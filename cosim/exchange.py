@@ -33,7 +33,10 @@ than a dozen arguments:
     Scalars: ``P_T`` time of the exchange, ``P_DT`` step, ``P_FE_LO``/``P_FE_HI``
     x-range of the FE pavement, ``P_ASPECT``, ``P_SHAPE_FACTOR``,
     ``P_PAPER_WIDTH``, ``P_SQRT_RATIO`` (patch rule), ``P_ROAD_X0``,
-    ``P_ROAD_DX`` (road table), ``P_SPEED`` (travel speed, for the roughness rate).
+    ``P_ROAD_DX`` (road table), ``P_SPEED`` (travel speed at ``P_T``, for the roughness rate),
+    ``P_X0``, ``P_Y0`` (reference point at ``t = 0``), ``P_DIST`` (distance travelled at ``P_T``, with
+    ``I_PROFILE``), ``P_MA`` (mass times prescribed acceleration [N]) and ``P_FR`` (rolling-resistance
+    coefficient in force, 0 at rest), the longitudinal forces' inputs (:func:`set_travel`).
 ``pi`` int64 (N_PI,)
     Switches and counters: ``I_RULE``, ``I_NSUB_ELL``, ``I_NSUB_BOWL``,
     ``I_CLIP``, ``I_ROAD`` (1: tabulated road), ``I_TYRE_LAW`` (1: coupling-side
@@ -43,7 +46,9 @@ than a dozen arguments:
     the whole exchange; 1: up to the surface motion; 2: from the forces on),
     ``I_N_HIST``, ``I_N_CLR``, ``I_M`` (patches on the pavement), ``I_KINEMATIC`` (1: the
     contact points are ``OFF_X, OFF_Y + (x0 + speed t, y0)``, computed by :func:`exchange`;
-    0: the caller writes ``X``, ``Y``).
+    0: the caller writes ``X``, ``Y``), ``I_PROFILE`` (1: ``x0 + P_DIST`` instead of
+    ``x0 + speed t``), ``I_SHEAR`` (1: longitudinal tyre forces ``FX`` and their traction on the
+    pavement).
 ``fc`` float64 (N_FC, n)
     Per contact: forces ``F_NOW``, ``F_PREV``, ``F_SIZE``, ``F_VEH``, ``F_IN``
     [N]; patch ``LENGTH``, ``WIDTH`` [m]; surface ``Z_SURF`` [m], ``VZ_SURF``
@@ -51,7 +56,8 @@ than a dozen arguments:
     [m]; contact point ``X``, ``Y`` [m]; tyre ``STIFF`` [N/m], ``DAMP`` [N s/m],
     ``PRESSURE`` [Pa], ``TREAD`` [m]; bowl ``BOWL_C0``, ``BOWL_C1``, ``BOWL_R0``;
     ``OFF_X``, ``OFF_Y`` the vehicle's contact offsets [m]; ``ROAD_Z`` the road height under the
-    contact [m] (part of ``Z_SURF``; 0 without a road).
+    contact [m] (part of ``Z_SURF``; 0 without a road); ``FX`` the longitudinal force of the pavement
+    on the tyre [N] (positive along the travel; :func:`cosim.tyre.longitudinal_forces`).
 ``ic`` int64 (N_IC, n + 1)
     Per contact: ``SHAPE``, ``PROF``, ``NGAUSS`` codes, ``ON_FE`` (0/1); the
     patches on the pavement, compacted (first ``m`` columns): ``IDX`` their
@@ -81,20 +87,21 @@ from cosim.tyre import patch_dimensions
 from pavement.kernels_contact import sample_patch, spread_patch, weights_fill, weights_layout
 from vehicle_models.tyre_law import tyre_law
 
-__all__ = ["patch_layout", "sample_motion", "sample_field", "forces_and_spread", "exchange", "new_state"]
+__all__ = ["patch_layout", "sample_motion", "sample_field", "forces_and_spread", "exchange", "new_state",
+           "set_travel"]
 
 # pf: float scalars
 P_T, P_DT, P_FE_LO, P_FE_HI, P_ASPECT, P_SHAPE_FACTOR, P_PAPER_WIDTH, P_SQRT_RATIO, P_ROAD_X0, P_ROAD_DX, \
-    P_SPEED, P_X0, P_Y0 = range(13)
-N_PF = 13
+    P_SPEED, P_X0, P_Y0, P_DIST, P_MA, P_FR = range(16)
+N_PF = 16
 # pi: int switches and counters
 I_RULE, I_NSUB_ELL, I_NSUB_BOWL, I_CLIP, I_ROAD, I_TYRE_LAW, I_PREDICT, I_SHIFT, I_MODE, I_PHASE, I_N_HIST, \
-    I_N_CLR, I_M, I_KINEMATIC = range(14)
-N_PI = 14
+    I_N_CLR, I_M, I_KINEMATIC, I_PROFILE, I_SHEAR = range(16)
+N_PI = 16
 # fc: float rows per contact
 F_NOW, F_PREV, F_SIZE, F_VEH, F_IN, LENGTH, WIDTH, Z_SURF, VZ_SURF, Z_TYRE, VZ_TYRE, HIST0, HIST1, X, Y, STIFF, \
-    DAMP, PRESSURE, TREAD, BOWL_C0, BOWL_C1, BOWL_R0, OFF_X, OFF_Y, ROAD_Z = range(25)
-N_FC = 25
+    DAMP, PRESSURE, TREAD, BOWL_C0, BOWL_C1, BOWL_R0, OFF_X, OFF_Y, ROAD_Z, FX = range(26)
+N_FC = 26
 # ic: int rows (n + 1 columns)
 SHAPE, PROF, NGAUSS, ON_FE, IDX, PSHAPE, PPROF, PNG, IX0, IY0, NX, NY, STATUS, OFFSET, CLR_I0, CLR_J0, CLR_NX, \
     CLR_NY, TRACK = range(19)
@@ -249,7 +256,7 @@ def sample_motion(pf, pi, fc, ic, w, uz, road_h, road_s):
 
 
 @njit(cache=True)
-def forces_and_spread(pi, fc, ic, w, f_surface):
+def forces_and_spread(pf, pi, fc, ic, w, f_surface, f_surface_x):
     """Contact forces at ``t_n``, the pavement load and the vehicle's force.
 
     ``F``: :func:`vehicle_models.tyre_law.tyre_law` of ``delta = Z_SURF - Z_TYRE``, ``delta' =
@@ -257,9 +264,13 @@ def forces_and_spread(pi, fc, ic, w, f_surface):
     ``F_PREV <- F_NOW`` first; then ``F_NOW <- F``. ``f_surface`` (nny, nnx) [N] is cleared (the
     boxes ``CLR_*`` the previous call wrote, or everything when ``pi[I_N_CLR] < 0``; clearing only
     those keeps the cost independent of the mesh size) and ``-F`` of every patch is spread over it.
+    With ``pi[I_SHEAR]``: ``FX = F (P_MA / sum F - P_FR)`` (:func:`cosim.tyre.longitudinal_forces`)
+    and ``-FX`` spread over ``f_surface_x`` (nny, nnx) [N] by the same weights (cleared the same
+    way); otherwise ``f_surface_x`` is not touched (pass any small array).
     ``F_VEH``: kept (``pi[I_MODE] == 0``), ``F`` (1) or ``max(1.5 F - 0.5 F_PREV, 0)`` (2).
     """
     n = fc.shape[1]
+    shear = pi[I_SHEAR] == 1
     if pi[I_SHIFT] == 1:
         for i in range(n):
             fc[F_PREV, i] = fc[F_NOW, i]
@@ -269,14 +280,26 @@ def forces_and_spread(pi, fc, ic, w, f_surface):
         else:
             f = fc[F_IN, i]
         fc[F_NOW, i] = f
+    if shear:
+        total = 0.0
+        for i in range(n):
+            total += fc[F_NOW, i]
+        for i in range(n):
+            fc[FX, i] = fc[F_NOW, i] * (pf[P_MA] / total - pf[P_FR]) if total > 0.0 else 0.0
     n_clr = pi[I_N_CLR]
     if n_clr < 0:
         f_surface[:, :] = 0.0
+        if shear:
+            f_surface_x[:, :] = 0.0
     else:
         for p in range(n_clr):
             for j in range(ic[CLR_NY, p]):
                 for i in range(ic[CLR_NX, p]):
                     f_surface[ic[CLR_J0, p] + j, ic[CLR_I0, p] + i] = 0.0
+            if shear:
+                for j in range(ic[CLR_NY, p]):
+                    for i in range(ic[CLR_NX, p]):
+                        f_surface_x[ic[CLR_J0, p] + j, ic[CLR_I0, p] + i] = 0.0
     m = pi[I_M]
     for p in range(m):
         ic[CLR_I0, p] = ic[IX0, p]
@@ -287,6 +310,10 @@ def forces_and_spread(pi, fc, ic, w, f_surface):
     for p in range(m):
         spread_patch(ic[IX0, p], ic[IY0, p], ic[NX, p], ic[NY, p], ic[OFFSET, p], w, -fc[F_NOW, ic[IDX, p]],
                      f_surface)
+    if shear:
+        for p in range(m):
+            spread_patch(ic[IX0, p], ic[IY0, p], ic[NX, p], ic[NY, p], ic[OFFSET, p], w, -fc[FX, ic[IDX, p]],
+                         f_surface_x)
     mode = pi[I_MODE]
     if mode == 1:
         for i in range(n):
@@ -298,7 +325,7 @@ def forces_and_spread(pi, fc, ic, w, f_surface):
 
 
 @njit(cache=True)
-def exchange(pf, pi, fc, ic, cp, w, scratch, xn, yn, glx, glw, uz, f_surface, road_h, road_s):
+def exchange(pf, pi, fc, ic, cp, w, scratch, xn, yn, glx, glw, uz, f_surface, f_surface_x, road_h, road_s):
     """One contact exchange (``pi[I_PHASE]``: 0 all of it; 1 the layout and the surface motion; 2 the rest).
 
     The contact points at ``pf[P_T]`` (``pi[I_KINEMATIC]``), :func:`patch_layout`,
@@ -314,7 +341,10 @@ def exchange(pf, pi, fc, ic, cp, w, scratch, xn, yn, glx, glw, uz, f_surface, ro
     phase = pi[I_PHASE]
     if phase != 2:
         if pi[I_KINEMATIC] == 1:
-            sx = pf[P_X0] + pf[P_SPEED] * pf[P_T]
+            if pi[I_PROFILE] == 1:
+                sx = pf[P_X0] + pf[P_DIST]
+            else:
+                sx = pf[P_X0] + pf[P_SPEED] * pf[P_T]
             for i in range(fc.shape[1]):
                 fc[X, i] = fc[OFF_X, i] + sx
                 fc[Y, i] = fc[OFF_Y, i] + pf[P_Y0]
@@ -324,5 +354,24 @@ def exchange(pf, pi, fc, ic, cp, w, scratch, xn, yn, glx, glw, uz, f_surface, ro
         sample_motion(pf, pi, fc, ic, w, uz, road_h, road_s)
         if phase == 1:
             return m
-    forces_and_spread(pi, fc, ic, w, f_surface)
+    forces_and_spread(pf, pi, fc, ic, w, f_surface, f_surface_x)
     return pi[I_M]
+
+
+def set_travel(pf, profile, t: float, mass: float, rolling: float) -> None:
+    """The travel inputs of the exchange at ``t`` [s] from a speed profile (Python, once per exchange).
+
+    Writes ``pf[P_DIST]`` (``profile.distance(t)``), ``pf[P_SPEED]`` (``v(t)``), ``pf[P_MA]``
+    (``mass * a(t)``) and ``pf[P_FR]`` (``rolling`` while ``v(t) > 0``, else 0). ``profile``
+    ``None``: constant speed ``pf[P_SPEED]`` (kept), ``P_MA = 0``, ``P_FR = rolling`` if the speed
+    is > 0.
+    """
+    if profile is None:
+        pf[P_MA] = 0.0
+        pf[P_FR] = rolling if pf[P_SPEED] > 0.0 else 0.0
+        return
+    v = profile.speed(t)
+    pf[P_DIST] = profile.distance(t)
+    pf[P_SPEED] = v
+    pf[P_MA] = mass * profile.acceleration(t)
+    pf[P_FR] = rolling if v > 0.0 else 0.0

@@ -196,6 +196,7 @@ class Coupling:
         pf[kx.P_PAPER_WIDTH] = PAPER_PATCH_WIDTH
         pf[kx.P_SQRT_RATIO] = PAPER_SQRT_RATIO
         pf[kx.P_SPEED] = self.speed
+        self._init_travel()
         if self.road is not None:
             pf[kx.P_ROAD_X0], pf[kx.P_ROAD_DX] = float(self.road.x_min), float(self.road.dx)
         pi[kx.I_RULE] = RULES.index(pm.length_rule)
@@ -234,7 +235,44 @@ class Coupling:
         self.surface_z, self.surface_vz = fc[kx.Z_SURF], fc[kx.VZ_SURF]
         self.patch_length, self.patch_width = fc[kx.LENGTH], fc[kx.WIDTH]
         self.xy = fc[kx.X:kx.Y + 1].T  # (n, 2) view of the contact points of the last exchange
+        #: longitudinal force of the pavement on each tyre at the last exchange [N] (+x: along the travel)
+        self.f_x = fc[kx.FX]
         self._args = None  # the kernel's arguments, built on first use (rebuilt when w grows)
+
+    def _init_travel(self) -> None:
+        """Speed profile and longitudinal tyre forces (:mod:`cosim.tyre`): switches of the exchange."""
+        self._profile = getattr(self.vehicle, "speed_profile", None)
+        self._rolling = float(self.patch_model.rolling_resistance)
+        accel = self._profile is not None and any(a != 0.0 for a in self._profile.accelerations)
+        mass = getattr(self.vehicle, "total_mass", None)
+        if accel and mass is None:
+            raise ValueError(f"{type(self.vehicle).__name__} has a speed profile with accelerations but no total_mass"
+                             f" [kg]: the braking/traction force m a cannot be shared among its tyres")
+        self._mass = float(mass) if mass is not None else 0.0
+        self._shear = self._rolling > 0.0 or accel
+        fsx = getattr(self.pavement, "f_surface_xy", None)
+        if self._shear and fsx is None:
+            raise ValueError(f"{type(self.pavement).__name__} takes no tangential surface forces (f_surface_xy):"
+                             f" use rolling_resistance = 0 and a constant speed")
+        self._fsx = fsx[0] if fsx is not None else np.zeros((1, 1))
+        self._pi[kx.I_PROFILE] = 0 if self._profile is None else 1
+        self._pi[kx.I_SHEAR] = 1 if self._shear else 0
+        self._travel(self.t0)
+
+    def _travel(self, t: float) -> None:
+        """The exchange's travel inputs at ``t`` (distance, speed, ``m a``, rolling) when they vary."""
+        if self._shear or self._profile is not None:
+            kx.set_travel(self._pf, self._profile, t, self._mass, self._rolling)
+
+    def _static_load(self) -> NDArray[np.float64]:
+        """The pavement load for the static solve: ``f_surface``, or all components with tyre shear."""
+        p = self.pavement
+        if not self._shear:
+            return p.f_surface.copy()
+        f = np.zeros((3,) + tuple(p.mesh.node_shape))
+        f[:2, -1] = p.f_surface_xy
+        f[2, -1] = p.f_surface
+        return f
 
     # -- geometry and exchange ---------------------------------------------
     @property
@@ -255,7 +293,7 @@ class Coupling:
         if self._args is None:
             p = self.pavement
             self._args = (self._pf, self._pi, self._fc, self._ic, self._cp, self._w, self._scratch, *self._grid,
-                          kc.GL_X, kc.GL_W, p.surface_uz(), p.f_surface, *self._road)
+                          kc.GL_X, kc.GL_W, p.surface_uz(), p.f_surface, self._fsx, *self._road)
         return self._args
 
     def _set_points(self, t: float) -> None:
@@ -344,7 +382,7 @@ class Coupling:
         saved = fc[kx.F_NOW].copy(), fc[kx.F_PREV].copy()
         fc[kx.F_IN] = fz
         pi[kx.I_TYRE_LAW], pi[kx.I_SHIFT], pi[kx.I_MODE] = 0, 0, 0
-        kx.forces_and_spread(pi, fc, self._ic, self._w, self.pavement.f_surface)
+        kx.forces_and_spread(self._pf, pi, fc, self._ic, self._w, self.pavement.f_surface, self._fsx)
         pi[kx.I_TYRE_LAW] = 1 if self._force_causality else 0
         fc[kx.F_NOW], fc[kx.F_PREV] = saved
 
@@ -363,11 +401,13 @@ class Coupling:
         Parameters
         ----------
         static_solve : callable
-            ``static_solve(f_surface (nny, nnx)) -> (u (3, nnz, nny, nnx), reactions)``
+            ``static_solve(f_surface (nny, nnx)) -> (u (3, nnz, nny, nnx), reactions)``; with tyre
+            shear (rolling resistance, braking) it gets all nodal forces (3, nnz, nny, nnx) instead
             using the *dynamic* model's moduli (the hand-over must be an
             equilibrium of the dynamic model).
         """
         t = self.time
+        self._travel(t)  # the start's rolling resistance and braking (the vehicle rolls at v(t) > 0)
         zs = np.zeros(self.n_contacts)
         if self.road is not None:
             zs += self.road.height(np.asarray(self.vehicle.contact_xy(t))[:, 0], self.track)
@@ -379,7 +419,7 @@ class Coupling:
         for it in range(1, max_iterations + 1):
             self._layout(t, forces)
             self._apply_pavement_load(forces)
-            u, reactions = static_solve(self.pavement.f_surface.copy())
+            u, reactions = static_solve(self._static_load())
             zs = self._sample_surface(u[2, -1])
             if self.road is not None:
                 self.road_z[:] = self.road.height(self.xy[:, 0], self.track)
@@ -396,7 +436,7 @@ class Coupling:
         # final pavement state for exactly these forces
         self._layout(t, forces)
         self._apply_pavement_load(forces)
-        u, reactions = static_solve(self.pavement.f_surface.copy())
+        u, reactions = static_solve(self._static_load())
         # the explicit solver derives the boundary reactions of u itself (absorbing) or has the supports (fixed)
         self.pavement.set_initial_state(u, None)
         self.f_now[:] = forces
@@ -430,6 +470,7 @@ class Coupling:
         t = self.t0 + n * self.dt
         on_step = n % self.k == 0
         self._pf[kx.P_T] = t
+        self._travel(t)
         if not pi[kx.I_KINEMATIC]:
             self._set_points(t)
         pi[kx.I_SHIFT] = 1 if (n > 0 or self._exchanged is not None) else 0

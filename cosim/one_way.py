@@ -187,6 +187,8 @@ class ReplayVehicle:
         self.source = source
         self.contact_names = tuple(source.contact_names)
         self.speed = float(source.speed)
+        self.speed_profile = getattr(source, "speed_profile", None)  # the travel is the source's
+        self.total_mass = getattr(source, "total_mass", None)
         self._record = record if isinstance(record, RigidRoadRecord) else None
         self._make = None if isinstance(record, RigidRoadRecord) else record
         self.step_index = 0

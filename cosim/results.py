@@ -21,6 +21,9 @@ variable                       dimensions                      meaning [units]
 ``contact``                    (contact)                       contact-point names (string coordinate)
 ``contact_force``              (time, contact)                 vertical force of the pavement on each tyre,
                                                                positive up [N]
+``contact_force_x``            (time, contact)                 longitudinal force of the pavement on each
+                                                               tyre, positive along the travel (+x;
+                                                               braking and rolling resistance give < 0) [N]
 ``contact_x``, ``contact_y``   (time, contact)                 contact-point position [m]
 ``surface_z``, ... (declared)  (time, contact)                 other per-contact series, e.g. surface height
                                                                under the tyre [m]
@@ -170,6 +173,8 @@ _VEHICLE_OUTPUTS = {
 
 _CONTACT_SERIES = {
     "contact_force": ("N", "vertical force of the pavement on the tyre, positive up"),
+    "contact_force_x": ("N", "longitudinal force of the pavement on the tyre, positive along the travel (+x; "
+                              "braking and rolling resistance negative; the pavement receives minus it)"),
     "contact_x": ("m", "x of the contact point"),
     "contact_y": ("m", "y of the contact point"),
     "surface_z": ("m", "surface height under the contact (pavement displacement plus roughness)"),
@@ -570,7 +575,7 @@ class ResultsWriter:
         axis (names ending in ``_rel`` are dimensionless).
     contact_series : sequence of str, or mapping name -> units or (units, long_name)
         Per-contact series ``(time, contact)`` besides ``contact_force``,
-        ``contact_x``, ``contact_y`` (known: ``surface_z``, ``road_z``, ``surface_vz``,
+        ``contact_force_x``, ``contact_x``, ``contact_y`` (known: ``surface_z``, ``road_z``, ``surface_vz``,
         ``tyre_deflection``, ``patch_length``, ``patch_width``).
     series : sequence of str, or mapping
         Other scalar series on ``time`` (known: ``pavement_load`` [N], ``wall_time`` [s]).
@@ -623,7 +628,7 @@ class ResultsWriter:
         self.vehicle_outputs: dict[str, tuple[str, str]] = _described(vehicle_outputs, _VEHICLE_OUTPUTS,
                                                                       "vehicle output")
         self.scalar_series: dict[str, tuple[str, str]] = _described(series, _SCALAR_SERIES, "series")
-        cs = {k: _CONTACT_SERIES[k] for k in ("contact_force", "contact_x", "contact_y")}
+        cs = {k: _CONTACT_SERIES[k] for k in ("contact_force", "contact_force_x", "contact_x", "contact_y")}
         cs.update(_described(contact_series, _CONTACT_SERIES, "per-contact series"))
         self.contact_series: dict[str, tuple[str, str]] = cs if self.contact_names else {}
         self.probes: tuple[ProbeInfo, ...] = tuple(_as_probe(p) for p in probes)

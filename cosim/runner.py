@@ -71,6 +71,7 @@ def record_row(coupling, probes=None) -> dict[str, object]:
     for k, v in coupling.vehicle.outputs().items():
         row[k] = float(v)
     row["contact_force"] = np.asarray(coupling.f_now, float).copy()
+    row["contact_force_x"] = np.asarray(coupling.f_x, float).copy()
     row["contact_x"] = np.asarray(coupling.xy[:, 0], float).copy()
     row["contact_y"] = np.asarray(coupling.xy[:, 1], float).copy()
     row["surface_z"] = np.asarray(coupling.surface_z, float).copy()

@@ -40,6 +40,30 @@ direction of travel; ``width`` along ``y``):
     0.284 m for the same load), which fits a wide-base single tyre (the
     paper's Fig. 3). Offered for comparison.
 
+Longitudinal force
+------------------
+Each tyre also gets a longitudinal force ``fx`` (the force of the pavement on
+the tyre along ``x``, positive in the direction of travel; the pavement
+receives ``-fx``), see :func:`longitudinal_forces`::
+
+    fx_i = fz_i (m a / sum_j fz_j - f_r [v > 0])
+
+* rolling resistance: ``f_r fz_i`` against the motion while the vehicle rolls
+  (``v > 0``; zero at rest), ``f_r`` = :attr:`PatchModel.rolling_resistance`;
+* braking / traction: the force ``m a`` that the prescribed acceleration ``a``
+  of the vehicle's mass ``m`` needs (:class:`vehicle_models.travel.SpeedProfile`),
+  shared among the tyres in proportion to their normal loads (the same
+  adhesion used on every tyre, the usual assumption of a braking
+  distribution matched to the axle loads); it includes the contacts on the
+  rigid approach road.
+
+The drive force that balances rolling resistance at constant speed is not
+resolved per tyre (it acts at ground level under the drive axle, so it moves no
+load between the axles); the pavement sees each tyre's rolling resistance.
+The tangential traction has the patch's pressure profile (``tau = fx / fz * p``,
+a uniform friction ratio over the patch), so it is spread by the same
+consistent weights as the vertical force.
+
 Pressure profile
 ----------------
 On the normalised patch ``xi = 2 (x - x_c)/length``, ``eta = 2 (y -
@@ -83,7 +107,15 @@ __all__ = [
     "PAPER_PATCH_WIDTH",
     "PatchModel",
     "bowl_shape",
+    "longitudinal_forces",
+    "ROLLING_RESISTANCE_TRUCK",
 ]
+
+ROLLING_RESISTANCE_TRUCK = 0.008
+"""Rolling-resistance coefficient of a radial truck tyre on asphalt at highway speeds [-]: the
+scenario default (measured 0.006-0.010 for truck tyres on smooth asphalt/concrete; Wong, *Theory
+of Ground Vehicles*, 4th ed., 2008, Table 1.1 and Fig. 1.10; Gillespie, *Fundamentals of Vehicle
+Dynamics*, 1992, ch. 10)."""
 
 PCA_ASPECT = 0.8712 / 0.6
 """Length/width of the PCA equivalent rectangle (0.8712 L x 0.6 L) [-]."""
@@ -169,6 +201,10 @@ class PatchModel:
         Centre pressure / mean pressure of the bowl [-]; default 2/0.7.
     bowl_radius : float
         Normalised radius of the bowl's central dome, in (0, 1].
+    rolling_resistance : float
+        Rolling-resistance coefficient ``f_r`` [-], in [0, 0.1]; the longitudinal force of a
+        rolling tyre is ``-f_r fz`` (module docstring). Default 0 here (no tangential load
+        unless asked); scenarios default to :data:`ROLLING_RESISTANCE_TRUCK`.
     """
 
     shape: Literal["rectangle", "ellipse"] = "rectangle"
@@ -177,6 +213,7 @@ class PatchModel:
     profile: Literal["uniform", "bowl"] = "uniform"
     bowl_peak_ratio: float = 2.0 / 0.7
     bowl_radius: float = 0.25
+    rolling_resistance: float = 0.0
 
     def __post_init__(self) -> None:
         allowed = {"shape": ("rectangle", "ellipse"), "length_rule": ("ratio", "width", "paper", "paper_sqrt"),
@@ -191,6 +228,9 @@ class PatchModel:
                 f"PatchModel.bowl_peak_ratio = {self.bowl_peak_ratio!r} is outside the allowed range [1, 20]")
         if not (math.isfinite(self.bowl_radius) and 0.0 < self.bowl_radius <= 1.0):
             raise ValueError(f"PatchModel.bowl_radius = {self.bowl_radius!r} is outside the allowed range (0, 1]")
+        if not (math.isfinite(self.rolling_resistance) and 0.0 <= self.rolling_resistance <= 0.1):
+            raise ValueError(f"PatchModel.rolling_resistance = {self.rolling_resistance!r} is outside the allowed"
+                             f" range [0, 0.1]")
 
     @property
     def shape_factor(self) -> float:
@@ -287,3 +327,26 @@ class PatchModel:
         else:
             s = bowl_shape(xi, eta, self.shape, self.bowl_peak_ratio, self.bowl_radius)
         return p_mean[:, None] * s
+
+
+def longitudinal_forces(fz: ArrayLike, mass_times_acceleration: float, rolling: float) -> NDArray[np.float64]:
+    """Longitudinal force of the pavement on each tyre ``fx`` (n,) [N], positive along the travel.
+
+    ``fx_i = fz_i (m a / sum fz - f_r)`` (0 for all when ``sum fz <= 0``); see the module docstring.
+
+    Parameters
+    ----------
+    fz : array_like (n,)
+        Vertical contact forces [N] (>= 0).
+    mass_times_acceleration : float
+        ``m a`` [N]: the vehicle's mass times its prescribed acceleration (negative braking).
+    rolling : float
+        Rolling-resistance coefficient in force now [-] (0 at rest).
+    """
+    fz = np.asarray(fz, dtype=float)
+    total = 0.0
+    for f in fz:  # in order, as the compiled exchange sums
+        total += float(f)
+    if not total > 0.0:
+        return np.zeros_like(fz)
+    return fz * (mass_times_acceleration / total - rolling)

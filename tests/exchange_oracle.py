@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from cosim.master import Coupling
-from cosim.tyre import tyre_force
+from cosim.tyre import longitudinal_forces, tyre_force
 from pavement.contact import Patches
 
 
@@ -56,10 +56,13 @@ class NumpyCoupling(Coupling):
         self.levels = min(self.levels + 1, 2)
         zs = w.copy()
         road_z = np.zeros(self.n_contacts)
+        prof = self._profile
+        t = self.time
+        speed = self.speed if prof is None else prof.speed(t)
         if self.road is not None:  # each contact on the road table's row of its wheel track
             road_z, slope = self.road.lookup(xy[:, 0], self.track)
             zs += road_z
-            vz += self.speed * slope
+            vz += speed * slope
         # 4. contact forces
         if self._force_causality:
             z, vzt = veh.contact_motion()
@@ -71,14 +74,21 @@ class NumpyCoupling(Coupling):
         if n > 0 or self._exchanged is not None:
             self.f_prev[:] = self.f_now
         self.f_now[:] = f
+        if self._shear:  # longitudinal forces: rolling resistance while rolling, m a shared by the normal loads
+            ma = 0.0 if prof is None else self._mass * prof.acceleration(t)
+            self.f_x[:] = longitudinal_forces(f, ma, self._rolling if speed > 0.0 else 0.0)
         self.xy[...] = xy
         self.surface_z[:], self.surface_vz[:], self.road_z[:] = zs, vz, road_z
         self.patch_length[:], self.patch_width[:] = length, width
         # 5. -F on the pavement (P^T), the (extrapolated) force on the vehicle
         fs = self.pavement.f_surface
         fs[...] = 0.0
+        if self._shear:
+            self.pavement.f_surface_xy[0] = 0.0
         if weights is not None:
             self.contact.spread(weights, -f[on_fe], fs)
+            if self._shear:  # the tangential traction by the same weights
+                self.contact.spread(weights, -self.f_x[on_fe], self.pavement.f_surface_xy[0])
         if self._force_causality:
             if on_step:
                 if self.options.extrapolate and n > 0 and self.k == 1:

@@ -73,6 +73,7 @@ LABELS = {
     "pavement_load": ("N", r"force of the tyres on the pavement.*positive up.*-sum of contact_force"),
     "contact": (None, r"contact point name"),
     "contact_force": ("N", r"force of the pavement on the tyre, positive up"),
+    "contact_force_x": ("N", r"^longitudinal force of the pavement on the tyre, positive along the travel \(\+x"),
     "contact_x": ("m", r"x of the contact point"),
     "contact_y": ("m", r"y of the contact point"),
     "surface_z": ("m", r"surface height under the contact"),

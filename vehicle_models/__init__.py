@@ -30,6 +30,7 @@ from .params import (
 )
 from .params import __all__ as _params_all
 from .quarter_car import QuarterCar
+from .travel import SpeedProfile
 
 _LAZY = {
     "ExudynQuarterCar": "exudyn_vehicle",
@@ -41,7 +42,7 @@ _LAZY = {
     "inspect_fmu": "fmu_vehicle",
 }
 
-__all__ = [*_params_all, "QuarterCar", *_LAZY]
+__all__ = [*_params_all, "QuarterCar", "SpeedProfile", *_LAZY]
 
 
 def __getattr__(name: str) -> Any:

@@ -36,6 +36,17 @@ axle coordinates (``B^T fz``) enter as the object's
 cheaper than one ``LoadCoordinate`` per axle coordinate); gravity is a set of
 constant ``LoadCoordinate`` loads.
 
+Longitudinal motion and braking
+-------------------------------
+The travel is kinematic: ``x0 + speed t``, or ``x0 + distance(t)`` of a
+:class:`vehicle_models.travel.SpeedProfile`. With a profile, the prescribed
+acceleration ``a`` of each step (at its midpoint; constant per profile
+segment) loads the body pitch with the couple ``-m a h`` of the ground forces
+``m a`` and the d'Alembert force at the mass centre (``cg_height`` ``h``;
+:meth:`LinearSystem.longitudinal_load`), added to the object's force vector:
+braking pitches the nose down and moves ``m |a| h / L`` of load to the front
+axle. The static equilibrium includes the couple of the start's acceleration.
+
 Time stepping
 -------------
 One ``MainSolverExplicit`` is initialised once; each :meth:`step` sets the
@@ -82,6 +93,7 @@ from exudyn.itemInterface import (
 from numpy.typing import NDArray
 
 from .interfaces import CausalityError, TyreSet
+from .travel import SpeedProfile
 
 from .params import (
     HalfTruckParams,
@@ -134,11 +146,18 @@ class _ExudynVehicle:
     _output_map: tuple[tuple[str, int], ...] = ()
 
     def __init__(self, system: LinearSystem, *, speed: float, x0: float, y0: float,
-                 integrator: str) -> None:
+                 integrator: str, speed_profile: SpeedProfile | None = None) -> None:
         if integrator not in EXPLICIT_INTEGRATORS:
             raise ValueError(f"integrator = {integrator!r} is not one of {list(EXPLICIT_INTEGRATORS)}")
+        if speed_profile is not None and not isinstance(speed_profile, SpeedProfile):
+            raise TypeError(f"speed_profile must be a vehicle_models.travel.SpeedProfile or None, "
+                            f"got {type(speed_profile).__name__}")
         self.system = system
-        self.speed = float(speed)
+        #: prescribed travel v(t) (None: constant ``speed``); ``speed`` is then v(0)
+        self.speed_profile = speed_profile
+        self.speed = float(speed) if speed_profile is None else speed_profile.speed(0.0)
+        #: total mass [kg] (the coupling's braking/traction force is this mass times the acceleration)
+        self.total_mass = float(system.total_mass)
         self.x0 = float(x0)
         self.y0 = float(y0)
         self.integrator = integrator
@@ -151,12 +170,16 @@ class _ExudynVehicle:
         self._Bt = np.ascontiguousarray(system.contact_matrix.T)
         self._fz = np.zeros(nc)
         self._q_ref = np.zeros(n)
+        # generalised force of the prescribed longitudinal acceleration (LinearSystem.longitudinal_load)
+        self._accel = 0.0
+        self._q_long = np.zeros(n)
         # cg acceleration row: a_b = r.(f_g + B^T fz - K q - C v), r = row of M^-1
         minv_row = np.linalg.inv(system.mass)[system.body_index]
         self._acc_g = float(minv_row @ system.gravity_force)
         self._acc_f = minv_row @ system.contact_matrix.T
         self._acc_q = minv_row @ system.stiffness
         self._acc_v = minv_row @ system.damping
+        self._acc_long = minv_row
 
         self._sc = exu.SystemContainer()
         self._mbs = self._sc.AddSystem()
@@ -199,7 +222,22 @@ class _ExudynVehicle:
 
     def _apply_forces(self, fz: NDArray[np.float64]) -> None:
         np.dot(self._Bt, fz, out=self._fvec)
+        if self.speed_profile is not None:
+            self._fvec += self._q_long
         self._push_forces()
+
+    def _set_acceleration(self, a: float) -> bool:
+        """Set the prescribed longitudinal acceleration [m/s^2]; True if it changed."""
+        if a == self._accel:
+            return False
+        self._accel = a
+        self._q_long[:] = self.system.longitudinal_load(a)
+        return True
+
+    @property
+    def acceleration(self) -> float:
+        """The longitudinal acceleration the vehicle's pitch load currently uses [m/s^2]."""
+        return self._accel
 
     def _push_forces(self) -> None:
         """Hand ``fvec`` (already ``B^T fz``) to Exudyn."""
@@ -223,7 +261,7 @@ class _ExudynVehicle:
     def contact_xy(self, t: float) -> NDArray[np.float64]:
         # one array operation: this runs every step on cold caches (after the pavement step)
         sh = self._shift
-        sh[0] = self.x0 + self.speed * t
+        sh[0] = self.x0 + (self.speed * t if self.speed_profile is None else self.speed_profile.distance(t))
         sh[1] = self.y0
         return self._offsets + sh
 
@@ -248,7 +286,16 @@ class _ExudynVehicle:
         return self._fz.copy()
 
     def static_equilibrium(self, surface_z: NDArray[np.float64]) -> NDArray[np.float64]:
-        q, fz = self.system.static_equilibrium(surface_z)
+        """Rest on ``surface_z``; with a speed profile, under the pitch load of ``a`` at the current time.
+
+        The steady state of the vehicle at its start: a braking start (``a(t_0) < 0``) is in
+        equilibrium with its nose-down pitch and the front axle carrying ``m |a| h / L`` more.
+        """
+        extra = None
+        if self.speed_profile is not None:
+            self._set_acceleration(self.speed_profile.acceleration(self._t))
+            extra = self._q_long
+        q, fz = self.system.static_equilibrium(surface_z, extra_force=extra)
         self._write_state(q, np.zeros(self._n))
         self._q_ref[:] = q
         self.set_contact_forces(fz)
@@ -280,6 +327,8 @@ class _ExudynVehicle:
             self._dt = dt
         if t != self._t:  # the solver's clock is already at t after an uninterrupted step
             it.currentTime = t
+        if self.speed_profile is not None and self._set_acceleration(self.speed_profile.acceleration(t + 0.5 * dt)):
+            self._apply_forces(self._fz)  # the pitch load of this step's acceleration (constant per segment)
         self._t = t + dt
         it.endTime = self._t
         self._solver.SolveSteps(self._mbs, self._ss)
@@ -288,6 +337,8 @@ class _ExudynVehicle:
         s, q, v = self.system, self._q, self._v
         ib = s.body_index
         a = self._acc_g + self._acc_f @ self._fz - self._acc_q @ q - self._acc_v @ v
+        if self.speed_profile is not None:
+            a += self._acc_long @ self._q_long
         out = {
             "cg_z": float(q[ib] - self._q_ref[ib]),
             "cg_vz": float(v[ib]),
@@ -339,17 +390,22 @@ class ExudynQuarterCar(_ExudynVehicle):
     formulation : {"mass1d", "generic"}
         ``Mass1D`` + ``CoordinateSpringDamper`` + ``LoadCoordinate`` items
         (default), or one ``GenericODE2`` object with the matrices.
+    speed_profile : SpeedProfile, optional
+        Prescribed ``v(t)`` (contact at ``x0 + distance(t)``); a quarter car has no pitch, so the
+        acceleration loads nothing on it (the coupling still gives its tyre the longitudinal force).
     """
 
     _output_map = (("unsprung_z", 1),)
 
     def __init__(self, params: QuarterCarParams | None = None, *, speed: float = 0.0, x0: float = 0.0,
-                 y0: float = 0.0, integrator: str = "RK44", formulation: str = "mass1d") -> None:
+                 y0: float = 0.0, integrator: str = "RK44", formulation: str = "mass1d",
+                 speed_profile: SpeedProfile | None = None) -> None:
         if formulation not in ("mass1d", "generic"):
             raise ValueError(f"formulation = {formulation!r} is not one of ['generic', 'mass1d']")
         self.params = params if params is not None else quarter_car_default()
         self.formulation = formulation
-        super().__init__(self.params.linear_system(), speed=speed, x0=x0, y0=y0, integrator=integrator)
+        super().__init__(self.params.linear_system(), speed=speed, x0=x0, y0=y0, integrator=integrator,
+                         speed_profile=speed_profile)
 
     def _build(self) -> None:
         if self.formulation == "generic":
@@ -396,14 +452,18 @@ class ExudynHalfTruck(_ExudynVehicle):
         the left wheel positions ``y0 + front_y`` and ``y0 + rear_y +- dual/2``.
     integrator : str
         One of :data:`EXPLICIT_INTEGRATORS`.
+    speed_profile : SpeedProfile, optional
+        Prescribed ``v(t)`` instead of the constant ``speed`` (contacts at ``x0 + distance(t)``;
+        the acceleration loads the body pitch, :meth:`LinearSystem.longitudinal_load`).
     """
 
     _output_map = (("front_axle_z", 2), ("rear_axle_z", 3))
 
     def __init__(self, params: HalfTruckParams | None = None, *, speed: float = 0.0, x0: float = 0.0,
-                 y0: float = 0.0, integrator: str = "RK44") -> None:
+                 y0: float = 0.0, integrator: str = "RK44", speed_profile: SpeedProfile | None = None) -> None:
         self.params = params if params is not None else half_truck("standard")
-        super().__init__(self.params.linear_system(), speed=speed, x0=x0, y0=y0, integrator=integrator)
+        super().__init__(self.params.linear_system(), speed=speed, x0=x0, y0=y0, integrator=integrator,
+                         speed_profile=speed_profile)
 
 
 class ExudynTruck(_ExudynVehicle):
@@ -426,11 +486,15 @@ class ExudynTruck(_ExudynVehicle):
         Lateral position of the vehicle centreline [m].
     integrator : str
         One of :data:`EXPLICIT_INTEGRATORS`.
+    speed_profile : SpeedProfile, optional
+        Prescribed ``v(t)`` instead of the constant ``speed`` (contacts at ``x0 + distance(t)``;
+        the acceleration loads the body pitch, :meth:`LinearSystem.longitudinal_load`).
     """
 
     _output_map = (("front_axle_z", 3), ("front_axle_roll", 4), ("rear_axle_z", 5), ("rear_axle_roll", 6))
 
     def __init__(self, params: TruckParams | None = None, *, speed: float = 0.0, x0: float = 0.0,
-                 y0: float = 0.0, integrator: str = "RK44") -> None:
+                 y0: float = 0.0, integrator: str = "RK44", speed_profile: SpeedProfile | None = None) -> None:
         self.params = params if params is not None else eq1168g1("standard")
-        super().__init__(self.params.linear_system(), speed=speed, x0=x0, y0=y0, integrator=integrator)
+        super().__init__(self.params.linear_system(), speed=speed, x0=x0, y0=y0, integrator=integrator,
+                         speed_profile=speed_profile)

@@ -249,6 +249,10 @@ class FmuVehicle:
     speed : float
         Travel speed [m/s] (contact x positions are kinematic: ``x0 + speed t
         + x_offset``).
+    speed_profile : vehicle_models.travel.SpeedProfile, optional
+        Prescribed ``v(t)`` instead of ``speed`` (contacts at ``x0 + distance(t) + x_offset``).
+        An FMU has no longitudinal-force or acceleration input in the mapping: it gets no
+        braking pitch (the pavement still gets the longitudinal tyre forces).
     x0, y0 : float
         Reference-point position at ``t = 0`` [m].
     step_multiple : int
@@ -299,6 +303,7 @@ class FmuVehicle:
         settle_window: float = 0.5,
         validate: bool = True,
         instance_name: str | None = None,
+        speed_profile: Any = None,
     ) -> None:
         if causality not in ("motion", "force"):
             raise ValueError(f"FmuVehicle causality = {causality!r} is not one of ['force', 'motion']")
@@ -331,6 +336,9 @@ class FmuVehicle:
         self.contact_names: tuple[str, ...] = tuple(names)
         self.contacts: tuple[ContactMap, ...] = tuple(contacts)
         self.speed, self.x0, self.y0 = float(speed), float(x0), float(y0)
+        self.speed_profile = speed_profile  # a vehicle_models.travel.SpeedProfile or None
+        if speed_profile is not None:
+            self.speed = speed_profile.speed(0.0)
         self.step_multiple = int(step_multiple)
         self.equilibrium = equilibrium
         self.settle_time, self.settle_dt = float(settle_time), float(settle_dt)
@@ -649,7 +657,8 @@ class FmuVehicle:
 
     def contact_xy(self, t: float) -> NDArray[np.float64]:
         xy = self._offsets.copy()
-        xy[:, 0] += self.x0 + self.speed * t
+        sp = self.speed_profile
+        xy[:, 0] += self.x0 + (self.speed * t if sp is None else sp.distance(t))
         xy[:, 1] += self.y0
         return xy
 
@@ -923,6 +932,7 @@ _CONFIG_KEYS = {
     "settle_window",
     "validate",
     "instance_name",
+    "speed_profile",
 }
 
 

@@ -153,6 +153,10 @@ class LinearSystem:
         Coordinate of the body (sprung mass) mass-centre vertical displacement.
     pitch_index, roll_index : int or None
         Body pitch / roll coordinates, ``None`` when the model has none.
+    cg_height : float
+        Height of the total mass centre above the ground [m], the lever arm of
+        the longitudinal tyre forces (:meth:`longitudinal_load`); 0 for models
+        without pitch.
     """
 
     dof_names: tuple[str, ...]
@@ -169,6 +173,7 @@ class LinearSystem:
     body_index: int = 0
     pitch_index: int | None = None
     roll_index: int | None = None
+    cg_height: float = 0.0
 
     def __post_init__(self) -> None:
         n = len(self.dof_names)
@@ -217,11 +222,29 @@ class LinearSystem:
         B = self.contact_matrix
         return B.T @ (k[:, None] * B)
 
-    def static_equilibrium(self, surface_z: NDArray[np.float64], max_iter: int = 50
+    def longitudinal_load(self, acceleration: float) -> NDArray[np.float64]:
+        """Generalised force (n,) of a prescribed longitudinal acceleration ``a`` [m/s^2].
+
+        The longitudinal motion is kinematic, so the road must push the vehicle
+        with ``sum F_x = m a`` at the contact points (ground level) while the
+        d'Alembert force ``-m a`` acts at the mass centre, ``cg_height`` above
+        them (rolling resistance and the drive force that balances it both act
+        at ground level: no moment). The pair is the couple ``M_y = -m a h``
+        about ``+y``, carried by the body pitch coordinate: braking (``a < 0``)
+        pitches the nose down and moves ``m |a| h / wheelbase`` of load to the
+        front axle. Zero for models without a pitch coordinate (the quarter car).
+        """
+        q = np.zeros(self.n_dofs)
+        if self.pitch_index is not None:
+            q[self.pitch_index] = -self.total_mass * float(acceleration) * self.cg_height
+        return q
+
+    def static_equilibrium(self, surface_z: NDArray[np.float64], max_iter: int = 50,
+                           extra_force: NDArray[np.float64] | None = None
                            ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Exact static equilibrium on linear no-tension tyre springs.
 
-        Solves ``(K + B_A^T K_t B_A) q = f_g + B_A^T K_t s_A`` on the active
+        Solves ``(K + B_A^T K_t B_A) q = f_g + f_e + B_A^T K_t s_A`` on the active
         set ``A`` of tyres in compression and iterates the active set (tyres
         pulling are released, released tyres that penetrate are re-engaged).
 
@@ -229,6 +252,11 @@ class LinearSystem:
         ----------
         surface_z : ndarray (n_c,)
             Surface height under each contact [m].
+        max_iter : int
+            Active-set iterations.
+        extra_force : ndarray (n,), optional
+            Further constant generalised force ``f_e`` [N, N m], e.g.
+            :meth:`longitudinal_load` of a steady braking.
 
         Returns
         -------
@@ -252,6 +280,8 @@ class LinearSystem:
             ka = np.where(active, kt, 0.0)
             A = self.stiffness + B.T @ (ka[:, None] * B)
             rhs = self.gravity_force + B.T @ (ka * s)
+            if extra_force is not None:
+                rhs = rhs + extra_force
             try:
                 q = np.linalg.solve(A, rhs)
             except np.linalg.LinAlgError as exc:
@@ -433,6 +463,13 @@ class TruckParams:
     gravity : float
         [m/s^2].
     name : str
+    cg_height : float
+        Height of the total mass centre above the ground [m], (0, 4]: the
+        lever arm of the longitudinal tyre forces (braking pitch, load
+        transfer ``m a h / wheelbase``). Default 1.2 m: a laden medium two-axle
+        truck (measured laden heights of such trucks are about 1.0-1.6 m; e.g.
+        Gillespie, *Fundamentals of Vehicle Dynamics*, 1992, ch. 2, and the
+        UMTRI heavy-truck parameter surveys); the paper gives none.
     """
 
     total_mass: float
@@ -444,9 +481,11 @@ class TruckParams:
     roll_gyration: float
     gravity: float = GRAVITY
     name: str = "truck"
+    cg_height: float = 1.2
 
     def __post_init__(self) -> None:
         c = "TruckParams"
+        _check(c, "cg_height", self.cg_height, 0.0, 4.0, lo_open=True)
         _check(c, "total_mass", self.total_mass, 0.0, 1e6, lo_open=True)
         _check(c, "wheelbase", self.wheelbase, 0.0, 30.0, lo_open=True)
         _check(c, "cg_from_rear", self.cg_from_rear, 0.0, self.wheelbase, lo_open=True)
@@ -547,7 +586,7 @@ class TruckParams:
             contact_matrix=np.array(rows), contact_names=self.contact_names(),
             contact_offsets=np.array(offsets), tyres=_tyre_set(tyres),
             total_mass=self.total_mass, gravity=g,
-            body_index=0, pitch_index=1, roll_index=2,
+            body_index=0, pitch_index=1, roll_index=2, cg_height=self.cg_height,
         )
 
 
@@ -578,6 +617,13 @@ class HalfTruckParams:
         [m]; 0 gives one rear contact.
     front_tyre, rear_tyre : TyreParams
     gravity : float
+    cg_height : float
+        Height of the total mass centre above the ground [m], (0, 4]: the
+        lever arm of the longitudinal tyre forces (braking pitch, load
+        transfer ``m a h / wheelbase``). Default 1.2 m: a laden medium two-axle
+        truck (measured laden heights of such trucks are about 1.0-1.6 m; e.g.
+        Gillespie, *Fundamentals of Vehicle Dynamics*, 1992, ch. 2, and the
+        UMTRI heavy-truck parameter surveys); the paper gives none.
     """
 
     body_mass: float
@@ -596,9 +642,11 @@ class HalfTruckParams:
     front_tyre: TyreParams = field(default_factory=TyreParams)
     rear_tyre: TyreParams = field(default_factory=TyreParams)
     gravity: float = GRAVITY
+    cg_height: float = 1.2
 
     def __post_init__(self) -> None:
         c = "HalfTruckParams"
+        _check(c, "cg_height", self.cg_height, 0.0, 4.0, lo_open=True)
         _check(c, "body_mass", self.body_mass, 0.0, 1e6, lo_open=True)
         _check(c, "pitch_inertia", self.pitch_inertia, 0.0, 1e8, lo_open=True)
         _check(c, "wheelbase", self.wheelbase, 0.0, 30.0, lo_open=True)
@@ -653,7 +701,7 @@ class HalfTruckParams:
             contact_matrix=np.array(rows), contact_names=names,
             contact_offsets=np.array(offsets), tyres=_tyre_set(tyres),
             total_mass=self.total_mass, gravity=g,
-            body_index=0, pitch_index=1,
+            body_index=0, pitch_index=1, cg_height=self.cg_height,
         )
 
 
@@ -764,6 +812,7 @@ def half_truck(preset: Load | TruckParams = "standard") -> HalfTruckParams:
         front_tyre=t.front.tyre,
         rear_tyre=t.rear.tyre,
         gravity=t.gravity,
+        cg_height=t.cg_height,
     )
 
 

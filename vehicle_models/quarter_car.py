@@ -30,6 +30,7 @@ from numpy.typing import NDArray
 from .interfaces import CausalityError, TyreSet
 
 from .params import QuarterCarParams, quarter_car_default
+from .travel import SpeedProfile
 
 __all__ = ["QuarterCar"]
 
@@ -47,6 +48,9 @@ class QuarterCar:
         Constant forward speed [m/s].
     x0, y0 : float
         Contact-point position at ``t = 0`` [m].
+    speed_profile : SpeedProfile, optional
+        Prescribed ``v(t)`` instead of ``speed`` (contact at ``x0 + distance(t)``). A quarter car
+        has no pitch: the acceleration loads nothing on it.
 
     Notes
     -----
@@ -60,9 +64,15 @@ class QuarterCar:
     causality = "force"
 
     def __init__(self, params: QuarterCarParams | None = None, *, speed: float = 0.0,
-                 x0: float = 0.0, y0: float = 0.0) -> None:
+                 x0: float = 0.0, y0: float = 0.0, speed_profile: SpeedProfile | None = None) -> None:
         self.params = params if params is not None else quarter_car_default()
-        self.speed = float(speed)
+        if speed_profile is not None and not isinstance(speed_profile, SpeedProfile):
+            raise TypeError(f"speed_profile must be a vehicle_models.travel.SpeedProfile or None, "
+                            f"got {type(speed_profile).__name__}")
+        #: prescribed travel v(t) (None: constant ``speed``); ``speed`` is then v(0)
+        self.speed_profile = speed_profile
+        self.speed = float(speed) if speed_profile is None else speed_profile.speed(0.0)
+        self.total_mass = float(self.params.total_mass)
         self.x0 = float(x0)
         self.y0 = float(y0)
         self.contact_names: tuple[str, ...] = ("tyre",)
@@ -129,6 +139,8 @@ class QuarterCar:
         return np.zeros((1, 2))
 
     def contact_xy(self, t: float) -> NDArray[np.float64]:
+        if self.speed_profile is not None:
+            return np.array([[self.x0 + self.speed_profile.distance(t), self.y0]])
         return np.array([[self.x0 + self.speed * t, self.y0]])
 
     def tyres(self) -> TyreSet:
