@@ -662,8 +662,8 @@ class RunConfig:
             ctx.fail(f"{key}.speed", f"missing required key: give the speed as {key}.speed, {key}.speed_kmh,"
                                      f" {key}.speed_profile or {key}.speed_profile_kmh")
         elif len(given) > 1:
-            ctx.fail(f"{key}.{given[1]}", f"give only one of {', '.join(f'{key}.{k}' for k in _SPEED_KEYS)}"
-                                          f" (given: {', '.join(f'{key}.{k}' for k in given)})")
+            ctx.fail(f"{key}.{given[0]}", f"give only one of {' and '.join(f'{key}.{k}' for k in given)}"
+                                          f" (the speed is one of {', '.join(f'{key}.{k}' for k in _SPEED_KEYS)})")
         exactly_one(vals, "duration", "distance", key, ctx, "the length of the run")
         if len(given) != 1 or INVALID in (vals[given[0]], vals["duration"], vals["distance"]):
             return

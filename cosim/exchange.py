@@ -47,8 +47,9 @@ than a dozen arguments:
     ``I_N_HIST``, ``I_N_CLR``, ``I_M`` (patches on the pavement), ``I_KINEMATIC`` (1: the
     contact points are ``OFF_X, OFF_Y + (x0 + speed t, y0)``, computed by :func:`exchange`;
     0: the caller writes ``X``, ``Y``), ``I_PROFILE`` (1: ``x0 + P_DIST`` instead of
-    ``x0 + speed t``), ``I_SHEAR`` (1: longitudinal tyre forces ``FX`` and their traction on the
-    pavement).
+    ``x0 + speed t``), ``I_SHEAR`` (0: no longitudinal forces; 1: the longitudinal tyre forces
+    ``FX`` only (a pavement without tangential loads, e.g. a rigid road); 2: ``FX`` and their
+    traction on the pavement).
 ``fc`` float64 (N_FC, n)
     Per contact: forces ``F_NOW``, ``F_PREV``, ``F_SIZE``, ``F_VEH``, ``F_IN``
     [N]; patch ``LENGTH``, ``WIDTH`` [m]; surface ``Z_SURF`` [m], ``VZ_SURF``
@@ -264,13 +265,14 @@ def forces_and_spread(pf, pi, fc, ic, w, f_surface, f_surface_x):
     ``F_PREV <- F_NOW`` first; then ``F_NOW <- F``. ``f_surface`` (nny, nnx) [N] is cleared (the
     boxes ``CLR_*`` the previous call wrote, or everything when ``pi[I_N_CLR] < 0``; clearing only
     those keeps the cost independent of the mesh size) and ``-F`` of every patch is spread over it.
-    With ``pi[I_SHEAR]``: ``FX = F (P_MA / sum F - P_FR)`` (:func:`cosim.tyre.longitudinal_forces`)
-    and ``-FX`` spread over ``f_surface_x`` (nny, nnx) [N] by the same weights (cleared the same
-    way); otherwise ``f_surface_x`` is not touched (pass any small array).
+    With ``pi[I_SHEAR] >= 1``: ``FX = F (P_MA / sum F - P_FR)`` (:func:`cosim.tyre.longitudinal_forces`);
+    with ``pi[I_SHEAR] == 2`` also ``-FX`` spread over ``f_surface_x`` (nny, nnx) [N] by the same
+    weights (cleared the same way); otherwise ``f_surface_x`` is not touched (pass any small array).
     ``F_VEH``: kept (``pi[I_MODE] == 0``), ``F`` (1) or ``max(1.5 F - 0.5 F_PREV, 0)`` (2).
     """
     n = fc.shape[1]
-    shear = pi[I_SHEAR] == 1
+    longitudinal = pi[I_SHEAR] >= 1
+    shear = pi[I_SHEAR] == 2
     if pi[I_SHIFT] == 1:
         for i in range(n):
             fc[F_PREV, i] = fc[F_NOW, i]
@@ -280,7 +282,7 @@ def forces_and_spread(pf, pi, fc, ic, w, f_surface, f_surface_x):
         else:
             f = fc[F_IN, i]
         fc[F_NOW, i] = f
-    if shear:
+    if longitudinal:
         total = 0.0
         for i in range(n):
             total += fc[F_NOW, i]

@@ -24,7 +24,11 @@ One coupled step ``t_n -> t_{n+1} = t_0 + (n+1) dt`` (integer-counted, no drift)
    The vehicle receives the midpoint extrapolation
    ``F_{n+1/2} = 1.5 F_n - 0.5 F_{n-1}`` held over its step, which removes the
    first-order lag (and the slight negative damping) of a zero-order hold; the
-   observed order is measured in ``tests/test_coupling.py``.
+   observed order is measured in ``tests/test_coupling.py``. With rolling
+   resistance or a speed profile (:mod:`cosim.tyre`), each tyre's longitudinal
+   force ``fx`` (:attr:`Coupling.f_x`) is spread as ``-fx`` over the same patch
+   into ``pavement.f_surface_xy``; the travel ``x(t)`` and speed ``v(t)`` come
+   from the vehicle's ``speed_profile``.
 
 Action and reaction: at every step the pavement's total nodal load equals
 ``-sum(F_n)`` to round-off; the vehicle's impulse over the run differs from the
@@ -249,19 +253,18 @@ class Coupling:
             raise ValueError(f"{type(self.vehicle).__name__} has a speed profile with accelerations but no total_mass"
                              f" [kg]: the braking/traction force m a cannot be shared among its tyres")
         self._mass = float(mass) if mass is not None else 0.0
-        self._shear = self._rolling > 0.0 or accel
+        self._longitudinal = self._rolling > 0.0 or accel
         fsx = getattr(self.pavement, "f_surface_xy", None)
-        if self._shear and fsx is None:
-            raise ValueError(f"{type(self.pavement).__name__} takes no tangential surface forces (f_surface_xy):"
-                             f" use rolling_resistance = 0 and a constant speed")
+        # a pavement without tangential loads (a rigid road) gets none; the tyres still get fx
+        self._shear = self._longitudinal and fsx is not None
         self._fsx = fsx[0] if fsx is not None else np.zeros((1, 1))
         self._pi[kx.I_PROFILE] = 0 if self._profile is None else 1
-        self._pi[kx.I_SHEAR] = 1 if self._shear else 0
+        self._pi[kx.I_SHEAR] = 2 if self._shear else (1 if self._longitudinal else 0)
         self._travel(self.t0)
 
     def _travel(self, t: float) -> None:
         """The exchange's travel inputs at ``t`` (distance, speed, ``m a``, rolling) when they vary."""
-        if self._shear or self._profile is not None:
+        if self._longitudinal or self._profile is not None:
             kx.set_travel(self._pf, self._profile, t, self._mass, self._rolling)
 
     def _static_load(self) -> NDArray[np.float64]:

@@ -5,7 +5,8 @@ and sampling are exactly transposed (the coupling's energy exchange is
 consistent)::
 
     P[p, node] = integral_patch q_p(x, y) N_node(x, y) dA  /  integral_patch q_p dA
-    spread:  f_node += F_p * P[p, node]        (F_p: force ON the pavement, negative = down)
+    spread:  f_node += F_p * P[p, node]        (F_p: force ON the pavement, negative = down; the
+                                                same weights spread a tangential traction)
     sample:  s_p     = sum_node P[p, node] * field[node]   (pressure-weighted mean under patch p)
 
 ``N_node`` are the bilinear shape functions of the top faces of the bricks
@@ -406,13 +407,18 @@ def patch_weights(
 
 
 def spread(weights: PatchWeights, forces: NDArray, out: NDArray) -> None:
-    """Add the consistent nodal vertical forces of the patches to ``out`` (nny, nnx) [N].
+    """Add the consistent nodal forces of the patches to ``out`` (nny, nnx) [N], one component.
+
+    The same weights serve every component: the vertical force (``f_surface``) and a tangential
+    traction with the patch's pressure profile (``f_surface_xy[0]``, tyre shear), so the nodal
+    forces have the patch force as resultant and no moment about the patch centre.
 
     Parameters
     ----------
     weights : PatchWeights
     forces : ndarray (n,)
-        Total vertical force of each patch ON THE PAVEMENT [N], negative = downward.
+        Total force of each patch ON THE PAVEMENT along the component [N] (vertical: negative =
+        downward; longitudinal: positive = +x).
     out : ndarray (nny, nnx)
         Surface nodal force array, accumulated in place (e.g. ``f_ext[2, -1]``).
     """

@@ -74,7 +74,7 @@ class NumpyCoupling(Coupling):
         if n > 0 or self._exchanged is not None:
             self.f_prev[:] = self.f_now
         self.f_now[:] = f
-        if self._shear:  # longitudinal forces: rolling resistance while rolling, m a shared by the normal loads
+        if self._longitudinal:  # longitudinal forces: rolling resistance while rolling, m a shared by the normal loads
             ma = 0.0 if prof is None else self._mass * prof.acceleration(t)
             self.f_x[:] = longitudinal_forces(f, ma, self._rolling if speed > 0.0 else 0.0)
         self.xy[...] = xy

@@ -88,6 +88,10 @@ class VehicleModel(Protocol):
     ``contact_offsets() -> (n, 2)`` (constant) with attributes ``x0``, ``y0``:
     then ``contact_xy(t) == contact_offsets() + (x0 + speed t, y0)`` and the
     exchange computes the points itself (all vpcosim vehicles do).
+    With a prescribed speed profile the vehicle has ``speed_profile``
+    (:class:`vehicle_models.travel.SpeedProfile`; ``x0 + speed_profile.distance(t)``
+    replaces ``x0 + speed t``) and ``total_mass`` [kg] (the coupling's braking/traction
+    force is ``total_mass`` times the acceleration, shared among the tyres).
     """
 
     contact_names: tuple[str, ...]
