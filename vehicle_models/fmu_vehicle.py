@@ -932,7 +932,6 @@ _CONFIG_KEYS = {
     "settle_window",
     "validate",
     "instance_name",
-    "speed_profile",
 }
 
 
