@@ -87,6 +87,10 @@ def build_vehicle(scn: Scenario):
         from vehicle_models.fmu_vehicle import ContactMap, FmuVehicle
 
         fc = vc.fmu
+        if prof is not None and any(a != 0.0 for a in prof.accelerations):
+            logger.warning("vehicle.kind = 'fmu': an FMU has no longitudinal-force or acceleration input, so the"
+                           " braking/traction of run.%s gives it no pitch load (its tyres still load the pavement"
+                           " in shear)", "speed_profile" if scn.run.speed_profile is not None else "speed_profile_kmh")
         contacts = [ContactMap(**{k: v for k, v in dataclasses.asdict(c).items() if v is not None}) for c in fc.contacts]
         return FmuVehicle(fc.path, causality=fc.causality, contacts=contacts, outputs=dict(fc.outputs),
                           start_values=dict(fc.start_values), speed=speed, x0=x0 + fc.reference_offset_x,

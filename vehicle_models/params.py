@@ -618,12 +618,8 @@ class HalfTruckParams:
     front_tyre, rear_tyre : TyreParams
     gravity : float
     cg_height : float
-        Height of the total mass centre above the ground [m], (0, 4]: the
-        lever arm of the longitudinal tyre forces (braking pitch, load
-        transfer ``m a h / wheelbase``). Default 1.2 m: a laden medium two-axle
-        truck (measured laden heights of such trucks are about 1.0-1.6 m; e.g.
-        Gillespie, *Fundamentals of Vehicle Dynamics*, 1992, ch. 2, and the
-        UMTRI heavy-truck parameter surveys); the paper gives none.
+        Mass-centre height above the ground [m], (0, 4], default 1.2 m: see
+        :attr:`TruckParams.cg_height` (:func:`half_truck` copies the truck's).
     """
 
     body_mass: float
