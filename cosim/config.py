@@ -84,7 +84,8 @@ Schema (SI units; defaults in brackets; "req." = required)
     [run]
       speed [m/s] | speed_kmh | speed_profile | speed_profile_kmh (exactly one): a constant speed >= 0, or
         [[t, v], ...] breakpoints [s], [m/s | km/h] (t from 0, strictly increasing, v >= 0; linear in between,
-        vehicle_models.travel.SpeedProfile; x(t) = x_start + int v dt; the profile must cover the run)
+        vehicle_models.travel.SpeedProfile; x(t) = x_start + int v dt; the profile must cover the run;
+        |dv/dt| <= 9.81 m/s^2)
       duration [s] | distance [m] (exactly one, > 0)
       x_start = 0.0 [m] (vehicle reference point at t = 0), lateral_offset = 0.0 [m], approach = 0.0 [m] (>= 0)
     [road]      roughness = "none" | "A" .. "H", seed = 0 (>= 0), tracks = "coherent" | "independent" | "same"
@@ -634,6 +635,8 @@ class VehicleConfig:
 
 # =========================================================================== run and the rest
 _PROFILE_ROWS = List(List(Num(lo=0.0), length=2), min_len=2)
+MAX_ACCELERATION = 9.81
+"""Largest |dv/dt| of a speed profile [m/s^2]: 1 g, about the tyre-road friction limit (dry asphalt)."""
 _SPEED_KEYS = ("speed", "speed_kmh", "speed_profile", "speed_profile_kmh")
 
 
@@ -676,6 +679,13 @@ class RunConfig:
                 prof = SpeedProfile([r[0] for r in vals[sk]], [r[1] * scale for r in vals[sk]])
             except ValueError as exc:
                 ctx.fail(f"{key}.{sk}", f"{key}.{sk}: {exc}")
+                return
+            a_max = max(abs(a) for a in prof.accelerations)
+            if a_max > MAX_ACCELERATION:
+                k = max(range(len(prof.accelerations)), key=lambda i: abs(prof.accelerations[i]))
+                ctx.fail(f"{key}.{sk}", f"{key}.{sk}: the acceleration {prof.accelerations[k]:.4g} m/s^2 between"
+                                        f" t = {prof.times[k]:g} and {prof.times[k + 1]:g} s exceeds what tyre-road"
+                                        f" friction can carry, |a| <= {MAX_ACCELERATION:g} m/s^2 (1 g)")
                 return
             dur, dist = vals["duration"], vals["distance"]
             if dist is not None:

@@ -79,6 +79,7 @@ def test_scenario_speed_profile_validated():
             "runs past the last breakpoint"),
            ({"run.speed_kmh": None, "run.speed_profile": [[0.0, 10.0], [1.0, -5.0]]}, "run.speed_profile"),
            ({"run.speed_kmh": None, "run.speed_profile": [[0.0, 10.0], [0.0, 5.0]]}, "increase strictly"),
+           ({"run.speed_kmh": None, "run.speed_profile": [[0.0, 20.0], [1.0, 5.0]]}, "exceeds what tyre-road friction"),
            ({"vehicle.tyre.rolling_resistance": 0.2}, "vehicle.tyre.rolling_resistance")]
     for changes, msg in bad:
         with pytest.raises(ScenarioError, match=msg):
@@ -87,24 +88,24 @@ def test_scenario_speed_profile_validated():
 
 def test_run_length_checks_follow_the_profile():
     """The placement check (every tyre on the modelled road at the end of the run) reads x(t) of the
-    profile: at constant 60 km/h for 0.2 s the front tyres leave a 9 m mesh from x_start = 6 m (3.33 m of
-    travel; refused naming run.duration), braking from 60 km/h to rest in the same 0.2 s travels
-    1.67 m (accepted); the built vehicle and the exchange put the contacts at x_start + distance(t)."""
+    profile: at constant 20 km/h for 0.8 s the front tyres leave a 9 m mesh from x_start = 6 m (4.44 m of
+    travel; refused naming run.duration), braking from 20 km/h to rest in the same 0.8 s (0.7 g) travels
+    2.22 m (accepted); the built vehicle and the exchange put the contacts at x_start + distance(t)."""
     from cosim.build import build_simulation
     from cosim.config import ScenarioError, load_builtin, override
 
     mesh = {"length": 9.0, "width": 4.0, "h_fine": 0.3, "h_max": 0.6, "growth": 1.4, "fine_y": [[-1.4, 1.4]]}
-    common = {"pavement.mesh": mesh, "run.x_start": 6.0, "run.duration": 0.2, "static.enabled": False,
-              "probes": [], "output.snapshot_times": []}
+    common = {"pavement.mesh": mesh, "run.x_start": 6.0, "run.duration": 0.8, "static.enabled": False,
+              "probes": [], "output.snapshot_times": [], "run.speed_kmh": 20.0}
     with pytest.raises(ScenarioError, match="run.duration"):
         build_simulation(override(load_builtin("demo"), common))
     scn = override(load_builtin("demo"), {**common, "run.speed_kmh": None,
-                                          "run.speed_profile_kmh": [[0.0, 60.0], [0.2, 0.0]]})
+                                          "run.speed_profile_kmh": [[0.0, 20.0], [0.8, 0.0]]})
     sim = build_simulation(scn)
     prof = sim.vehicle.speed_profile
-    assert abs(prof.distance(0.2) - 60 / 3.6 * 0.1) < 1e-12
+    assert abs(prof.distance(0.8) - 20 / 3.6 * 0.4) < 1e-12
     sim.coupling.exchange()
-    t = 0.2
+    t = 0.8
     assert np.allclose(sim.vehicle.contact_xy(t)[:, 0] - sim.vehicle.contact_offsets()[:, 0], 6.0 + prof.distance(t),
                        rtol=0, atol=1e-12)
     assert np.array_equal(sim.coupling.xy, sim.vehicle.contact_xy(0.0))
