@@ -356,3 +356,54 @@ def test_s13_under_a_braking_tyre_matches_the_paper_magnitude():
     assert np.all(np.abs(both / tau - 1.0) < 0.15) and abs(both.mean() / tau - 1.0) < 0.05, both
     centre = ProbeSet(mesh, layers, np.array([[xc, 0.0, 0.0]]))
     assert abs(centre.stress(u_v)[0, 4]) < 0.005e6
+
+
+@pytest.mark.integration
+def test_braking_run_resumes_bit_for_bit():
+    """A checkpoint in the middle of a braking run (Exudyn half truck, rolling resistance, tangential
+    pavement load): fresh objects restored from the vehicle, pavement and coupling states continue exactly
+    as the uninterrupted run (forces, longitudinal forces, contact points, vehicle state and the pavement
+    field identical): the travel, the pitch load and the tyre shear are functions of the restored time.
+    The braking (2 m/s^2) starts inside the resumed half: sum fx = -f_r sum fz before, m a - f_r sum fz after
+    (1e-12)."""
+    from vehicle_models.exudyn_vehicle import ExudynHalfTruck
+
+    mesh = layered_mesh((0.0, 8.0), (0.0, 2.0), TABLE1, NAMES, h_fine=0.25, h_max=0.5, growth=1.5)
+    dt = ExplicitSolver(mesh, table1_layers()[:4], boundary="absorbing").dt
+    t_brake = 60.5 * dt  # the braking starts in the resumed half
+    prof = SpeedProfile([0.0, t_brake, 2.0], [15.0, 15.0, 15.0 - 2.0 * (2.0 - t_brake)])
+
+    def build():
+        pav = ExplicitSolver(mesh, table1_layers()[:4], boundary="absorbing")
+        veh = ExudynHalfTruck(half_truck("standard"), x0=6.8, y0=0.0, speed_profile=prof)
+        c = Coupling(pav, SurfaceContact(mesh, outside="clip"), veh, PatchModel(rolling_resistance=0.008), None,
+                     CouplingOptions())
+        f = veh.static_equilibrium(np.zeros(3))
+        c.f_now[:] = f
+        c.f_prev[:] = f
+        return c
+
+    def run(c, n):
+        rows = []
+        for _ in range(n):
+            c.step()
+            rows.append(np.concatenate([c.f_now, c.f_x, np.ravel(c.xy), c.vehicle.coordinates()[0]]))
+        return np.array(rows)
+
+    a = build()
+    run(a, 40)
+    states = (a.vehicle.get_state(), a.pavement.get_state(), a.get_state())
+    ref = run(a, 40)
+    b = build()
+    b.vehicle.set_state(states[0])
+    b.pavement.set_state(states[1])
+    b.set_state(states[2])
+    got = run(b, 40)
+    np.testing.assert_array_equal(got, ref)
+    np.testing.assert_array_equal(b.pavement.u, a.pavement.u)
+    np.testing.assert_array_equal(b.pavement.f_surface_xy, a.pavement.f_surface_xy)
+    m = b.vehicle.total_mass
+    late = np.arange(40, 80) * dt > t_brake  # exchanges at t_n = n dt, n = 40..79
+    assert late.any() and (~late).any()
+    np.testing.assert_allclose(ref[late, 3:6].sum(axis=1), -2.0 * m - 0.008 * ref[late, :3].sum(axis=1), rtol=1e-12)
+    np.testing.assert_allclose(ref[~late, 3:6].sum(axis=1), -0.008 * ref[~late, :3].sum(axis=1), rtol=1e-12)
