@@ -220,6 +220,11 @@ def test_braking_static_load_transfer_rigid_road(model):
     assert abs((f1[front].sum() - f0[front].sum()) - transfer) <= 1e-9 * transfer
     assert abs(f1.sum() - f0.sum()) <= 1e-9 * f0.sum()
     assert q1[sysm.pitch_index] - q0[sysm.pitch_index] > 0
+    import dataclasses
+
+    for bad in (0.0, 4.5, math.nan):
+        with pytest.raises(ValueError, match=f"{type(params).__name__}.cg_height"):
+            dataclasses.replace(params, cg_height=bad)
 
 
 @pytest.mark.integration
@@ -288,9 +293,7 @@ def test_braking_coupled_static_start_and_hold():
     res = c.static_equilibrium(solve, tol=1e-8)
     p = veh.params
     m, h, L = veh.system.total_mass, p.cg_height, p.wheelbase
-    W = m * p.gravity
-    wf = W * p.body_cg_from_rear / L  # front static load of the half truck
-    wf = veh.system.static_equilibrium(np.zeros(3))[1][0]
+    wf = veh.system.static_equilibrium(np.zeros(3))[1][0]  # front static load of the half truck at rest
     transfer = m * 2.0 * h / L
     assert abs(res.forces[0] - wf - transfer) <= 1e-6 * transfer
     assert np.abs(pav.f_surface_xy[0]).sum() > 0
