@@ -270,7 +270,7 @@ class Coupling:
     def _static_load(self) -> NDArray[np.float64]:
         """The pavement load for the static solve: ``f_surface``, or all components with tyre shear."""
         p = self.pavement
-        if not self._shear:
+        if not self._shear or not np.any(p.f_surface_xy):  # at rest: no rolling resistance, no braking
             return p.f_surface.copy()
         f = np.zeros((3,) + tuple(p.mesh.node_shape))
         f[:2, -1] = p.f_surface_xy

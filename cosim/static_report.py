@@ -217,8 +217,14 @@ def _critical_points(sim, xy: np.ndarray) -> list[tuple[str, str, float, str]]:
 
 
 def at_rest_scenario(scn: Scenario) -> Scenario:
-    """The scenario with a run too short to matter: at rest only the start position is checked."""
-    return dataclasses.replace(scn, run=dataclasses.replace(scn.run, duration=1e-12, distance=None))
+    """The scenario with a run too short to matter: at rest only the start position is checked.
+
+    The vehicle stands still (speed 0, no speed profile): no rolling resistance and no braking load,
+    so the pavement carries the vertical tyre loads only, as layered theory assumes.
+    """
+    run = dataclasses.replace(scn.run, duration=1e-12, distance=None, speed=0.0, speed_kmh=None, speed_profile=None,
+                              speed_profile_kmh=None)
+    return dataclasses.replace(scn, run=run)
 
 
 def static_analysis(scn: Scenario | str | os.PathLike, out_dir: str | os.PathLike) -> StaticReport:

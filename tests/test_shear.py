@@ -84,6 +84,11 @@ def test_scenario_speed_profile_validated():
     for changes, msg in bad:
         with pytest.raises(ScenarioError, match=msg):
             override(s, changes)
+    # cosim static: the truck at rest has no rolling resistance and no braking load
+    from cosim.static_report import at_rest_scenario
+
+    rest = at_rest_scenario(ok)
+    assert rest.run.profile() is None and rest.speed_ms == 0.0
 
 
 def test_run_length_checks_follow_the_profile():
