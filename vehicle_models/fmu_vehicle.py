@@ -276,6 +276,10 @@ class FmuVehicle:
     speed : float
         Travel speed [m/s] (contact x positions are kinematic: ``x0 + speed t
         + x_offset``).
+    speed_profile : vehicle_models.travel.SpeedProfile, optional
+        Prescribed ``v(t)`` instead of ``speed`` (contacts at ``x0 + distance(t) + x_offset``).
+        An FMU has no longitudinal-force or acceleration input in the mapping: it gets no
+        braking pitch (the pavement still gets the longitudinal tyre forces).
     x0, y0 : float
         Reference-point position at ``t = 0`` [m].
     **options
@@ -307,6 +311,7 @@ class FmuVehicle:
         speed: float = 0.0,
         x0: float = 0.0,
         y0: float = 0.0,
+        speed_profile: Any = None,
         **options: Any,
     ) -> None:
         if causality not in ("motion", "force"):
@@ -318,7 +323,8 @@ class FmuVehicle:
         #: the keywords this vehicle was built from (a worker process can build the same one from them)
         self.keywords: dict[str, Any] = dict(
             path=str(path), causality=causality, contacts=tuple(contacts), outputs=dict(outputs or {}),
-            start_values=dict(start_values or {}), speed=float(speed), x0=float(x0), y0=float(y0), **opts
+            start_values=dict(start_values or {}), speed=float(speed), x0=float(x0), y0=float(y0),
+            speed_profile=speed_profile, **opts
         )
         equilibrium = opts["equilibrium"]
         settle_time = opts["settle_time"]
@@ -336,6 +342,9 @@ class FmuVehicle:
         self.contact_names: tuple[str, ...] = tuple(names)
         self.contacts: tuple[ContactMap, ...] = tuple(contacts)
         self.speed, self.x0, self.y0 = float(speed), float(x0), float(y0)
+        self.speed_profile = speed_profile  # a vehicle_models.travel.SpeedProfile or None
+        if speed_profile is not None:
+            self.speed = speed_profile.speed(0.0)
         self.step_multiple = int(opts["step_multiple"])
         self.equilibrium = equilibrium
         self.settle_time = float(settle_time)
@@ -734,7 +743,8 @@ class FmuVehicle:
 
     def contact_xy(self, t: float) -> NDArray[np.float64]:
         xy = self._offsets.copy()
-        xy[:, 0] += self.x0 + self.speed * t
+        sp = self.speed_profile
+        xy[:, 0] += self.x0 + (self.speed * t if sp is None else sp.distance(t))
         xy[:, 1] += self.y0
         return xy
 
