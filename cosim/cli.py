@@ -70,12 +70,14 @@ def load_with_overrides(source, items: list[str] | None):
         scn, base = load_scenario(source), Path(source).resolve().parent
     if not changes:
         return scn
-    # speed/duration come in exclusive pairs: setting one removes the other
-    for a, b in (("run.speed", "run.speed_kmh"), ("run.duration", "run.distance")):
-        if a in changes and b not in changes:
-            changes[b] = None
-        elif b in changes and a not in changes:
-            changes[a] = None
+    # speed/duration come in exclusive groups: setting one removes the others
+    for group in (("run.speed", "run.speed_kmh", "run.speed_profile", "run.speed_profile_kmh"),
+                  ("run.duration", "run.distance")):
+        set_ = [k for k in group if k in changes]
+        if len(set_) == 1:
+            for k in group:
+                if k not in changes:
+                    changes[k] = None
     try:
         return override(scn, changes, base_dir=base)
     except ScenarioError as exc:
@@ -169,7 +171,7 @@ def _cmd_inspect(args) -> int:
 def _cmd_export(args) -> int:
     from cosim.fmu_export import export_vehicle_fmu
 
-    path = export_vehicle_fmu(vehicle=args.vehicle, out=args.out, load=args.load)
+    path = export_vehicle_fmu(vehicle=args.vehicle, out=args.out, load=args.load, fmi=args.fmi)
     print(path)
     return 0
 
@@ -285,6 +287,7 @@ def build_parser() -> argparse.ArgumentParser:
     fe.add_argument("--vehicle", default="eq1168g1", choices=["eq1168g1", "half_truck", "quarter_car"])
     fe.add_argument("--load", default="standard", choices=["standard", "overload"])
     fe.add_argument("--out", required=True)
+    fe.add_argument("--fmi", type=int, default=2, choices=[2, 3], help="FMI version: 2 (pythonfmu) or 3 (pythonfmu3) [2]")
     common(fe)
     fe.set_defaults(execute=_cmd_export)
 
