@@ -621,8 +621,8 @@ class CoarseFarField:
         """
         if interfaces is None:
             with_lines = cls.of(mesh, layers, pole_y, fraction, cap, interfaces=True)
-            if with_lines.lines[2].size == cls._z_lines(mesh, layers, fraction, pole_y).size:
-                return with_lines  # no contrast interface adds a line
+            if np.array_equal(with_lines.lines[2], cls._z_lines(mesh, fraction, pole_y)) or isinstance(layers, MaterialArrays):
+                return with_lines  # no contrast interface adds a line (or no layers to estimate the step with)
             without = cls.of(mesh, layers, pole_y, fraction, cap, interfaces=False)
             cost = interface_step_cost(mesh, layers, with_lines, without)
             logger.info("explicit far field: interface lines cost %.1f %% of the step (%s)", 100 * cost,
@@ -785,7 +785,7 @@ class CoarseFarField:
                    n_coarse=int(nc), lines=(L[0], L[1], L[2]), x_ends=(float(x[0]), float(x[-1])), margin=float(margin))
 
     @staticmethod
-    def _z_lines(mesh: LayeredMesh, layers, fraction: float, pole_y: float | None) -> NDArray[np.int64]:
+    def _z_lines(mesh: LayeredMesh, fraction: float, pole_y: float | None) -> NDArray[np.int64]:
         """Coarse z lines without the interface lines (the spacing rule of :meth:`of`)."""
         (x0, x1), (y0, y1), _ = mesh.bounds
         py = 0.5 * (y0 + y1) if pole_y is None else float(pole_y)
