@@ -129,18 +129,47 @@ def test_input_errors(tmp_path):
         ResultsWriter(tmp_path / "x.nc", vehicle_outputs=["time"])
 
 
-def test_auto_flush_by_wall_time_and_readable_while_running(tmp_path):
+class FakeClock:
+    """A stand-in for the ``time`` module inside :mod:`cosim.results`: ``monotonic`` is a hand-set clock,
+    ``perf_counter`` (the flush timers) stays real."""
+
+    def __init__(self) -> None:
+        self.now = 1024.0
+
+    def monotonic(self) -> float:
+        return self.now
+
+    perf_counter = staticmethod(time.perf_counter)
+
+
+def test_auto_flush_by_wall_time_and_readable_while_running(tmp_path, monkeypatch):
+    """A flush happens at the first append at least ``flush_seconds`` after the last flush, not before.
+
+    The wall clock is injected (the writer's ``time.monotonic``), so a loaded machine that takes longer
+    than ``flush_seconds`` between two lines cannot flush early: the test is exact, not timing-based.
+    """
+    import cosim.results as cr
+
+    clock = FakeClock()
+    monkeypatch.setattr(cr, "_time", clock)
     p = tmp_path / "r.nc"
-    w = make_writer(p, flush_seconds=0.05)
+    w = make_writer(p, flush_seconds=0.0625)           # binary-exact times: the comparisons carry no round-off
+    clock.now += 0.0625 - 2.0**-20                     # just below the interval: no flush yet
     w.append(0.0, sample(0))
     assert read_results(p).sizes["time"] == 0          # buffered only
-    time.sleep(0.06)
+    assert w.flush_count == 0
+    clock.now += 2.0**-20                              # flush_seconds since the file was created
     w.append(1e-3, sample(1))                          # triggers the flush
     ds = read_results(p)                               # the writer is still open
     assert ds.sizes["time"] == 2
-    w.append(2e-3, sample(2))
+    assert w.flush_count == 1
+    w.append(2e-3, sample(2))                          # the interval restarted at that flush: buffered
+    assert read_results(p).sizes["time"] == 2
+    clock.now += 0.0625
+    w.append(3e-3, sample(3))                          # exactly flush_seconds later: flushed
+    assert read_results(p).sizes["time"] == 4
     w.close()
-    assert read_results(p).sizes["time"] == 3
+    assert read_results(p).sizes["time"] == 4
 
 
 def test_flush_cost(tmp_path):
