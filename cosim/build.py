@@ -84,12 +84,14 @@ def build_vehicle(scn: Scenario):
     if vc.kind == "fmu":
         # the scenario schema validated [vehicle.fmu] already: build the adapter from the typed table
         from vehicle_models.fmu_vehicle import ContactMap, FmuVehicle
+        from vehicle_models.fmu_worker import IsolatedFmuVehicle
 
         fc = vc.fmu
         contacts = [ContactMap(**{k: v for k, v in dataclasses.asdict(c).items() if v is not None}) for c in fc.contacts]
-        return FmuVehicle(fc.path, causality=fc.causality, contacts=contacts, outputs=dict(fc.outputs),
-                          start_values=dict(fc.start_values), speed=speed, x0=x0 + fc.reference_offset_x,
-                          y0=y0 + fc.reference_offset_y, step_multiple=fc.step_multiple)
+        make = IsolatedFmuVehicle if fc.isolate else FmuVehicle  # isolate: the FMU runs in a worker process
+        return make(fc.path, causality=fc.causality, contacts=contacts, outputs=dict(fc.outputs),
+                    start_values=dict(fc.start_values), speed=speed, x0=x0 + fc.reference_offset_x,
+                    y0=y0 + fc.reference_offset_y, step_multiple=fc.step_multiple)
     from vehicle_models import params as P
 
     if vc.model == "quarter_car" or vc.kind == "quarter_car":

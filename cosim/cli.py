@@ -27,6 +27,7 @@ EXIT_CODES = {
     5: "out of memory",
     130: "interrupted (Ctrl-C); 'cosim resume DIR' continues from the last checkpoint",
     141: "output pipe closed early (quiet)",
+    143: "terminated (SIGTERM): stopped like Ctrl-C, results flushed; 'cosim resume DIR' continues",
 }
 
 
@@ -315,8 +316,29 @@ def main(argv: list[str] | None = None) -> int:
     runtime.configure()  # process-wide settings first (pavement.runtime)
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in argv
-    return guarded(lambda: _dispatch([a for a in argv if a != "--debug"] if argv[:1] in (["layered"], ["--debug"])
-                                      else argv), debug)
+    terminated: list[int] = []
+
+    def on_sigterm(signum, frame):  # noqa: ARG001 - SIGTERM stops a run like Ctrl-C: results flushed, temp files gone
+        terminated.append(signum)
+        raise KeyboardInterrupt
+
+    previous = _set_sigterm(on_sigterm)
+    try:
+        rc = guarded(lambda: _dispatch([a for a in argv if a != "--debug"] if argv[:1] in (["layered"], ["--debug"])
+                                        else argv), debug)
+    finally:
+        _set_sigterm(previous)
+    return 143 if terminated else rc
+
+
+def _set_sigterm(handler):
+    """Install a SIGTERM handler (main thread only; elsewhere nothing changes); returns the previous one."""
+    import signal
+    import threading
+
+    if handler is None or threading.current_thread() is not threading.main_thread():
+        return None
+    return signal.signal(signal.SIGTERM, handler)
 
 
 def _dispatch(argv: list[str]) -> int:

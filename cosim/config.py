@@ -73,6 +73,7 @@ Schema (SI units; defaults in brackets; "req." = required)
                          bowl_peak_ratio = 2/0.7 (1..20), bowl_radius = 0.25 (0 < r <= 1)
       [vehicle.fmu]      (req. when kind = "fmu")
         path (req., existing file), causality = "motion" | "force", step_multiple = 1 (>=1),
+        isolate = true (the FMU in a worker process: a crashing FMU is an error, not a dead run),
         reference_offset_x = 0.0, reference_offset_y = 0.0 [m]
         [vehicle.fmu.start_values]  name = number | bool | string
         [vehicle.fmu.outputs]       our_name (cg_z, cg_az, pitch, roll, ...) = "fmu variable"
@@ -566,6 +567,7 @@ class FmuConfig:
     path: Path = spec_field(File(), required=True, doc="path to the .fmu file")
     causality: str = spec_field(Choice(("motion", "force")), "motion")
     step_multiple: int = spec_field(Num(integer=True, lo=1), 1)
+    isolate: bool = spec_field(Bool(), True, doc="run the FMU in a worker process (vehicle_models.fmu_worker)")
     reference_offset_x: float = spec_field(Num(unit="m"), 0.0)
     reference_offset_y: float = spec_field(Num(unit="m"), 0.0)
     start_values: tuple[tuple[str, Any], ...] = spec_field(Map(Scalar(), identifier_keys=False), ())
