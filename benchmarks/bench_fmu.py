@@ -11,6 +11,15 @@ One "coupled step" is what the master does per explicit step for the vehicle:
 Usage::
 
     python benchmarks/bench_fmu.py [--steps 20000] [--dt 2e-5] [--outputs]
+    python benchmarks/bench_fmu.py --isolation [--steps 2000] [--repeat 3]
+
+``--isolation`` measures the cost of ``[vehicle.fmu] isolate = true`` (the FMU in a
+worker process, :mod:`vehicle_models.fmu_worker`) against the same FMU in process,
+side by side in one run (rounds interleaved): the vehicle calls alone (no
+pavement: nothing overlaps the worker's ``doStep``, the worst case) and whole
+coupled steps of the exported truck FMU on the 6 480-element test mesh of
+``tests/test_coupling.py`` (the worker's ``doStep`` runs while the parent steps
+the pavement).
 
 ``--outputs`` adds one ``outputs()`` call per step (recording every step).
 Prints microseconds per step and the ratios to the NumPy quarter car and to
@@ -99,8 +108,12 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--dt", type=float, default=2e-5)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--outputs", action="store_true", help="also call outputs() every step")
+    ap.add_argument("--isolation", action="store_true", help="isolated (worker process) vs in-process FMU")
     args = ap.parse_args(argv)
     n, dt = args.steps, args.dt
+    if args.isolation:
+        isolation(n, dt, args.repeat)
+        return
 
     from cosim.fmu_export import export_vehicle_fmu, exported_fmu_vehicle
     from vehicle_models import QuarterCar
@@ -175,6 +188,87 @@ def main(argv: list[str] | None = None) -> None:
     print(f"{'vehicle':50s} {'us/step':>9s} {'x NumPy QC':>11s} {'x in-process Exudyn':>20s}")
     for name, kind, us in rows:
         print(f"{name:50s} {us:9.2f} {us / numpy_us:11.2f} {us / exu[kind]:20.2f}")
+
+
+def _isolated_twin(veh):
+    """An IsolatedFmuVehicle with the mapping of an in-process exported-FMU vehicle (identity outputs)."""
+    from vehicle_models.fmu_worker import IsolatedFmuVehicle
+
+    veh.initialize(0.0)
+    outputs = {k: k for k in veh.outputs()}
+    return IsolatedFmuVehicle(veh.path, causality=veh.causality, contacts=veh.contacts, outputs=outputs,
+                              speed=veh.speed, x0=veh.x0, y0=veh.y0, equilibrium="initial")
+
+
+def _coupled_us(sim, vehicle, n: int) -> float:
+    """Wall time per coupled step [us] of ``n`` steps (outputs every 10th, as a run records them)."""
+    from cosim.master import Coupling
+
+    vehicle.initialize(0.0)
+    c = Coupling(sim.pavement, sim.contact, vehicle, sim.patch_model, sim.road, sim.coupling.options)
+    f = np.asarray(vehicle.static_equilibrium(np.zeros(len(vehicle.contact_names))), float)
+    c.f_now[:] = f
+    c.f_prev[:] = f
+    sim.pavement.set_initial_state(np.zeros_like(sim.pavement.u), None)
+    for _ in range(20):  # warm
+        c.step()
+    t0 = time.perf_counter()
+    for i in range(n):
+        c.exchange()
+        if i % 10 == 0:
+            vehicle.outputs()
+        c.advance()
+    us = (time.perf_counter() - t0) / n * 1e6
+    vehicle.terminate()
+    return us
+
+
+def isolation(n: int, dt: float, repeat: int) -> None:
+    """Print the per-step cost of the isolated FMU against the in-process one (interleaved rounds)."""
+    import os
+
+    from cosim.build import build_simulation
+    from cosim.config import load_scenario
+    from cosim.fmu_export import export_vehicle_fmu, exported_fmu_vehicle
+
+    sys.path.insert(0, str(ROOT / "tests"))
+    from test_coupling import write_scenario
+
+    rows: dict[str, list[float]] = {}
+    with tempfile.TemporaryDirectory(prefix="bench_fmu_iso_") as tmp:
+        tmp = Path(tmp)
+        fmus = {"quarter car": export_vehicle_fmu("quarter_car", out=tmp / "qc.fmu"),
+                "truck": export_vehicle_fmu("eq1168g1", out=tmp / "truck.fmu")}
+        scn = load_scenario(write_scenario(tmp, duration=0.05))
+        sim = build_simulation(scn)
+        kw = dict(speed=scn.speed_ms, x0=scn.run.x_start, y0=scn.run.lateral_offset)
+        for _ in range(repeat):
+            for label, path in fmus.items():
+                for iso in (False, True):
+                    veh = exported_fmu_vehicle(path, **kw)
+                    if iso:
+                        veh = _isolated_twin(veh)
+                    veh.initialize(0.0)
+                    veh.static_equilibrium(np.zeros(len(veh.contact_names)))
+                    us = _time_motion(veh, n, dt, True)
+                    veh.terminate()
+                    rows.setdefault(f"vehicle calls only, {label}, {'isolated' if iso else 'in-process'}", []).append(us)
+            for iso in (False, True):
+                veh = exported_fmu_vehicle(fmus["truck"], **kw)
+                if iso:
+                    veh = _isolated_twin(veh)
+                rows.setdefault(f"coupled step, truck on {sim.mesh.n_elements} elements, "
+                                f"{'isolated' if iso else 'in-process'}", []).append(_coupled_us(sim, veh, n))
+    load = os.getloadavg()[0]
+    print(f"FMU isolation cost: {n} steps per round, {repeat} interleaved rounds, load average {load:.1f}, "
+          f"{sim.pavement.threads} pavement thread(s)")
+    print(f"{'case':72s} {'best us':>9s} {'median us':>10s}")
+    for name, v in rows.items():
+        print(f"{name:72s} {min(v):9.1f} {float(np.median(v)):10.1f}")
+    names = list(rows)
+    for a, b in zip(names[0::2], names[1::2]):
+        print(f"isolated - in-process, {a.rsplit(',', 1)[0]}: {min(rows[b]) - min(rows[a]):+.1f} us per step (best), "
+              f"{float(np.median(rows[b]) - np.median(rows[a])):+.1f} us (median)")
 
 
 if __name__ == "__main__":

@@ -75,6 +75,25 @@ def apply_param_overrides(params, overrides: dict[str, float], key: str = "vehic
     return out
 
 
+def check_fmu_start_values(fc) -> None:
+    """Refuse ``[vehicle.fmu.start_values]`` outside the FMU's min/max or our mapped parameter ranges.
+
+    Raises
+    ------
+    ScenarioError
+        One entry per value, keyed ``vehicle.fmu.start_values."<variable>"``, with the allowed range.
+    """
+    from vehicle_models.fmu_description import open_model_description
+    from vehicle_models.fmu_ranges import start_value_problems
+
+    if not fc.start_values:
+        return
+    _, md = open_model_description(fc.path)
+    problems = start_value_problems(md, dict(fc.start_values), [c.name for c in fc.contacts])
+    if problems:
+        raise ScenarioError([f'vehicle.fmu.start_values."{name}": {msg}' for name, msg in problems], "scenario")
+
+
 def build_vehicle(scn: Scenario):
     """The vehicle of a scenario (Exudyn, FMU or NumPy quarter car)."""
     vc = scn.vehicle
@@ -87,6 +106,7 @@ def build_vehicle(scn: Scenario):
         from vehicle_models.fmu_worker import IsolatedFmuVehicle
 
         fc = vc.fmu
+        check_fmu_start_values(fc)
         contacts = [ContactMap(**{k: v for k, v in dataclasses.asdict(c).items() if v is not None}) for c in fc.contacts]
         make = IsolatedFmuVehicle if fc.isolate else FmuVehicle  # isolate: the FMU runs in a worker process
         return make(fc.path, causality=fc.causality, contacts=contacts, outputs=dict(fc.outputs),
