@@ -43,6 +43,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from cosim import chatter as ch
 from cosim import exchange as kx
 from cosim.road import TabulatedRoad, track_of
 from cosim.tyre import PAPER_PATCH_WIDTH, PAPER_SQRT_RATIO, RULES, PatchModel
@@ -79,12 +80,16 @@ class CouplingOptions:
         vehicle's inputs are held (zero-order hold, first order in ``k dt``);
         the pavement still gets the contact forces every step. Measured in
         ``tests/test_coupling.py``.
+    chatter_guard : bool
+        Stop with :class:`cosim.chatter.ChatterError` when a tyre force
+        oscillates at the communication-step frequency (:mod:`cosim.chatter`).
     """
 
     extrapolate: bool = True
     fe_x_range: tuple[float, float] | None = None
     speed: float | None = None
     vehicle_every: int = 0
+    chatter_guard: bool = True
 
     def __post_init__(self) -> None:
         if not (isinstance(self.vehicle_every, int) and self.vehicle_every >= 0):
@@ -179,6 +184,8 @@ class Coupling:
         nscr = kc.weights_scratch_size(self._grid[0].size, self._grid[1].size)[1]
         self._pf, self._pi, self._fc, self._ic, self._cp, self._scratch = kx.new_state(n, nscr)
         self._w = np.zeros(64 * max(n, 1))
+        self._chatter = ch.new_guard(n)  # the contact-chatter guard's state (cosim.chatter)
+        self._chatter_primed = False
         self._init_state()
 
     def _init_state(self) -> None:
@@ -399,6 +406,7 @@ class Coupling:
         u, reactions = static_solve(self.pavement.f_surface.copy())
         # the explicit solver derives the boundary reactions of u itself (absorbing) or has the supports (fixed)
         self.pavement.set_initial_state(u, None)
+        self.reset_chatter_guard()
         self.f_now[:] = forces
         self.f_prev[:] = forces
         self.surface_z[:] = zs
@@ -451,7 +459,28 @@ class Coupling:
             pi[kx.I_MODE] = 1
             self._run(2, predict)
         self._exchanged = n
+        if on_step and self.options.chatter_guard:
+            self._check_chatter(t)
         self.timers["coupling"] += _time.perf_counter() - tc
+
+    def _check_chatter(self, t: float) -> None:
+        """The contact-chatter guard at a communication point (:mod:`cosim.chatter`); raises ChatterError."""
+        if not self._chatter_primed:
+            ch.prime(self._chatter, self.f_now)
+            self._chatter_primed = True
+            return
+        i = ch.chatter_update(self.f_now, self._chatter, ch.N_GROWING, ch.N_TOGGLING, ch.N_RUNAWAY)
+        if i >= 0:
+            err = ch.diagnosis(i, self._chatter, name=self.vehicle.contact_names[i], time=t, h=self.k * self.dt,
+                               dt=self.dt, k=self.k, stiffness=float(np.asarray(self.tyre.stiffness)[i]),
+                               causality=self.vehicle.causality)
+            logger.error("%s", err)
+            raise err
+
+    def reset_chatter_guard(self) -> None:
+        """Forget the force history of the chatter guard (after a restored state or a new initial state)."""
+        self._chatter[...] = 0.0
+        self._chatter_primed = False
 
     def advance(self) -> None:
         """Advance vehicle and pavement ``t_n -> t_{n+1}`` with the forces of :meth:`exchange`."""
@@ -501,6 +530,7 @@ class Coupling:
         self.n = int(state["n"])
         self.t0 = float(state["t0"])
         self.reset_surface_load()  # the restored surface load was not written by this object
+        self.reset_chatter_guard()
         self._args = None  # the pavement's arrays may have been replaced
         fc = self._fc
         self.f_now[:] = state["f_now"]
