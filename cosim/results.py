@@ -96,7 +96,7 @@ import os
 import re
 import shutil
 import time as _time
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -594,6 +594,9 @@ class ResultsWriter:
         Unknown keys given to :meth:`append` / :meth:`append_energy` raise
         ``KeyError`` (default); with ``False`` they are dropped with one
         warning per name.
+    clock : callable, optional
+        The wall clock of ``flush_seconds`` (``() -> seconds``; default
+        :func:`time.monotonic`), e.g. a hand-set clock in tests.
     """
 
     def __init__(
@@ -616,9 +619,10 @@ class ResultsWriter:
         fsync: bool = True,
         strict: bool = True,
         merge_every: int = 12,
+        clock: Callable[[], float] | None = None,
     ) -> None:
         self.path = Path(path)
-        self._setup_runtime(flush_seconds, max_buffer_rows, fsync, strict, merge_every)
+        self._setup_runtime(flush_seconds, max_buffer_rows, fsync, strict, merge_every, clock)
         self.contact_names = tuple(str(c) for c in contact_names)
         self.vehicle_outputs: dict[str, tuple[str, str]] = _described(vehicle_outputs, _VEHICLE_OUTPUTS,
                                                                       "vehicle output")
@@ -633,11 +637,12 @@ class ResultsWriter:
         if flush_seconds <= 0 or not math.isfinite(flush_seconds):
             raise ValueError(f"flush_seconds={flush_seconds!r} must be > 0 s")
         self._create(snapshot_fields, dict(attrs or {}), title, scenario_toml)
-        self._last_flush = _time.monotonic()  # the flush interval starts when the file is there
+        self._last_flush = self.clock()  # the flush interval starts when the file is there
 
     # ------------------------------------------------------------------ set-up
     def _setup_runtime(self, flush_seconds: float, max_buffer_rows: int, fsync: bool, strict: bool = True,
-                       merge_every: int = 12) -> None:
+                       merge_every: int = 12, clock: Callable[[], float] | None = None) -> None:
+        self.clock = clock or _time.monotonic
         if isinstance(merge_every, bool) or not isinstance(merge_every, int) or merge_every < 1:
             raise ValueError(f"merge_every={merge_every!r} must be an integer >= 1")
         self.merge_every = merge_every
@@ -654,7 +659,7 @@ class ResultsWriter:
         self._rows: list[tuple[float, int, dict[str, Any]]] = []
         self._energy_rows: list[tuple[float, dict[str, float]]] = []
         self._snaps: list[tuple[str, float, str, NDArray]] = []
-        self._last_flush = _time.monotonic()
+        self._last_flush = self.clock()
         self._closed = False
         self.flush_count = 0
         self.flush_wall_seconds = 0.0
@@ -973,7 +978,7 @@ class ResultsWriter:
 
     def _maybe_flush(self) -> None:
         if (len(self._rows) >= self.max_buffer_rows
-                or _time.monotonic() - self._last_flush >= self.flush_seconds):
+                or self.clock() - self._last_flush >= self.flush_seconds):
             self.flush()
 
     def _check_open(self) -> None:
@@ -989,7 +994,7 @@ class ResultsWriter:
             The part could not be written (disk full, file-size limit, ...): the
             rows stay buffered and everything flushed before stays readable.
         """
-        self._last_flush = _time.monotonic()
+        self._last_flush = self.clock()
         if not (self._rows or self._energy_rows or self._snaps):
             return
         t0 = _time.perf_counter()

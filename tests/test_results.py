@@ -130,30 +130,24 @@ def test_input_errors(tmp_path):
 
 
 class FakeClock:
-    """A stand-in for the ``time`` module inside :mod:`cosim.results`: ``monotonic`` is a hand-set clock,
-    ``perf_counter`` (the flush timers) stays real."""
+    """A hand-set wall clock for :class:`ResultsWriter` (its ``clock`` argument) [s]."""
 
     def __init__(self) -> None:
         self.now = 1024.0
 
-    def monotonic(self) -> float:
+    def __call__(self) -> float:
         return self.now
 
-    perf_counter = staticmethod(time.perf_counter)
 
-
-def test_auto_flush_by_wall_time_and_readable_while_running(tmp_path, monkeypatch):
+def test_auto_flush_by_wall_time_and_readable_while_running(tmp_path):
     """A flush happens at the first append at least ``flush_seconds`` after the last flush, not before.
 
-    The wall clock is injected (the writer's ``time.monotonic``), so a loaded machine that takes longer
-    than ``flush_seconds`` between two lines cannot flush early: the test is exact, not timing-based.
+    The wall clock is injected (the writer's ``clock``), so a loaded machine that takes longer than
+    ``flush_seconds`` between two lines cannot flush early: the test is exact, not timing-based.
     """
-    import cosim.results as cr
-
     clock = FakeClock()
-    monkeypatch.setattr(cr, "_time", clock)
     p = tmp_path / "r.nc"
-    w = make_writer(p, flush_seconds=0.0625)           # binary-exact times: the comparisons carry no round-off
+    w = make_writer(p, flush_seconds=0.0625, clock=clock)  # binary-exact times: no round-off
     clock.now += 0.0625 - 2.0**-20                     # just below the interval: no flush yet
     w.append(0.0, sample(0))
     assert read_results(p).sizes["time"] == 0          # buffered only
