@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 from cosim import chatter as ch
+from tiny_scenario import TINY_PAVEMENT
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -82,18 +83,7 @@ def test_toggling_contact_and_runaway_trip_landing_and_round_off_do_not():
 
 
 SCENARIO = """title = "chatter"
-[pavement]
-layers_preset = "table1"
-boundary = "absorbing"
-[pavement.mesh]
-length = 3.0
-width = 2.0
-h_fine = 0.25
-h_max = 0.6
-growth = 1.4
-[static]
-enabled = false
-[solver]
+""" + TINY_PAVEMENT + """[solver]
 dt = 2.0e-5
 [vehicle]
 kind = "quarter_car"

@@ -26,6 +26,7 @@ import pytest
 pytest.importorskip("pythonfmu")
 
 from fmu_helpers import CAR_A, build_test_fmu, quarter_car_source  # noqa: E402
+from tiny_scenario import QC_CONTACT, TINY_PAVEMENT  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 G = 9.81
@@ -35,18 +36,7 @@ ZS0 = ZU0 - CAR_A["ms"] * G / CAR_A["ks"]
 CRASH_AT = 60  # the crashing FMUs end their process at their 60th coupled step
 
 SCENARIO = """title = "isolated FMU"
-[pavement]
-layers_preset = "table1"
-boundary = "absorbing"
-[pavement.mesh]
-length = 3.0
-width = 2.0
-h_fine = 0.25
-h_max = 0.6
-growth = 1.4
-[static]
-enabled = false
-[solver]
+""" + TINY_PAVEMENT + """[solver]
 dt = 2.0e-5
 [vehicle]
 kind = "fmu"
@@ -61,14 +51,7 @@ zu0 = {zu0!r}
 [vehicle.fmu.outputs]
 cg_z = "cg_z"
 wheel_z = "wheel_z"
-[[vehicle.fmu.contacts]]
-name = "tyre"
-x_offset = 0.0
-y_offset = 0.0
-input_z = "tyre.z"
-input_vz = "tyre.vz"
-output_force = "tyre.fz"
-[run]
+""" + QC_CONTACT + """[run]
 speed_kmh = 36.0
 duration = {duration}
 x_start = 1.0

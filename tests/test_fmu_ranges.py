@@ -17,33 +17,17 @@ import pytest
 pytest.importorskip("pythonfmu")
 
 from fmu_helpers import build_test_fmu, quarter_car_source  # noqa: E402
+from tiny_scenario import QC_CONTACT, TINY_PAVEMENT  # noqa: E402
 
 SCENARIO = """title = "start values"
-[pavement]
-layers_preset = "table1"
-[pavement.mesh]
-length = 3.0
-width = 2.0
-h_fine = 0.25
-h_max = 0.6
-growth = 1.4
-[static]
-enabled = false
-[vehicle]
+""" + TINY_PAVEMENT + """[vehicle]
 kind = "fmu"
 [vehicle.fmu]
 path = "{fmu}"
 causality = "motion"
 [vehicle.fmu.start_values]
 {values}
-[[vehicle.fmu.contacts]]
-name = "tyre"
-x_offset = 0.0
-y_offset = 0.0
-input_z = "tyre.z"
-input_vz = "tyre.vz"
-output_force = "tyre.fz"
-[run]
+""" + QC_CONTACT + """[run]
 speed_kmh = 36.0
 duration = 0.01
 x_start = 1.0
