@@ -31,7 +31,11 @@ contact forces ``F``: it trips when, for one contact,
   double its force at consecutive steps for long: its force grows about
   linearly from contact (x2, x1.5, x1.33, ...).
 
-Increments below ``1e-9 |F| + 1e-6 N`` (round-off) count as no change. A
+Increments below ``1e-9 |F| + 1e-6 N`` (round-off) count as no change. When it
+trips, the master first runs the pavement's health check: a pavement stepped
+beyond its stable step makes the tyre forces chatter too, and its own
+:class:`pavement.explicit.InstabilityError` (node, layer, stable step) is the
+right diagnosis then. A
 physical oscillation cannot trigger it: its period spans many steps (the
 highest vehicle mode, the wheel hop at 10-15 Hz, lasts thousands of 20 us steps),
 and a bouncing tyre stays off the road for many steps. The cost is one compiled

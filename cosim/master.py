@@ -471,6 +471,9 @@ class Coupling:
             return
         i = ch.chatter_update(self.f_now, self._chatter, ch.N_GROWING, ch.N_TOGGLING, ch.N_RUNAWAY)
         if i >= 0:
+            check = getattr(self.pavement, "check_health", None)
+            if callable(check):  # a pavement that blew up is the cause: its own diagnosis (InstabilityError) first
+                check()
             err = ch.diagnosis(i, self._chatter, name=self.vehicle.contact_names[i], time=t, h=self.k * self.dt,
                                dt=self.dt, k=self.k, stiffness=float(np.asarray(self.tyre.stiffness)[i]),
                                causality=self.vehicle.causality)
