@@ -219,7 +219,8 @@ def _wait_for(pred, timeout: float) -> bool:
 @pytest.mark.integration
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGKILL])
 def test_signals_to_the_run_leave_no_temp_folder(tmp_path, fmus, sig):
-    """A long isolated run is stopped by SIGINT (Ctrl-C: exit 130, results kept), SIGTERM (exit 143) or
+    """A long isolated run, once it wrote its first checkpoint (step 20: samples 0-15 flushed), is stopped by
+    SIGINT (Ctrl-C: exit 130, results kept), SIGTERM (exit 143, the same path) or
     SIGKILL of the parent only (the worker sees its socket close and removes the folder itself): the
     worker process ends and no ``vpcosim_fmu_*`` folder is left."""
     tmp = tmp_path / "tmp"
@@ -245,9 +246,15 @@ def test_signals_to_the_run_leave_no_temp_folder(tmp_path, fmus, sig):
     assert rc == expect, proc.stderr.read()
     assert _wait_for(lambda: not _alive(worker), 30), "the worker outlived its parent"
     assert _wait_for(lambda: _leftovers(tmp) == [], 10), _leftovers(tmp)
-    if sig != signal.SIGKILL:
-        ds = _results(out)
-        assert ds.sizes["time"] >= 5  # everything up to the stop, flushed on the way out
+    if sig != signal.SIGKILL:  # stopped like Ctrl-C: everything sampled up to the stop is flushed
+        import json
+
+        info = json.loads((out / "summary.json").read_text())
+        assert info["status"] == "interrupted"
+        n = int(info["steps"])
+        size = _results(out).sizes["time"]
+        # samples at steps 0, 5, ... <= n (the one at n itself only if the stop came after its exchange)
+        assert n // 5 <= size <= n // 5 + 1 and size >= 4, (n, size)
 
 
 def _alive(pid: int) -> bool:

@@ -29,9 +29,13 @@ float64 bytes, so an isolated vehicle gives results bit-identical to the
 in-process one, and a checkpoint (the FMU's serialized state as bytes) written
 by either resumes in either.
 
-Cost (``benchmarks/bench_fmu.py``): about 15-30 us per coupled step on top of the
-in-process FMU (two small messages; see the README's FMU section for the
-measured numbers).
+Cost (``python benchmarks/bench_fmu.py --isolation``, interleaved with the in-process
+FMU): one round trip per coupled step (causality "motion": the contact forces;
+"force": the step's reply, read after the pavement step) plus one one-way
+message. Measured on the shared 2-core machine at load average 8: +0.38-0.53 ms
+per coupled step of the exported truck on the 6 480-element test mesh; a bare
+socket round trip costs 27 us at load 3.6. It is a fixed cost per step: 1-3 %
+of a paper-size coupled step (17-27 ms).
 
 Temporary files
 ---------------
@@ -199,7 +203,11 @@ class IsolatedFmuVehicle:
         with open(os.path.join(tmp, "worker.pid"), "w") as f:  # for the operator (and the tests)
             f.write(f"{proc.pid}\n")
         logger.info("%s: FMU isolated in worker process %d", self._label(), proc.pid)
-        self._call_raw(OP_INIT, pickle.dumps((str(self.path), self._kwargs)), "start")
+        try:
+            self._call_raw(OP_INIT, pickle.dumps((str(self.path), self._kwargs)), "start")
+        except BaseException:
+            self._close(kill=True)  # a worker without its vehicle is of no use
+            raise
 
     # ------------------------------------------------------------------ messaging
     def _send(self, op: int, payload: bytes, what: str, *, reply: bool = True) -> None:
