@@ -70,19 +70,40 @@ Schema (SI units; defaults in brackets; "req." = required)
       [vehicle.params]   name = float, ... (overrides, checked by the vehicle builder)
       [vehicle.tyre]     patch_shape = "rectangle"|"ellipse", length_rule = "ratio"|"width"|"paper"|"paper_sqrt",
                          aspect = 0.8712/0.6 (L/W, 0.05..20; PCA rectangle), profile = "uniform"|"bowl",
-                         bowl_peak_ratio = 2/0.7 (1..20), bowl_radius = 0.25 (0 < r <= 1)
+                         bowl_peak_ratio = 2/0.7 (1..20), bowl_radius = 0.25 (0 < r <= 1),
+                         rolling_resistance = 0.008 (0..0.1; f_r: the longitudinal force -f_r fz of a rolling tyre)
       [vehicle.fmu]      (req. when kind = "fmu")
-        path (req., existing file), causality = "motion" | "force", step_multiple = 1 (>=1),
+        path (req., existing file), causality = "motion" | "force",
         isolate = true (the FMU in a worker process: a crashing FMU is an error, not a dead run),
         reference_offset_x = 0.0, reference_offset_y = 0.0 [m]
+        FMU-vehicle options (vehicle_models.fmu_options.FMU_OPTIONS, the FmuVehicle keywords):
+        step_multiple = 1 (1..1e6): hint: step the FMU every n pavement steps
+        equilibrium = "settle" | "initial": run to rest on the fixed surface | the FMU starts at rest by itself
+        settle_time [s] (0..1e4; [30 for "settle", 0 for "initial"]): longest settling run
+        settle_step [s] (0 < h <= 1; [the run's communication step; before it is known the FMU's default-
+                    experiment step, at most 1 ms, halved on divergence]): communication step while settling
+        settle_tol = 1e-9 (0 <= tol < 1): relative contact-force spread over one window that counts as settled
+        settle_window = 0.5 [s] (0 < w <= 1e3): settling window, longer than the slowest vehicle period
+        outputs_from = "static" | "fmu": outputs as changes from the last static equilibrium | as the FMU gives them
+        strict = false: FMPy validation problems are errors (else warnings, listed once)
+        instance_name = [the model name]: FMI instance name
+        fmu_logging = false: the FMU's log messages (FMI loggingOn) to the Python logger
+        interface = "auto" | "co-simulation" | "model-exchange": co-simulation where the FMU has it, else model
+                    exchange (CVODE between communication points) | insist on one
+        me_rtol = 1e-10 (0 < rtol <= 1e-2): CVODE relative tolerance of model-exchange-only FMUs
         [vehicle.fmu.start_values]  name = number | bool | string
         [vehicle.fmu.outputs]       our_name (cg_z, cg_az, pitch, roll, ...) = "fmu variable"
         [[vehicle.fmu.contacts]]    (>= 1) name (req.), x_offset, y_offset [m] (req.),
             motion: input_z (req.), input_vz, output_force (req.)
-            force:  input_force (req.), output_z (req.), output_vz, stiffness [N/m] (req.), damping [N s/m] (req.)
+            force:  input_force (req.), output_z (req.), output_vz, z_offset = 0.0 [m] (-radius when output_z
+                    is the wheel centre), stiffness [N/m] (req.), damping [N s/m] (req.)
             pressure = 0.7e6 [Pa], width = 0.22 [m]
     [run]
-      speed [m/s] | speed_kmh (exactly one, >= 0), duration [s] | distance [m] (exactly one, > 0)
+      speed [m/s] | speed_kmh | speed_profile | speed_profile_kmh (exactly one): a constant speed >= 0, or
+        [[t, v], ...] breakpoints [s], [m/s | km/h] (t from 0, strictly increasing, v >= 0; linear in between,
+        vehicle_models.travel.SpeedProfile; x(t) = x_start + int v dt; the profile must cover the run;
+        |dv/dt| <= 9.81 m/s^2)
+      duration [s] | distance [m] (exactly one, > 0)
       x_start = 0.0 [m] (vehicle reference point at t = 0), lateral_offset = 0.0 [m], approach = 0.0 [m] (>= 0)
     [road]      roughness = "none" | "A" .. "H", seed = 0 (>= 0), tracks = "coherent" | "independent" | "same"
                 (how the right wheel track's profile relates to the left one: isotropic coherence, none,
@@ -134,6 +155,7 @@ from cosim.schema import (  # the schema machinery: value specs, parsing, dumpin
     Prony,
     Scalar,
     ScenarioError,
+    Spec,
     Str,
     Table,
     TableArray,
@@ -145,6 +167,7 @@ from cosim.schema import (  # the schema machinery: value specs, parsing, dumpin
     suggest,
 )
 from cosim.toml_writer import dump_table
+from vehicle_models.fmu_options import FMU_OPTIONS, OPTION_NAMES, Option
 
 logger = logging.getLogger(__name__)
 
@@ -157,6 +180,7 @@ __all__ = [
     "SolverConfig",
     "TyreConfig",
     "FmuContactConfig",
+    "FmuOptionsConfig",
     "FmuConfig",
     "VehicleConfig",
     "RunConfig",
@@ -528,6 +552,8 @@ class TyreConfig:
     profile: str = spec_field(Choice(("uniform", "bowl")), "uniform")
     bowl_peak_ratio: float = spec_field(Num(lo=1.0, hi=20.0), 2.0 / 0.7)
     bowl_radius: float = spec_field(Num(lo=0.0, hi=1.0, lo_open=True), 0.25)
+    rolling_resistance: float = spec_field(Num(lo=0.0, hi=0.1), 0.008,
+                                           doc="rolling-resistance coefficient f_r of the tyres [-] (cosim.tyre)")
 
 
 _VARNAME = Str()
@@ -546,6 +572,7 @@ class FmuContactConfig:
     input_force: str | None = spec_field(_VARNAME)
     output_z: str | None = spec_field(_VARNAME)
     output_vz: str | None = spec_field(_VARNAME)
+    z_offset: float = spec_field(Num(lo=-1e3, hi=1e3, unit="m"), 0.0)
     stiffness: float | None = spec_field(Num(lo=0.0, lo_open=True, unit="N/m"))
     damping: float | None = spec_field(Num(lo=0.0, unit="N s/m"))
     pressure: float = spec_field(Num(lo=0.0, lo_open=True, unit="Pa"), 0.7e6)
@@ -560,13 +587,37 @@ _CONTACT_KEYS = {
 }
 
 
+def _option_spec(o: Option) -> Spec:
+    """The scenario spec of one FMU-vehicle option (:data:`vehicle_models.fmu_options.FMU_OPTIONS`)."""
+    if o.kind == "choice":
+        return Choice(o.choices)
+    if o.kind == "bool":
+        return Bool()
+    if o.kind == "str":
+        return Str()
+    return Num(integer=o.kind == "int", lo=o.lo, hi=o.hi, lo_open=o.lo_open, hi_open=o.hi_open, unit=o.unit)
+
+
+#: the [vehicle.fmu] keys of the FMU-vehicle options, built from their one definition
+FmuOptionsConfig = dataclasses.make_dataclass(
+    "FmuOptionsConfig",
+    [(o.name, Any, spec_field(_option_spec(o), o.default, doc=o.doc)) for o in FMU_OPTIONS],
+    frozen=True,
+)
+FmuOptionsConfig.__module__ = __name__
+FmuOptionsConfig.__doc__ = "The FMU-vehicle options of ``[vehicle.fmu]`` (:data:`vehicle_models.fmu_options.FMU_OPTIONS`)."
+
+
 @dataclass(frozen=True)
-class FmuConfig:
-    """A co-simulation FMU vehicle (:mod:`vehicle_models.fmu_vehicle`)."""
+class FmuConfig(FmuOptionsConfig):
+    """A co-simulation or model-exchange FMU vehicle (:mod:`vehicle_models.fmu_vehicle`).
+
+    Its own fields plus the options of :class:`FmuOptionsConfig`; :meth:`vehicle_options`
+    gives those as the keyword arguments of :class:`~vehicle_models.fmu_vehicle.FmuVehicle`.
+    """
 
     path: Path = spec_field(File(), required=True, doc="path to the .fmu file")
     causality: str = spec_field(Choice(("motion", "force")), "motion")
-    step_multiple: int = spec_field(Num(integer=True, lo=1), 1)
     isolate: bool = spec_field(Bool(), True, doc="run the FMU in a worker process (vehicle_models.fmu_worker)")
     reference_offset_x: float = spec_field(Num(unit="m"), 0.0)
     reference_offset_y: float = spec_field(Num(unit="m"), 0.0)
@@ -574,6 +625,10 @@ class FmuConfig:
     outputs: tuple[tuple[str, str], ...] = spec_field(Map(_VARNAME), ())
     contacts: tuple[FmuContactConfig, ...] = spec_field(TableArray(FmuContactConfig, min_len=1), required=True,
                                                 doc="[[vehicle.fmu.contacts]] entries")
+
+    def vehicle_options(self) -> dict[str, Any]:
+        """``{option: value}`` of every FMU-vehicle option (``None``: derived at run time)."""
+        return {name: getattr(self, name) for name in OPTION_NAMES}
 
     @classmethod
     def resolve_fields(cls, vals: dict, key: str, ctx: ParseContext) -> None:
@@ -629,12 +684,22 @@ class VehicleConfig:
 
 
 # =========================================================================== run and the rest
+_PROFILE_ROWS = List(List(Num(lo=0.0), length=2), min_len=2)
+MAX_ACCELERATION = 9.81
+"""Largest |dv/dt| of a speed profile [m/s^2]: 1 g, about the tyre-road friction limit (dry asphalt)."""
+_SPEED_KEYS = ("speed", "speed_kmh", "speed_profile", "speed_profile_kmh")
+
+
 @dataclass(frozen=True)
 class RunConfig:
-    """Travel: speed, how long, where the vehicle starts."""
+    """Travel: speed (constant or a profile), how long, where the vehicle starts."""
 
     speed: float | None = spec_field(Num(lo=0.0, unit="m/s"))
     speed_kmh: float | None = spec_field(Num(lo=0.0, unit="km/h"))
+    speed_profile: tuple[tuple[float, float], ...] | None = spec_field(
+        _PROFILE_ROWS, doc="[[t, v], ...] speed breakpoints [s], [m/s]: t from 0, increasing; v >= 0")
+    speed_profile_kmh: tuple[tuple[float, float], ...] | None = spec_field(
+        _PROFILE_ROWS, doc="[[t, v], ...] speed breakpoints [s], [km/h]")
     duration: float | None = spec_field(Num(lo=0.0, lo_open=True, unit="s"))
     distance: float | None = spec_field(Num(lo=0.0, lo_open=True, unit="m"))
     x_start: float = spec_field(Num(unit="m"), 0.0)
@@ -645,26 +710,81 @@ class RunConfig:
 
     @classmethod
     def resolve_fields(cls, vals: dict, key: str, ctx: ParseContext) -> None:
-        exactly_one(vals, "speed", "speed_kmh", key, ctx, "the speed")
+        given = [k for k in _SPEED_KEYS if vals[k] is not None]
+        if not given:
+            ctx.fail(f"{key}.speed", f"missing required key: give the speed as {key}.speed, {key}.speed_kmh,"
+                                     f" {key}.speed_profile or {key}.speed_profile_kmh")
+        elif len(given) > 1:
+            ctx.fail(f"{key}.{given[0]}", f"give only one of {' and '.join(f'{key}.{k}' for k in given)}"
+                                          f" (the speed is one of {', '.join(f'{key}.{k}' for k in _SPEED_KEYS)})")
         exactly_one(vals, "duration", "distance", key, ctx, "the length of the run")
-        sk = "speed" if vals["speed"] is not None else "speed_kmh"
+        if len(given) != 1 or INVALID in (vals[given[0]], vals["duration"], vals["distance"]):
+            return
+        sk = given[0]
+        if sk.startswith("speed_profile"):
+            from vehicle_models.travel import SpeedProfile
+
+            scale = 1.0 if sk == "speed_profile" else 1.0 / 3.6
+            try:
+                prof = SpeedProfile([r[0] for r in vals[sk]], [r[1] * scale for r in vals[sk]])
+            except ValueError as exc:
+                ctx.fail(f"{key}.{sk}", f"{key}.{sk}: {exc}")
+                return
+            a_max = max(abs(a) for a in prof.accelerations)
+            if a_max > MAX_ACCELERATION:
+                k = max(range(len(prof.accelerations)), key=lambda i: abs(prof.accelerations[i]))
+                ctx.fail(f"{key}.{sk}", f"{key}.{sk}: the acceleration {prof.accelerations[k]:.4g} m/s^2 between"
+                                        f" t = {prof.times[k]:g} and {prof.times[k + 1]:g} s exceeds what tyre-road"
+                                        f" friction can carry, |a| <= {MAX_ACCELERATION:g} m/s^2 (1 g)")
+                return
+            dur, dist = vals["duration"], vals["distance"]
+            if dist is not None:
+                try:
+                    dur = prof.time_at_distance(dist)
+                except ValueError as exc:
+                    ctx.fail(f"{key}.distance", f"{key}.distance = {dist:g} m: {exc} (see {key}.{sk})")
+                    return
+            if dur > prof.end_time * (1.0 + 1e-12):
+                what = f"{key}.duration = {dur:g} s" if vals["duration"] is not None else \
+                    f"{key}.distance = {dist:g} m takes {dur:.6g} s and"
+                ctx.fail(f"{key}.{sk}", f"{what} runs past the last breakpoint of {key}.{sk} (t = {prof.end_time:g} s);"
+                                        f" extend the profile to cover the run")
+            return
         v = vals[sk]
-        if vals["distance"] not in (None, INVALID) and v not in (None, INVALID) and v <= 0:
+        if vals["distance"] is not None and v <= 0:
             ctx.fail(f"{key}.distance", f"{key}.distance needs {key}.{sk} > 0, got {v!r}"
                                         f" (give {key}.duration for a vehicle at rest)")
-        if vals["speed"] not in (None, INVALID) and vals["speed"] > 50.0:
+        if vals["speed"] is not None and vals["speed"] > 50.0:
             logger.warning("%s.speed = %g m/s (%g km/h): did you mean speed_kmh?", key, vals["speed"],
                            vals["speed"] * 3.6)
 
+    def profile(self):
+        """The speed profile (:class:`vehicle_models.travel.SpeedProfile`, in m/s), or None at constant speed."""
+        from vehicle_models.travel import SpeedProfile
+
+        if self.speed_profile is not None:
+            return SpeedProfile.from_pairs(self.speed_profile)
+        if self.speed_profile_kmh is not None:
+            return SpeedProfile([r[0] for r in self.speed_profile_kmh], [r[1] / 3.6 for r in self.speed_profile_kmh])
+        return None
+
     @property
     def speed_ms(self) -> float:
-        """Speed [m/s]."""
+        """Speed [m/s] (with a speed profile: the speed at t = 0)."""
+        prof = self.profile()
+        if prof is not None:
+            return prof.speed(0.0)
         return float(self.speed) if self.speed is not None else float(self.speed_kmh) / 3.6
 
     @property
     def duration_s(self) -> float:
         """Duration of the dynamic run [s]."""
-        return float(self.duration) if self.duration is not None else float(self.distance) / self.speed_ms
+        if self.duration is not None:
+            return float(self.duration)
+        prof = self.profile()
+        if prof is not None:
+            return prof.time_at_distance(float(self.distance))
+        return float(self.distance) / self.speed_ms
 
 
 @dataclass(frozen=True)

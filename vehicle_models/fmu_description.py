@@ -7,12 +7,15 @@ problem is an :class:`FmuError` naming the file and what to do.
 
 from __future__ import annotations
 
+import logging
 import os
 import zipfile
 from pathlib import Path
 from typing import Any
 
-__all__ = ["FmuError", "REAL_TYPES", "binary_names", "check_cosimulation", "check_platform", "fmu_label",
+logger = logging.getLogger(__name__)
+
+__all__ = ["FmuError", "REAL_TYPES", "WARNED_ONCE", "binary_names", "interface_of", "check_platform", "fmu_label",
            "open_model_description", "validate_fmu_file", "variable_listing"]
 
 
@@ -57,28 +60,39 @@ def binary_names(path: Path, md: Any) -> tuple[list[str], bool]:
     return folders, sources
 
 
-def check_cosimulation(path: Path, md: Any) -> None:
-    if md.coSimulation is None:
-        kinds = "model exchange only" if md.modelExchange is not None else "neither co-simulation nor model exchange"
-        try:  # older FMPy releases shipped an ME -> CS wrapper
-            import fmpy.cswrapper  # noqa: F401
+def interface_of(path: Path, md: Any, choice: str = "auto") -> Any:
+    """The interface FmuVehicle drives: ``choice`` "auto" takes co-simulation where present, else model
+    exchange (CVODE); "co-simulation" / "model-exchange" insist on one.
 
-            hint = "add one with fmpy.cswrapper.add_cswrapper(), or re-export the model with a co-simulation interface"
-        except ImportError:
-            hint = (
-                "re-export the model with a co-simulation interface (the installed FMPy has no ME->CS "
-                "wrapper; older FMPy releases offered fmpy.cswrapper.add_cswrapper)"
+    Raises
+    ------
+    FmuError
+        If the FMU has neither, or not the one asked for.
+    """
+    have = {"co-simulation": md.coSimulation, "model-exchange": md.modelExchange}
+    if choice in have:
+        if have[choice] is None:
+            present = [k for k, v in have.items() if v is not None]
+            raise FmuError(
+                f"{fmu_label(path)} (model '{md.modelName}', FMI {md.fmiVersion}) has no {choice} interface "
+                f"(interface = {choice!r}); it has: {present or 'none'}"
             )
-        raise FmuError(
-            f"{fmu_label(path)} (model '{md.modelName}', FMI {md.fmiVersion}) has no co-simulation interface "
-            f"({kinds}); FmuVehicle drives co-simulation FMUs only: {hint}"
-        )
+        return have[choice]
+    if md.coSimulation is not None:
+        return md.coSimulation
+    if md.modelExchange is not None:
+        return md.modelExchange
+    raise FmuError(
+        f"{fmu_label(path)} (model '{md.modelName}', FMI {md.fmiVersion}) has neither a co-simulation nor a "
+        "model-exchange interface"
+    )
 
 
-def check_platform(path: Path, md: Any) -> None:
+def check_platform(path: Path, md: Any, choice: str = "auto") -> None:
     import fmpy
 
-    ident = md.coSimulation.modelIdentifier
+    iface = interface_of(path, md, choice)
+    ident = iface.modelIdentifier
     folder = fmpy.platform_tuple if md.fmiVersion.startswith("3") else fmpy.platform
     binary = f"binaries/{folder}/{ident}{fmpy.sharedLibraryExtension}"
     with zipfile.ZipFile(path) as zf:
@@ -87,22 +101,68 @@ def check_platform(path: Path, md: Any) -> None:
         return
     folders, sources = binary_names(path, md)
     src = " It ships C sources: compile a binary with fmpy.util.compile_platform_binary()." if sources else ""
+    kind = "co-simulation" if iface is md.coSimulation else "model-exchange"
     raise FmuError(
-        f"{fmu_label(path)} has no co-simulation binary for this platform: expected {binary}; "
+        f"{fmu_label(path)} has no {kind} binary for this platform: expected {binary}; "
         f"binaries present for: {folders or 'none'}.{src}"
     )
 
 
-def validate_fmu_file(path: Path) -> None:
+WARNED_ONCE: set[tuple[str, int, int]] = set()
+"""Files (path, size, mtime) whose validation warning was logged in this process."""
+
+
+def validate_fmu_file(path: Path, *, strict: bool = False) -> list[str]:
+    """FMPy's validation problems of an FMU: warnings, or errors with ``strict``.
+
+    The checks that make an FMU unusable (not a zip, unreadable
+    ``modelDescription.xml``, no binary for this platform, mapped variables
+    missing or of the wrong causality or type) are the adapter's own and
+    always errors. Everything else FMPy's ``validate_fmu`` reports (naming
+    conventions, missing ``InitialUnknowns``, schema details) leaves the FMU
+    usable: it is logged as one warning per file and process (listing every
+    problem) and returned.
+
+    Parameters
+    ----------
+    path : Path
+        The ``.fmu`` file.
+    strict : bool
+        Raise instead of warning (``[vehicle.fmu] strict = true``).
+
+    Returns
+    -------
+    list of str
+        The problems (empty: valid).
+
+    Raises
+    ------
+    FmuError
+        With ``strict`` and any problem.
+    """
     from fmpy.validation import validate_fmu
 
-    problems = validate_fmu(str(path))
-    if problems:
-        listing = "\n  - ".join(problems)
+    try:
+        problems = [str(p) for p in validate_fmu(str(path))]
+    except Exception as exc:  # noqa: BLE001 - FMPy's validator itself failed: report it like a problem
+        problems = [f"FMPy's validator could not run: {exc}"]
+    if not problems:
+        return problems
+    listing = "\n  - ".join(problems)
+    if strict:
         raise FmuError(
-            f"{fmu_label(path)} fails FMPy's validation ({len(problems)} problem(s)):\n  - {listing}\n"
-            "(pass validate=False to use it anyway)"
+            f"{fmu_label(path)} fails FMPy's validation ({len(problems)} problem(s)); "
+            f"[vehicle.fmu] strict = true makes them errors:\n  - {listing}"
         )
+    st = path.stat()
+    key = (str(path.resolve()), st.st_size, st.st_mtime_ns)
+    if key not in WARNED_ONCE:
+        WARNED_ONCE.add(key)
+        logger.warning(
+            "%s: FMPy's validation reports %d problem(s) that leave the FMU usable (strict = true makes "
+            "them errors):\n  - %s", fmu_label(path), len(problems), listing
+        )
+    return problems
 
 
 REAL_TYPES = {"Real", "Float64"}

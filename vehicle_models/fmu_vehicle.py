@@ -1,4 +1,4 @@
-"""FMI co-simulation vehicles (FMI 2.0 and 3.0) through FMPy.
+"""FMI vehicles (FMI 2.0 and 3.0; co-simulation, or model exchange with CVODE) through FMPy.
 
 This is the FMU adapter; with :mod:`vehicle_models.fmu_description` (the
 opening checks) and :mod:`vehicle_models.fmu_inspect` (the inspection and its
@@ -56,27 +56,48 @@ that does not move sees constant inputs: no hold error at all.
 
 Model-exchange-only FMUs
 ------------------------
-Refused, with a message naming the FMU. FmuVehicle drives co-simulation
-interfaces only: an ME FMU needs an integrator with event handling that would
-make this adapter a solver; export the model with a co-simulation interface
-(every FMI tool offers it), or wrap it with a tool that adds a CS interface.
+An FMU with a model-exchange but no co-simulation interface is integrated
+between communication points by CVODE (FMPy's ``fmpy.sundials``, BDF,
+relative tolerance ``me_rtol``, absolute ``me_rtol`` x the state nominals),
+with the inputs held as for a co-simulation FMU and FMI events handled as
+FMPy's ``simulate_fmu`` does (:mod:`vehicle_models.fmu_me`, where the
+accuracy is stated). An FMU with both interfaces runs as co-simulation
+unless ``interface="model-exchange"``.
 
 Static equilibrium
 ------------------
 ``equilibrium="settle"`` (default): the FMU is run on the fixed surface with
 its own damping (causality "motion") or through the tyre springs of the
-coupling, tyre damping included (causality "force"), in steps of
-``settle_dt`` until the contact forces vary by less than ``settle_tol``
-(relative) over a window of ``settle_window`` seconds, at most
-``settle_time`` seconds. The FMU's clock runs on meanwhile: the FMU time is
-the master time plus the time spent settling (irrelevant for autonomous
-vehicle models; a time-dependent FMU sees the shift).
+coupling, tyre damping included (causality "force"), until the contact
+forces vary by less than ``settle_tol`` (relative) over a window of
+``settle_window`` seconds, at most ``settle_time`` seconds. The settling
+step is ``settle_step`` if given; else the run's communication step
+(:meth:`FmuVehicle.set_communication_step`, which the coupled run calls: a
+stiff FMU whose own solver is only stable at small steps settles at the step
+the run will use); before the run's step is known, the FMU's
+default-experiment step (at most 1 ms), halved after each divergence (or,
+there only, a force spread that does not shrink by 30 % over four windows)
+down to 1 us. Divergence (a non-finite force, a force 1e4 x the first
+window's, the force spread doubling over three windows in a row, or the FMU
+failing a step) is an :class:`FmuError` naming the step used where no smaller one may
+be tried. The FMU's clock runs on meanwhile: the FMU time is the master
+time plus the time spent settling (irrelevant for autonomous vehicle
+models; a time-dependent FMU sees the shift).
 ``equilibrium="initial"``: the FMU starts at rest by itself (the FMUs written
 by :func:`cosim.fmu_export.export_vehicle_fmu` solve their static equilibrium
 in ``exitInitializationMode`` from the surface inputs set during
 initialization). Every :meth:`FmuVehicle.static_equilibrium` call then
 re-instantiates the FMU with the new surface inputs at the start time, and
 settles further only if ``settle_time > 0`` was given explicitly.
+
+Outputs
+-------
+With ``outputs_from="static"`` (default) every mapped output is reported as
+its change from its value at the end of the last
+:meth:`FmuVehicle.static_equilibrium` (for a coupled run: the coupled static
+state on the pavement), as the built-in vehicles report ``cg_z``, ``pitch``
+and their axle outputs; before any static equilibrium, and with
+``outputs_from="fmu"``, the FMU's values as they are.
 
 Checkpoints
 -----------
@@ -95,6 +116,7 @@ one FMU in one process keep separate states even when the FMU says
 
 from __future__ import annotations
 
+import inspect
 import logging
 import math
 import os
@@ -113,7 +135,7 @@ from numpy.typing import NDArray
 from .fmu_description import (
     REAL_TYPES,
     FmuError,
-    check_cosimulation,
+    interface_of,
     check_platform,
     fmu_label,
     open_model_description,
@@ -121,9 +143,10 @@ from .fmu_description import (
     variable_listing,
 )
 from .fmu_inspect import inspect_fmu  # noqa: F401  (re-exported: the inspection lives in fmu_inspect)
+from .fmu_options import FMU_OPTIONS, OPTION_NAMES, check_options, describe_option
 from .interfaces import Causality, TyreSet
 
-__all__ = ["FmuError", "ContactMap", "FmuVehicle", "inspect_fmu", "fmu_vehicle_from_config"]
+__all__ = ["FmuError", "ContactMap", "FmuVehicle", "inspect_fmu", "config_keys", "fmu_vehicle_from_config"]
 
 logger = logging.getLogger(__name__)
 
@@ -195,6 +218,10 @@ _MOTION_FIELDS = ("input_z", "input_vz", "output_force")
 _FORCE_FIELDS = ("input_force", "output_z", "output_vz")
 
 
+class _Diverged(Exception):
+    """Settling diverged (internal: the message says how)."""
+
+
 # --------------------------------------------------------------------------- fast real I/O
 class _RealIO:
     """Pre-built value-reference and value buffers for repeated get/set of doubles."""
@@ -249,32 +276,25 @@ class FmuVehicle:
     speed : float
         Travel speed [m/s] (contact x positions are kinematic: ``x0 + speed t
         + x_offset``).
+    speed_profile : vehicle_models.travel.SpeedProfile, optional
+        Prescribed ``v(t)`` instead of ``speed`` (contacts at ``x0 + distance(t) + x_offset``).
+        An FMU has no longitudinal-force or acceleration input in the mapping: it gets no
+        braking pitch (the pavement still gets the longitudinal tyre forces).
     x0, y0 : float
         Reference-point position at ``t = 0`` [m].
-    step_multiple : int
-        Hint for the master: step this FMU every ``step_multiple`` pavement
-        steps (``step`` accepts whatever ``dt`` it is given).
-    equilibrium : {"settle", "initial"}
-        How :meth:`static_equilibrium` finds the rest state (module docstring).
-    settle_time : float or None
-        Longest settling run [s]; default 30 s for ``"settle"``, 0 for ``"initial"``.
-    settle_dt : float
-        Communication step while settling [s] (must be accepted by the FMU).
-    settle_tol : float
-        Relative spread of the contact forces over one window that counts as settled.
-    settle_window : float
-        Window length [s]; longer than the slowest vehicle period.
-    validate : bool
-        Run FMPy's ``validate_fmu`` and refuse the FMU if it reports problems.
-    instance_name : str, optional
-        FMI instance name (default: the model name).
+    **options
+        The FMU-vehicle options of :data:`vehicle_models.fmu_options.FMU_OPTIONS`
+        (the ``[vehicle.fmu]`` keys of a scenario; values checked there):
+
+{options}
 
     Raises
     ------
     FmuError
         Before any run, for: a missing file, a file that is not a zip or has
         no ``modelDescription.xml``, an FMU without co-simulation interface or
-        without a binary for this platform, validation problems, a mapped
+        without a binary for this platform, FMPy validation problems with
+        ``strict=True`` (else they are warnings), a mapped
         variable that does not exist (the message lists the FMU's inputs,
         outputs and parameters), of the wrong causality, type or
         variability, a contact mapping incomplete for the causality.
@@ -291,34 +311,25 @@ class FmuVehicle:
         speed: float = 0.0,
         x0: float = 0.0,
         y0: float = 0.0,
-        step_multiple: int = 1,
-        equilibrium: str = "settle",
-        settle_time: float | None = None,
-        settle_dt: float = 1e-3,
-        settle_tol: float = 1e-9,
-        settle_window: float = 0.5,
-        validate: bool = True,
-        instance_name: str | None = None,
+        speed_profile: Any = None,
+        **options: Any,
     ) -> None:
         if causality not in ("motion", "force"):
             raise ValueError(f"FmuVehicle causality = {causality!r} is not one of ['force', 'motion']")
-        if equilibrium not in ("settle", "initial"):
-            raise ValueError(f"FmuVehicle equilibrium = {equilibrium!r} is not one of ['initial', 'settle']")
-        if not isinstance(step_multiple, (int, np.integer)) or step_multiple < 1:
-            raise ValueError(f"FmuVehicle step_multiple = {step_multiple!r} must be an integer >= 1")
         for name, v, lo, hi in (("speed", speed, -100.0, 100.0), ("x0", x0, -1e6, 1e6), ("y0", y0, -1e6, 1e6)):
             if not (math.isfinite(float(v)) and lo <= float(v) <= hi):
                 raise ValueError(f"FmuVehicle {name} = {v!r} is outside the allowed range [{lo:g}, {hi:g}]")
+        opts = check_options(options)
+        #: the keywords this vehicle was built from (a worker process can build the same one from them)
+        self.keywords: dict[str, Any] = dict(
+            path=str(path), causality=causality, contacts=tuple(contacts), outputs=dict(outputs or {}),
+            start_values=dict(start_values or {}), speed=float(speed), x0=float(x0), y0=float(y0),
+            speed_profile=speed_profile, **opts
+        )
+        equilibrium = opts["equilibrium"]
+        settle_time = opts["settle_time"]
         if settle_time is None:
             settle_time = 30.0 if equilibrium == "settle" else 0.0
-        for name, v, lo, hi in (
-            ("settle_time", settle_time, 0.0, 1e4),
-            ("settle_dt", settle_dt, 1e-9, 1.0),
-            ("settle_tol", settle_tol, 0.0, 1.0),
-            ("settle_window", settle_window, 1e-6, 1e3),
-        ):
-            if not (math.isfinite(float(v)) and lo <= float(v) <= hi):
-                raise ValueError(f"FmuVehicle {name} = {v!r} is outside the allowed range [{lo:g}, {hi:g}]")
         contacts = list(contacts)
         if not contacts:
             raise ValueError("FmuVehicle contacts is empty: give at least one ContactMap")
@@ -331,23 +342,36 @@ class FmuVehicle:
         self.contact_names: tuple[str, ...] = tuple(names)
         self.contacts: tuple[ContactMap, ...] = tuple(contacts)
         self.speed, self.x0, self.y0 = float(speed), float(x0), float(y0)
-        self.step_multiple = int(step_multiple)
+        self.speed_profile = speed_profile  # a vehicle_models.travel.SpeedProfile or None
+        if speed_profile is not None:
+            self.speed = speed_profile.speed(0.0)
+        self.step_multiple = int(opts["step_multiple"])
         self.equilibrium = equilibrium
-        self.settle_time, self.settle_dt = float(settle_time), float(settle_dt)
-        self.settle_tol, self.settle_window = float(settle_tol), float(settle_window)
-        self.instance_name = instance_name or self._md.modelName
+        self.settle_time = float(settle_time)
+        self.settle_step: float | None = opts["settle_step"]
+        self.settle_tol, self.settle_window = float(opts["settle_tol"]), float(opts["settle_window"])
+        self.outputs_from: str = opts["outputs_from"]
+        self.strict = bool(opts["strict"])
+        self.fmu_logging = bool(opts["fmu_logging"])
+        self.me_rtol = float(opts["me_rtol"])
+        self.instance_name = opts["instance_name"] or self._md.modelName
+        #: the run's communication step [s] (:meth:`set_communication_step`; ``None`` until the run sets it)
+        self.communication_step: float | None = None
 
         md = self._md
-        check_cosimulation(self.path, md)
-        check_platform(self.path, md)
-        if validate:
-            validate_fmu_file(self.path)
+        self.interface: str = opts["interface"]
+        iface = interface_of(self.path, md, self.interface)
+        #: driven through model exchange, integrated with CVODE between communication points (:mod:`.fmu_me`)
+        self.model_exchange = iface is md.modelExchange
+        check_platform(self.path, md, self.interface)
+        #: FMPy's validation problems (warnings; errors with ``strict``)
+        self.validation_problems: tuple[str, ...] = tuple(validate_fmu_file(self.path, strict=self.strict))
         self.fmi3 = md.fmiVersion.startswith("3")
-        cs = md.coSimulation
+        cs = iface
         self.model_name: str = md.modelName
         self.can_checkpoint = bool(cs.canGetAndSetFMUstate)
         self.can_serialize = bool(cs.canSerializeFMUstate)
-        self.variable_step = bool(cs.canHandleVariableCommunicationStepSize)
+        self.variable_step = self.model_exchange or bool(cs.canHandleVariableCommunicationStepSize)
         self._vars = {v.name: v for v in md.modelVariables}
 
         # ----- contact mapping
@@ -422,6 +446,9 @@ class FmuVehicle:
         self._vz = np.zeros(n)
         self._handles: list[Any] = []
         self._in_step_mode = False
+        self._me: Any = None  # the CVODE stepper of a model-exchange FMU
+        self._errors: list[str] = []  # error messages the FMU logged since the last instantiation
+        self._out_ref = np.zeros(len(self._out_named))  # mapped outputs at the last static equilibrium
 
     # ------------------------------------------------------------------ mapping helpers
     def _label(self) -> str:
@@ -508,23 +535,20 @@ class FmuVehicle:
         common = dict(
             guid=md.guid,
             unzipDirectory=self._unzip_dir,
-            modelIdentifier=md.coSimulation.modelIdentifier,
+            modelIdentifier=interface_of(self.path, md, self.interface).modelIdentifier,
             instanceName=self.instance_name,
         )
+        self._errors = []
         try:
-            if self.fmi3:
-                from fmpy.fmi3 import FMU3Slave
-
-                fmu = FMU3Slave(**common)
-                fmu.instantiate()
-            else:
-                from fmpy.fmi2 import FMU2Slave
-
-                fmu = FMU2Slave(**common)
-                fmu.instantiate()
-                fmu.setupExperiment(startTime=start_time)
+            fmu = self._new_instance(common, start_time, self.fmu_logging)
         except Exception as exc:
-            raise FmuError(f"{self._label()}: instantiation failed: {exc}") from exc
+            if not self.fmu_logging and not self._errors:  # ask again with logging on, for the FMU's reason
+                try:
+                    self._new_instance(common, start_time, True).freeInstance()
+                except Exception:  # noqa: BLE001 - expected: it fails again, now saying why
+                    pass
+            said = "; the FMU says: " + " | ".join(self._errors) if self._errors else ""
+            raise FmuError(f"{self._label()}: instantiation failed: {exc}{said}") from exc
         self._fmu = fmu
         try:
             self._set_start_values()
@@ -540,6 +564,11 @@ class FmuVehicle:
             elif self.causality == "force":
                 self._io_in.set(self._forces)
             fmu.exitInitializationMode()
+            if self.model_exchange:
+                from .fmu_me import MeStepper, initialize_model_exchange
+
+                self._me = MeStepper(fmu, md, start_time, self.me_rtol, self._held_inputs,
+                                     initialize_model_exchange(fmu, self.fmi3))
         except Exception as exc:
             self._free_instance()
             if isinstance(exc, FmuError):
@@ -552,6 +581,64 @@ class FmuVehicle:
         if self.causality == "force":
             self._z = self._read_z()
             self._vz = self._io_vz.get() if self._io_vz.n else np.zeros(len(self.contacts))
+
+    def _new_instance(self, common: dict, start_time: float, logging_on: bool) -> Any:
+        if self.fmi3:
+            from fmpy.fmi3 import FMU3Model, FMU3Slave
+
+            fmu = (FMU3Model if self.model_exchange else FMU3Slave)(**common)
+            fmu.instantiate(loggingOn=logging_on, logMessage=self._fmi3_log)
+        else:
+            from fmpy.fmi2 import FMU2Model, FMU2Slave
+
+            fmu = (FMU2Model if self.model_exchange else FMU2Slave)(**common)
+            fmu.instantiate(callbacks=self._fmi2_callbacks(), loggingOn=logging_on)
+            fmu.setupExperiment(startTime=start_time)
+        return fmu
+
+    # FMU log messages -> the Python logger (FMPy's default callbacks print)
+    _LOG_LEVELS = (logging.DEBUG, logging.WARNING, logging.WARNING, logging.ERROR, logging.ERROR, logging.DEBUG)
+
+    def _fmu_log(self, status: int, category: bytes | None, message: bytes | None) -> None:
+        level = self._LOG_LEVELS[status] if 0 <= status < len(self._LOG_LEVELS) else logging.ERROR
+        if level == logging.DEBUG and self.fmu_logging:
+            level = logging.INFO
+        text = (message or b"").decode("utf-8", "replace")
+        cat = (category or b"").decode("utf-8", "replace")
+        if level >= logging.ERROR:
+            self._errors.append(" ".join(text.split())[:500])
+        logger.log(level, "%s [%s] %s", self._label(), cat, text)
+
+    def _fmi3_log(self, _env: Any, status: int, category: bytes, message: bytes) -> None:
+        self._fmu_log(int(status), category, message)
+
+    def _fmi2_callbacks(self) -> Any:
+        from fmpy.fmi2 import (
+            fmi2CallbackAllocateMemoryTYPE,
+            fmi2CallbackFreeMemoryTYPE,
+            fmi2CallbackFunctions,
+            fmi2CallbackLoggerTYPE,
+        )
+        from fmpy.fmi2 import calloc as fmi_calloc
+        from fmpy.fmi2 import free as fmi_free
+
+        def log(_component: Any, _instance: bytes, status: int, category: bytes, message: bytes) -> None:
+            self._fmu_log(int(status), category, message)
+
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(log)
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(fmi_calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(fmi_free)
+        try:  # FMPy's proxy formats the variadic message before it reaches Python
+            from ctypes import byref
+
+            from fmpy.logging import addLoggerProxy
+
+            addLoggerProxy(byref(cb))
+        except Exception:  # noqa: BLE001 - without the proxy the unformatted message is logged
+            logger.debug("FMPy logger proxy not available", exc_info=True)
+        self._log_callback = cb  # kept alive as long as the instance
+        return cb
 
     def _set_start_values(self) -> None:
         fmu = self._fmu
@@ -585,6 +672,7 @@ class FmuVehicle:
         if self._fmu is None:
             return
         fmu, self._fmu = self._fmu, None
+        self._me = None  # the solver goes before the instance it calls
         for h in self._handles:
             try:
                 fmu.freeFMUState(h)
@@ -612,6 +700,12 @@ class FmuVehicle:
         self._io_in.set(self._surface)
         if self._io_in_vz.n:
             self._io_in_vz.set(self._surface_vz[self._in_vz_idx])
+
+    def _held_inputs(self) -> NDArray[np.float64]:
+        """The inputs held over the next step (a change restarts a model-exchange FMU's solver)."""
+        if self.causality == "motion":
+            return np.concatenate([self._surface, self._surface_vz])
+        return self._forces.copy()
 
     def _read_z(self) -> NDArray[np.float64]:
         return self._io_out.get() + self._z_offset
@@ -649,7 +743,8 @@ class FmuVehicle:
 
     def contact_xy(self, t: float) -> NDArray[np.float64]:
         xy = self._offsets.copy()
-        xy[:, 0] += self.x0 + self.speed * t
+        sp = self.speed_profile
+        xy[:, 0] += self.x0 + (self.speed * t if sp is None else sp.distance(t))
         xy[:, 1] += self.y0
         return xy
 
@@ -711,14 +806,16 @@ class FmuVehicle:
                     f"{self._label()}: communication step {dt!r} s differs from the first one "
                     f"({self._dt_fixed!r} s) and the FMU cannot handle variable communication step sizes "
                     "(canHandleVariableCommunicationStepSize=false); use one step size throughout "
-                    "(settle_dt included)"
+                    "(settle_step included)"
                 )
 
     def _do_step(self, tc: float, dt: float) -> None:
         """``doStep`` from the FMU time ``tc`` [s]; refresh the contact motion (causality "force")."""
         fmu = self._fmu
         try:
-            if self.fmi3:
+            if self.model_exchange:
+                self._me.advance(tc, dt)
+            elif self.fmi3:
                 _event, terminate, early, last = fmu.doStep(tc, dt)
                 if terminate:
                     raise FmuError(f"{self._label()}: doStep(t={tc!r}, dt={dt!r}) asked to terminate the simulation")
@@ -730,7 +827,7 @@ class FmuVehicle:
             raise
         except Exception as exc:
             status = getattr(exc, "status", None)
-            fixed = self._md.coSimulation.fixedInternalStepSize
+            fixed = getattr(self._md.coSimulation, "fixedInternalStepSize", None)
             de = self._md.defaultExperiment
             hint = []
             if status == 2:
@@ -750,10 +847,34 @@ class FmuVehicle:
             self._vz = self._io_vz.get() if self._io_vz.n else (z - self._z) / dt
             self._z = z
 
+    def set_communication_step(self, dt: float) -> None:
+        """The run's communication step [s]: the default settling step from now on.
+
+        The coupled run calls this once the pavement's step is known
+        (``dt * step_multiple``). An FMU that cannot handle variable
+        communication steps and has already stepped with another step is
+        re-instantiated at the next :meth:`static_equilibrium`.
+        """
+        dt = float(dt)
+        if not (dt > 0.0 and math.isfinite(dt)):
+            raise ValueError(f"FmuVehicle communication step = {dt!r} must be a positive finite step [s]")
+        self.communication_step = dt
+        if not self.variable_step and self._dt_fixed is not None and abs(self._dt_fixed - dt) > 1e-12 * dt:
+            self._free_instance()
+            self._dt_fixed = None
+
     def static_equilibrium(self, surface_z: NDArray[np.float64]) -> NDArray[np.float64]:
         """Bring the vehicle to rest on the fixed surface and return the contact forces [N].
 
-        See the module docstring for the two methods (``equilibrium``).
+        See the module docstring for the two methods (``equilibrium``) and
+        the settling step. The mapped outputs at the state reached are the
+        reference of :meth:`outputs` (``outputs_from = "static"``).
+
+        Raises
+        ------
+        FmuError
+            If settling diverges (the message names the step used) or does
+            not settle within ``settle_time``.
         """
         s = np.asarray(surface_z, dtype=float).reshape(-1)
         if s.shape != (len(self.contacts),):
@@ -765,10 +886,13 @@ class FmuVehicle:
         if self.causality == "motion":
             self.set_surface_motion(s, np.zeros_like(s))
         if self.settle_time > 0.0:
-            self._settle(s)
+            self._settle_adaptive(s)
         f = self._forces_on(s)
         if self.causality == "force":
             self.set_contact_forces(f)
+        self._out_ref[:] = 0.0
+        if self.outputs_from == "static":
+            self._out_ref[:] = self._io_named.get()
         return f
 
     def _forces_on(self, s: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -779,47 +903,130 @@ class FmuVehicle:
         t = self._tyres
         return np.asarray(tyre_force(s - self._z, -self._vz, t.stiffness, t.damping), dtype=float)
 
-    def _settle(self, s: NDArray[np.float64]) -> None:
-        dt = self.settle_dt
+    def settle_steps(self) -> tuple[float, bool]:
+        """The first settling step [s] and whether smaller ones may be tried after a divergence.
+
+        ``settle_step`` if given (fixed); else the run's communication step
+        (fixed: the run itself steps with it); else, before the run's step is
+        known, the FMU's default-experiment step capped at 1 ms (or 1 ms), halved
+        on divergence down to 1 us.
+        """
+        if self.settle_step is not None:
+            return float(self.settle_step), False
+        if self.communication_step is not None:
+            return float(self.communication_step), False
+        de = self._md.defaultExperiment
+        h = 1e-3
+        if de is not None and de.stepSize:
+            try:
+                h = min(h, float(de.stepSize))
+            except (TypeError, ValueError):
+                pass
+        return h, True
+
+    def _settle_adaptive(self, s: NDArray[np.float64]) -> None:
+        h, adaptive = self.settle_steps()
+        while True:
+            try:
+                self._settle(s, h, adaptive)
+                return
+            except _Diverged as exc:
+                if not adaptive or h / 2.0 < 1e-6:
+                    how = (
+                        "settle_step given" if self.settle_step is not None
+                        else "the run's communication step" if self.communication_step is not None
+                        else "halved down to 1 us"
+                    )
+                    raise FmuError(
+                        f"{self._label()}: settling on the fixed surface diverged with settle step {h:.6g} s "
+                        f"({how}): {exc}. The FMU is not stable at this communication step: give a smaller "
+                        "settle_step (and a run step the FMU is stable at), add damping, or use "
+                        "equilibrium = 'initial' for an FMU that starts at rest"
+                    ) from None
+                logger.info("%s: settling diverged at step %.3g s (%s); retrying at %.3g s", self._label(), h, exc, h / 2)
+                h /= 2.0
+                self._settle_restart(s)
+
+    def _settle_restart(self, s: NDArray[np.float64]) -> None:
+        """A retry starts from a fresh instance (an FMU's own saved state need not hold all of it)."""
+        self._instantiate(self._start_time, s if self.causality == "motion" else None)
+        self._dt_fixed = None
+        if self.causality == "motion":
+            self.set_surface_motion(s, np.zeros_like(s))
+
+    def _settle(self, s: NDArray[np.float64], dt: float, adaptive: bool = False) -> None:
         n_total = int(math.ceil(self.settle_time / dt - 1e-9))
         n_window = max(2, int(math.ceil(self.settle_window / dt - 1e-9)))
         f_lo = np.full(len(self.contacts), np.inf)
         f_hi = -f_lo
         spread = math.inf
+        first_peak = None  # largest |F| of the first window [N]
+        growing = 0
+        last_spread = math.inf
+        spreads: list[float] = []
+        peak = 0.0
+        f = self._forces_on(s)
         for k in range(1, n_total + 1):
-            f = self._forces_on(s)
             if self.causality == "force":
                 self.set_contact_forces(f)
             self._check_dt(dt)
-            self._do_step(self._t_fmu, dt)
+            try:
+                self._do_step(self._t_fmu, dt)
+            except FmuError as exc:
+                raise _Diverged(f"the FMU failed at t = {k * dt:.4g} s of settling: {exc}") from None
             self._offset += dt  # the master clock stands still while the FMU clock runs on
             f = self._forces_on(s)
+            if not np.all(np.isfinite(f)):
+                raise _Diverged(f"contact force {f.tolist()} N is not finite after {k * dt:.4g} s")
             np.minimum(f_lo, f, out=f_lo)
             np.maximum(f_hi, f, out=f_hi)
+            peak = max(peak, float(np.max(np.abs(f))))
+            if first_peak is not None and peak > 1e4 * max(first_peak, 1.0):
+                raise _Diverged(
+                    f"contact force grew to {peak:.3e} N, 1e4 x the {first_peak:.3e} N of the first "
+                    f"{n_window * dt:.3g} s, after {k * dt:.4g} s"
+                )
             if k % n_window == 0:
+                if first_peak is None:
+                    first_peak = peak
                 scale = max(float(np.max(np.abs(f))), 1e-300)
                 spread = float(np.max(f_hi - f_lo)) / scale
                 if spread <= self.settle_tol:
                     logger.info(
-                        "%s: settled in %.3f s (force spread %.2e over %.3f s)",
+                        "%s: settled in %.3f s at step %.3g s (force spread %.2e over %.3f s)",
                         self._label(),
                         k * dt,
+                        dt,
                         spread,
                         n_window * dt,
                     )
                     return
+                growing = growing + 1 if spread > 2.0 * last_spread and spread > 1e-3 else 0
+                if growing >= 3:
+                    raise _Diverged(
+                        f"the force spread over {n_window * dt:.3g} s windows doubled 3 times in a row "
+                        f"(now {spread:.3e} of the force) after {k * dt:.4g} s"
+                    )
+                last_spread = spread
+                spreads.append(spread)
+                if adaptive and len(spreads) >= 5 and spread > 0.7 * spreads[-5]:
+                    raise _Diverged(
+                        f"the force spread did not shrink ({spreads[-5]:.3e} -> {spread:.3e} of the force over "
+                        f"4 windows of {n_window * dt:.3g} s) after {k * dt:.4g} s"
+                    )
                 f_lo[:] = np.inf
                 f_hi[:] = -np.inf
         raise FmuError(
             f"{self._label()}: did not settle on the fixed surface within settle_time={self.settle_time} s "
-            f"(relative force spread {spread:.3e} over the last {n_window * dt:.3f} s > settle_tol={self.settle_tol:g}); "
-            "increase settle_time, add damping, or use an FMU that starts at rest (equilibrium='initial')"
+            f"at settle step {dt:.6g} s (relative force spread {spread:.3e} over the last {n_window * dt:.3f} s "
+            f"> settle_tol={self.settle_tol:g}); increase settle_time, add damping, or use an FMU that starts "
+            "at rest (equilibrium = 'initial')"
         )
 
     def outputs(self) -> dict[str, float]:
         """Mapped scalar outputs ``{our name: value}`` [SI]."""
         self._ensure()
-        return dict(zip(self._output_names, self._io_named.get().tolist(), strict=True))
+        return dict(zip(self._output_names, (self._io_named.get() - self._out_ref).tolist(), strict=True))
 
     def get_state(self) -> dict[str, NDArray[np.float64]]:
         """FMU state (serialized bytes as ``uint8`` where possible) plus the adapter's own state."""
@@ -848,6 +1055,7 @@ class FmuVehicle:
             "surface": np.stack([self._surface, self._surface_vz]),
             "forces": self._forces.copy(),
             "z": np.stack([self._z, self._vz]),
+            "out_ref": self._out_ref.copy(),
         }
 
     def set_state(self, state: dict[str, NDArray[np.float64]]) -> None:
@@ -880,10 +1088,14 @@ class FmuVehicle:
         self._surface[:], self._surface_vz[:] = np.asarray(state["surface"], dtype=float)
         self._forces[:] = np.asarray(state["forces"], dtype=float)
         self._z[:], self._vz[:] = np.asarray(state["z"], dtype=float)
+        if "out_ref" in state:
+            self._out_ref[:] = np.asarray(state["out_ref"], dtype=float)
         if self.causality == "motion":
             self._set_surface()
         else:
             self._io_in.set(self._forces)
+        if self.model_exchange:
+            self._me.reset(self._t_fmu)
 
     def terminate(self) -> None:
         """Terminate and free the FMU instance, delete the extracted files."""
@@ -905,42 +1117,46 @@ class FmuVehicle:
         )
 
 
+FmuVehicle.__doc__ = (FmuVehicle.__doc__ or "").replace(
+    "{options}",
+    "\n".join(f"        ``{o.name}`` ({describe_option(o)}{'' if o.default is None else f'; default {o.default!r}'}): "
+              f"{o.doc}" for o in FMU_OPTIONS),
+)
+
+
 # --------------------------------------------------------------------------- config
-_CONFIG_KEYS = {
-    "path",
-    "causality",
-    "contacts",
-    "outputs",
-    "start_values",
-    "speed",
-    "x0",
-    "y0",
-    "step_multiple",
-    "equilibrium",
-    "settle_time",
-    "settle_dt",
-    "settle_tol",
-    "settle_window",
-    "validate",
-    "instance_name",
-}
+def config_keys() -> tuple[str, ...]:
+    """The keys of a ``[vehicle.fmu]`` table :func:`fmu_vehicle_from_config` takes.
+
+    Derived from the :class:`FmuVehicle` signature (``path`` and its named
+    keywords) and :data:`~vehicle_models.fmu_options.FMU_OPTIONS`: no list of its own.
+    """
+    named = [
+        p.name
+        for p in inspect.signature(FmuVehicle.__init__).parameters.values()
+        if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY) and p.name != "self"
+    ]
+    return (*named, *OPTION_NAMES)
 
 
 def fmu_vehicle_from_config(section: Mapping[str, Any], base_dir: str | os.PathLike | None = None) -> FmuVehicle:
-    """Build an :class:`FmuVehicle` from a scenario's ``[vehicle.fmu]`` table.
+    """Build an :class:`FmuVehicle` from a ``[vehicle.fmu]`` table (a plain mapping).
+
+    The scenario loader (``cosim.config``) validates the same keys with ranges
+    before any run; this is the path for a table read without it.
 
     Parameters
     ----------
     section : mapping
-        The parsed TOML table (keys: the :class:`FmuVehicle` keywords plus
-        ``path``; ``contacts`` an array of tables with :class:`ContactMap`
-        fields). Unknown keys are errors.
+        The parsed TOML table: :func:`config_keys` (``contacts`` an array of
+        tables with :class:`ContactMap` fields). Unknown keys are errors.
     base_dir : path, optional
         Directory a relative ``path`` is resolved against (the scenario file's).
     """
-    unknown = sorted(set(section) - _CONFIG_KEYS)
+    allowed_keys = config_keys()
+    unknown = sorted(set(section) - set(allowed_keys))
     if unknown:
-        raise ValueError(f"[vehicle.fmu] has unknown key(s) {unknown}; allowed: {sorted(_CONFIG_KEYS)}")
+        raise ValueError(f"[vehicle.fmu] has unknown key(s) {unknown}; allowed: {sorted(allowed_keys)}")
     if "path" not in section or "causality" not in section or "contacts" not in section:
         raise ValueError("[vehicle.fmu] needs 'path', 'causality' and [[vehicle.fmu.contacts]]")
     allowed = {f.name for f in fields(ContactMap)}

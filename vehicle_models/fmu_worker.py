@@ -142,6 +142,7 @@ class IsolatedFmuVehicle:
         self.contacts = desc.contacts
         self.speed, self.x0, self.y0 = desc.speed, desc.x0, desc.y0
         self.step_multiple = desc.step_multiple
+        self.speed_profile = desc.speed_profile
         self.model_name = desc.model_name
         self.can_checkpoint = desc.can_checkpoint
         self.can_serialize = desc.can_serialize
@@ -162,6 +163,7 @@ class IsolatedFmuVehicle:
         self._unanswered: str | None = None  # a step sent without a reply since the last reply read
         self._dead: str | None = None
         self._finalizer: weakref.finalize | None = None
+        self._comm_step: float | None = None
 
     # ------------------------------------------------------------------ process
     def _label(self) -> str:
@@ -205,6 +207,8 @@ class IsolatedFmuVehicle:
         logger.info("%s: FMU isolated in worker process %d", self._label(), proc.pid)
         try:
             self._call_raw(OP_INIT, pickle.dumps((str(self.path), self._kwargs)), "start")
+            if self._comm_step is not None:
+                self._call("set_communication_step", self._comm_step)
         except BaseException:
             self._close(kill=True)  # a worker without its vehicle is of no use
             raise
@@ -386,6 +390,14 @@ class IsolatedFmuVehicle:
         # reply at all (an error of this step is the reply to the next request)
         self._send(OP_STEP, tv.tobytes() + self._inputs.tobytes(), f"doStep(t={float(t)!r}, dt={float(dt)!r})",
                    reply=self._force)
+
+    def set_communication_step(self, dt: float) -> None:
+        """The run's communication step [s] (``FmuVehicle.set_communication_step``), here and in the worker."""
+        self._desc.set_communication_step(dt)  # checks the value; nothing is instantiated here
+        if self._proc is not None:
+            self._call("set_communication_step", float(dt))
+        else:
+            self._comm_step = float(dt)  # handed over when the worker starts
 
     def static_equilibrium(self, surface_z: NDArray[np.float64]) -> NDArray[np.float64]:
         f = np.asarray(self._call("static_equilibrium", np.asarray(surface_z, dtype=float)), dtype=float)
@@ -634,6 +646,6 @@ def _call(vehicle, handles: list[Any], method: str, args: tuple) -> Any:
             state["fmu_state"] = wrapped
         vehicle.set_state(state)
         return None
-    if method not in ("initialize", "static_equilibrium", "contact_motion"):
+    if method not in ("initialize", "static_equilibrium", "contact_motion", "set_communication_step"):
         raise ValueError(f"method {method!r} is not served by the FMU worker")
     return getattr(vehicle, method)(*args)
