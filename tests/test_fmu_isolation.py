@@ -44,6 +44,7 @@ kind = "fmu"
 path = "{fmu}"
 causality = "motion"
 isolate = {isolate}
+settle_step = 1.0e-3
 [vehicle.fmu.start_values]
 zs0 = {zs0!r}
 zu0 = {zu0!r}
@@ -69,7 +70,7 @@ def crash_source(class_name: str, how: str) -> str:
     act = "os.abort()" if how == "abort" else "os._exit(3)"
     marker = "        self.n_steps += 1\n"
     assert marker in src
-    # count the coupled steps only (the pavement's dt, ~1e-5 s; settling runs 1e-3 s steps)
+    # count the coupled steps only (the scenario's dt, 2e-5 s; it settles with settle_step = 1e-3 s)
     src = src.replace(marker, marker + "        self.n_coupled = getattr(self, 'n_coupled', 0) + (step_size < 5e-4)\n"
                       f"        if self.n_coupled == int(self.crash_at):\n            {act}\n")
     return "import os\n" + src
