@@ -165,6 +165,16 @@ class IsolatedFmuVehicle:
         self._finalizer: weakref.finalize | None = None
         self._comm_step: float | None = None
 
+    def __getattr__(self, name: str) -> Any:
+        """The FmuVehicle's public settings (``keywords``, ``settle_time``, ``instance_name``, ...) from the
+        parent's copy; its methods are not forwarded (they would load the FMU in this process)."""
+        if name.startswith("_") or "_desc" not in self.__dict__:
+            raise AttributeError(name)
+        value = getattr(self._desc, name)
+        if callable(value):
+            raise AttributeError(f"{type(self).__name__} has no method {name!r} (the FMU runs in the worker)")
+        return value
+
     # ------------------------------------------------------------------ process
     def _label(self) -> str:
         return fmu_label(self.path)
