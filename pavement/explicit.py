@@ -73,8 +73,10 @@ True
 
 from __future__ import annotations
 
+import itertools
 import logging
 import math
+from dataclasses import dataclass
 from collections.abc import Sequence
 
 import numba
@@ -88,7 +90,8 @@ from pavement.materials import Layer, material_arrays
 from pavement.mesh import LayeredMesh
 from pavement.viscoelastic import MaxwellBranches, branch_passes, fused_form, region_weights, viscoelastic_slabs
 
-__all__ = ["InstabilityError", "ExplicitSolver", "stable_time_step", "element_omega_max", "MIN_PARALLEL_ELEMENTS"]
+__all__ = ["InstabilityError", "ExplicitSolver", "stable_time_step", "element_omega_max", "MIN_PARALLEL_ELEMENTS",
+           "SubcyclingPlan", "subcycling_plan", "SUBCYCLING", "MAX_GROUPS"]
 
 logger = logging.getLogger(__name__)
 
@@ -214,6 +217,112 @@ def _plane_slab_sum(per_slab: NDArray) -> NDArray:
     return t
 
 
+#: values of ``subcycling=``
+SUBCYCLING = ("off", "auto")
+#: most rate groups :func:`subcycling_plan` forms (each interface costs one slab computed twice)
+MAX_GROUPS = 3
+
+
+@dataclass(frozen=True)
+class SubcyclingPlan:
+    """Rate groups of multi-time-step integration (coarsest, i.e. bottom, first).
+
+    Attributes
+    ----------
+    first_plane : tuple of int (G,)
+        Lowest node plane of each group; group ``g`` owns node planes
+        ``first_plane[g] .. first_plane[g + 1] - 1`` (the top group up to the surface).
+    ratio : tuple of int (G,)
+        Step of each group in fine steps, each a multiple of the next, the top group's 1.
+    slabs : tuple of (int, int) (G,)
+        Element slabs ``[a, b)`` each group computes: those touching its planes.
+    cost : float
+        Element slabs computed per fine step (the single-rate step computes ``nz``).
+    """
+
+    first_plane: tuple[int, ...]
+    ratio: tuple[int, ...]
+    slabs: tuple[tuple[int, int], ...]
+    cost: float
+
+    @property
+    def groups(self) -> int:
+        return len(self.ratio)
+
+    def speedup(self, nz: int) -> float:
+        """Element-steps saved: ``nz / cost``."""
+        return nz / self.cost
+
+
+def _group_slabs(first_plane: Sequence[int], nz: int) -> tuple[tuple[int, int], ...]:
+    ends = list(first_plane[1:]) + [nz]
+    return tuple((max(p - 1, 0), e) for p, e in zip(first_plane, ends, strict=True))
+
+
+def subcycling_plan(slab_dt: NDArray, dt: float, max_ratio: int = 8, max_groups: int = MAX_GROUPS) -> SubcyclingPlan:
+    """The cheapest partition of the element slabs into rate groups.
+
+    Group ``g`` may step ``ratio[g] dt`` where that does not exceed the
+    stable step of every slab it computes (``slab_dt``, already including
+    the safety factor); ratios are integers, each a multiple of the one
+    above (nested cycles), at most ``max_ratio``, and decrease upwards
+    (the interface plane belongs to the finer, upper group). Exhaustive over
+    the interface planes (at most ``max_groups - 1`` of them) and the nested
+    ratio chains; the cost counts the interface slabs twice.
+
+    Parameters
+    ----------
+    slab_dt : ndarray (nz,)
+        Stable step of each element slab [s] (safety included).
+    dt : float
+        Fine (global) step [s].
+    max_ratio : int
+        Largest step ratio, >= 1 (1: a single group).
+    max_groups : int
+        Most groups, >= 1.
+
+    Returns
+    -------
+    SubcyclingPlan
+        One group (ratio 1) where nothing is gained.
+
+    >>> p = subcycling_plan(np.array([4.0, 4.0, 4.0, 1.0, 1.0]), 1.0)
+    >>> p.first_plane, p.ratio, p.slabs, p.cost
+    ((0, 3), (4, 1), ((0, 3), (2, 5)), 3.75)
+    """
+    slab_dt = np.asarray(slab_dt, dtype=float)
+    nz = slab_dt.size
+    if not (isinstance(max_ratio, (int, np.integer)) and max_ratio >= 1):
+        raise ValueError(f"max_ratio={max_ratio!r} must be an integer >= 1")
+    if not (isinstance(max_groups, (int, np.integer)) and max_groups >= 1):
+        raise ValueError(f"max_groups={max_groups!r} must be an integer >= 1")
+    if not (dt > 0 and math.isfinite(dt)):
+        raise ValueError(f"dt={dt!r} must be > 0 s")
+    # the top group steps dt whatever its slabs' element bound says (dt_estimate="global" may exceed it);
+    # a coarser group needs ratio x dt within every element bound of its slabs
+    allowed = np.maximum(np.floor(slab_dt / dt * (1.0 + 1e-12)).astype(int), 1)
+    best = SubcyclingPlan((0,), (1,), ((0, nz),), float(nz))
+    for ng in range(2, min(max_groups, nz) + 1):
+        for cut in itertools.combinations(range(1, nz), ng - 1):
+            fp = (0,) + cut
+            slabs = _group_slabs(fp, nz)
+            cap = [min(int(allowed[a:b].min()), int(max_ratio)) for a, b in slabs]
+            # nested chains from the top (ratio 1) down, each a strict multiple of the one above
+            chains = [((1,), float(slabs[-1][1] - slabs[-1][0]))] if cap[-1] >= 1 else []
+            for g in range(ng - 2, -1, -1):
+                n = slabs[g][1] - slabs[g][0]
+                nxt = []
+                for rs, c in chains:
+                    r0 = rs[0]
+                    for r in range(2 * r0, cap[g] + 1, r0):
+                        nxt.append(((r,) + rs, c + n / r))
+                chains = nxt
+            for rs, c in chains:
+                if c < best.cost - 1e-12:
+                    best = SubcyclingPlan(fp, rs, slabs, c)
+    return best
+
+
 def _blocks(nz: int, threads: int) -> NDArray[np.int64]:
     """Slab ranges of the thread blocks (``BLOCKS_PER_THREAD`` per thread)."""
     nb = 1 if threads <= 1 else max(1, min(BLOCKS_PER_THREAD * threads, nz))
@@ -306,6 +415,8 @@ class ExplicitSolver:
         pole: tuple[float, float] | None = None,
         far_field_fraction: float = _ff.COARSE_FRACTION,
         history_dtype: str = "float64",
+        subcycling: str = "off",
+        max_ratio: int = 8,
     ) -> None:
         if boundary not in _BOUNDARIES:
             raise ValueError(f"boundary={boundary!r} must be one of {_BOUNDARIES}")
@@ -317,6 +428,10 @@ class ExplicitSolver:
             raise ValueError(f"bottom={bottom!r} must be 'all' or 'vertical'")
         if dt_estimate not in ("element", "global"):
             raise ValueError(f"dt_estimate={dt_estimate!r} must be 'element' or 'global'")
+        if subcycling not in SUBCYCLING:
+            raise ValueError(f"subcycling={subcycling!r} must be one of {SUBCYCLING}")
+        if not (isinstance(max_ratio, (int, np.integer)) and 1 <= max_ratio <= 64):
+            raise ValueError(f"max_ratio={max_ratio!r} must be an integer in [1, 64]")
         if history_dtype not in ("float64", "float32"):
             raise ValueError(f"history_dtype={history_dtype!r} must be 'float64' or 'float32'")
         if spring_radius is not None and not (spring_radius > 0 and math.isfinite(spring_radius)):
@@ -465,7 +580,13 @@ class ExplicitSolver:
         self.time = 0.0
         self.n_steps = 0
         self._dt = 0.0
+        self._sc = None  # the SubcyclingPlan in use, else None
+        self._sc_phase = 0
+        self.subcycling = subcycling
+        self.max_ratio = int(max_ratio)
         self.dt = self.stable_dt if dt is None else dt
+        if subcycling == "auto":
+            self._setup_subcycling()
         self._reset_energy()
         logger.info(
             "ExplicitSolver: %d elements, boundary=%s, %s, dt=%.3e s (stable %.3e s), %d thread(s), %.1f MiB",
@@ -473,6 +594,78 @@ class ExplicitSolver:
         )
 
     # ------------------------------------------------------------------ setup
+    def _setup_subcycling(self) -> None:
+        """Rate groups for ``subcycling="auto"`` (:func:`subcycling_plan`), planned for the current ``dt``."""
+        if self._ve is not None and not self._ve.fused:
+            logger.info("subcycling: off (viscoelastic branches in the separate form advance in Python each step)")
+            return
+        plan = subcycling_plan(self.safety * self._slab_dt, self._dt, self.max_ratio)
+        if plan.groups == 1:
+            logger.info("subcycling: off (no slab group may take a step of 2 dt)")
+            return
+        nz = self.mesh.shape[0]
+        nnz, nny, nnx = self.mesh.node_shape
+        nthr = self._kblock.size - 1
+        kbs = [a + _blocks(b - a, nthr) for a, b in plan.slabs]
+        self._sc_kbf = np.ascontiguousarray(np.concatenate(kbs), dtype=np.int64)
+        self._sc_kbo = np.cumsum([0] + [k.size for k in kbs]).astype(np.int64)
+        self._sc_ratio = np.array(plan.ratio, dtype=np.int64)
+        self._sc_iplane = np.array([p - 1 for p in plan.first_plane[1:]], dtype=np.int64)
+        self._sc_iu0 = np.zeros((plan.groups - 1, 3, nny, nnx))
+        self._sc_iu1 = np.zeros((plan.groups - 1, 3, nny, nnx))
+        self._sc_phase = 0
+        self._sc = plan
+        self._sc_factors()
+        logger.info("subcycling: %d groups, node planes from %s, steps %s x dt, slabs %s: %.2f of %d slabs per step "
+                    "(x%.2f)", plan.groups, plan.first_plane, plan.ratio, plan.slabs, plan.cost, nz, plan.speedup(nz))
+
+    @property
+    def subcycling_plan(self) -> SubcyclingPlan | None:
+        """The rate groups in use (``subcycling="auto"`` where it pays), else None."""
+        return self._sc
+
+    @property
+    def cycle_phase(self) -> int:
+        """Fine steps taken in the current cycle of the coarsest group (0: all groups synchronised)."""
+        return self._sc_phase
+
+    def _sc_factors(self) -> None:
+        """Update factors of every rate group for the current ``dt``."""
+        R = self._sc_ratio.astype(float)[:, None]
+        h = 0.5 * R * self._dt * self._cz[None, :]
+        den = self._mz[None, :] + h
+        self._sc_qa = np.ascontiguousarray((self._mz[None, :] - h) / den)
+        self._sc_qb = np.ascontiguousarray(R * self._dt / den)
+        if self._ve is not None:
+            tau = np.asarray(self._ve.tau, dtype=float)[None, :]
+            r = R * self._dt / tau
+            self._sc_ha = np.ascontiguousarray(np.exp(-r))
+            self._sc_hb = np.ascontiguousarray(-tau * np.expm1(-r))
+        else:
+            self._sc_ha = np.zeros((R.shape[0], 1))
+            self._sc_hb = np.zeros((R.shape[0], 1))
+
+    def synchronized_u(self) -> NDArray[np.float64]:
+        """Displacement of every node at :attr:`time` [m], (3, nnz, nny, nnx).
+
+        With subcycling, between the coarse groups' steps (:attr:`cycle_phase` > 0)
+        their node planes in :attr:`u` already hold the end of their current step;
+        here they are moved back along the step's linear path (the interpolation
+        the finer groups use). Otherwise (and always at phase 0) this is :attr:`u`
+        itself, not a copy.
+        """
+        if self._sc is None or self._sc_phase == 0:
+            return self.u
+        u = self.u.copy()
+        fp = list(self._sc.first_plane) + [self.mesh.shape[0] + 1]
+        for g, R in enumerate(self._sc.ratio):
+            off = self._sc_phase % R
+            if off == 0:
+                continue
+            top = fp[g + 1] - 1 if g < len(self._sc.ratio) - 1 else fp[g + 1]  # interface plane: already in time
+            u[:, fp[g]:top] -= ((R - off) * self._dt) * self.v[:, fp[g]:top]
+        return u
+
     def _boundary_nodes(self):
         """Node indices ``(k, j, i)`` of the three boundary groups (bottom, y-face rows, x-face nodes)."""
         nnz, nny, nnx = self.mesh.node_shape
@@ -699,6 +892,8 @@ class ExplicitSolver:
         value = float(value)
         if not (value > 0 and math.isfinite(value)):
             raise ValueError(f"dt={value!r} must be > 0 s")
+        if self._sc is not None and self._sc_phase != 0 and value != self._dt:
+            raise ValueError(f"dt can change only between cycles of the subcycled groups (cycle_phase is {self._sc_phase})")
         if value > self.stable_dt * (1.0 + 1e-12):
             raise ValueError(
                 f"dt={value:.6g} s exceeds the stable time step {self.stable_dt:.6g} s "
@@ -715,6 +910,8 @@ class ExplicitSolver:
         self._qb = self._dt / den
         if self._ve is not None:
             self._ve.set_dt(self._dt)
+        if self._sc is not None:
+            self._sc_factors()
 
     @property
     def f_surface(self) -> NDArray[np.float64]:
@@ -813,7 +1010,9 @@ class ExplicitSolver:
         try:
             ve = self._ve
             ff = self._ffc is not None
-            if (ve is None or ve.fused) and not ff:  # fused histories advance inside the step
+            if self._sc is not None:
+                self._sc_run(n, ff)
+            elif (ve is None or ve.fused) and not ff:  # fused histories advance inside the step
                 self._steps(n)
             elif ve is None or ve.fused:
                 for _ in range(n):
@@ -834,6 +1033,34 @@ class ExplicitSolver:
             numba.set_num_threads(prev)
         self.n_steps += n
         self.time += n * self._dt
+
+    def _sc_run(self, n: int, ff: bool) -> None:
+        """``n`` fine steps of the subcycled groups; the far field is evaluated once per coarsest cycle."""
+        if not ff:
+            self._sc_steps(n)
+            return
+        cycle = int(self._sc_ratio[0])
+        left = n
+        while left > 0:
+            if self._sc_phase == 0:
+                self._ff_pre()
+            k = min(left, cycle - self._sc_phase)
+            self._sc_steps(k)
+            left -= k
+            if self._sc_phase == 0:
+                self._ff_post()
+
+    def _sc_steps(self, n: int) -> None:
+        self._sc_phase = int(_k.subcycled_steps(
+            n, self._sc_phase, self._sc_ratio, self._sc_kbf, self._sc_kbo, self._sc_iplane, self._sc_iu0,
+            self._sc_iu1, self._sc_qa, self._sc_qb, self._sc_ha, self._sc_hb,
+            self.u, self.v, self._beta_k, self._ex_r, self._ex_h, self._ey_r, self._ey_h, self._rz, self._hz,
+            self._lam, self._mu, self._c1, self._c2, self._muf, self._mz, self._cz, self._dt,
+            self._fzs, self._fc, self._has_fc, self._inv_mxy, self._mxy, self._emxy, self._emask,
+            self._bot_coef, self._yrow_coef, self._xend_coef, self._chunk_rows, self._bufs,
+            self._zero_plane, self._scratch, self.track_energy, self._eacc, self._wfield, self._use_w,
+            self._ve.kernel_args() if self._ve is not None and self._ve.fused else self._no_hist,
+        ))
 
     def _steps(self, n: int) -> None:
         _k.explicit_steps(
@@ -862,6 +1089,7 @@ class ExplicitSolver:
         u0 = np.asarray(u0, dtype=float)
         if u0.shape != self.u.shape:
             raise ValueError(f"u0 must have shape {self.u.shape}, got {u0.shape}")
+        self._sc_phase = 0
         self.u[...] = u0
         self.v[...] = 0.0
         if self._ve is not None:
@@ -910,7 +1138,12 @@ class ExplicitSolver:
             **({} if self._ve is None else self._ve.get_state()),
             **({} if self._ffc is None else {"ff_fb0": self._ff_fb0.copy(), "ff_u_prev": self._ff_ub_prev.copy(),
                                              "ff_work": self._ff_work.copy(), "ff_pole": self._ff_pole.copy()}),
+            **({} if self._sc is None else {"sc_phase": np.array(self._sc_phase), "sc_plan": self._sc_signature(),
+                                            "sc_iu0": self._sc_iu0.copy(), "sc_iu1": self._sc_iu1.copy()}),
         }
+
+    def _sc_signature(self) -> NDArray[np.int64]:
+        return np.array(list(self._sc.first_plane) + list(self._sc.ratio), dtype=np.int64)
 
     def set_state(self, state: dict[str, NDArray]) -> None:
         """Restore a state from :meth:`get_state` (same mesh and settings)."""
@@ -919,11 +1152,21 @@ class ExplicitSolver:
                 raise ValueError(f"state[{key!r}] has shape {state[key].shape}, expected {self.u.shape}")
         self.u[...] = state["u"]
         self.v[...] = state["v"]
+        if (self._sc is None) != ("sc_phase" not in state) or (
+                self._sc is not None and not np.array_equal(state["sc_plan"], self._sc_signature())):
+            have = "none" if self._sc is None else self._sc_signature().tolist()
+            raise ValueError(f"state was saved with subcycling groups {state['sc_plan'].tolist() if 'sc_plan' in state else 'none'}"
+                             f", this solver has {have}")
         self.time = float(state["time"])
         self.n_steps = int(state["n_steps"])
         dt = float(state["dt"])
+        self._sc_phase = 0
         if dt != self._dt:
             self.dt = dt
+        if self._sc is not None:
+            self._sc_phase = int(state["sc_phase"])
+            self._sc_iu0[...] = state["sc_iu0"]
+            self._sc_iu1[...] = state["sc_iu1"]
         self._fzs[:] = state["f_surface"]
         if self._ve is not None:
             if "ve_Q" not in state:
@@ -958,16 +1201,18 @@ class ExplicitSolver:
         """``1/2 u_{n+1} . K u_n`` (+ springs), the strain energy paired as the scheme conserves it [J].
 
         ``u_n = u_{n+1} - dt v_{n+1/2}``; ``K u_n`` comes from the kernel with
-        ``beta = -dt`` (no extra displacement array).
+        ``beta = -dt`` (no extra displacement array). With subcycling ``u_{n+1}``
+        is :meth:`synchronized_u` and ``dt`` the fine step.
         """
-        f = np.empty_like(self.u)
-        _k.internal_forces(self.u, self.v, np.full(self.mesh.shape[0], -self._dt), self._ex_r, self._ex_h, self._ey_r,
+        u = self.synchronized_u()
+        f = np.empty_like(u)
+        _k.internal_forces(u, self.v, np.full(self.mesh.shape[0], -self._dt), self._ex_r, self._ex_h, self._ey_r,
                            self._ey_h, self._rz, self._hz, self._lam, self._mu, self._c1, self._c2, self._muf, f)
-        se = 0.5 * float(np.vdot(self.u, f))
+        se = 0.5 * float(np.vdot(u, f))
         del f
         if self.springs:
             for (k, j, i), g in zip(self._boundary_nodes(), self._group_views(), strict=True):
-                u1 = self.u[:, k, j, i]
+                u1 = u[:, k, j, i]
                 d1 = u1 - g[4]
                 d0 = u1 - self._dt * self.v[:, k, j, i] - g[4]
                 se += 0.5 * float(np.sum(g[2] * d1 * d0))

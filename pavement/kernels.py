@@ -99,6 +99,8 @@ __all__ = [
     "xend_update",
     "plane_update",
     "history_rows",
+    "subcycled_steps",
+    "interface_planes",
 ]
 
 # Safe fast-math: contraction to FMA, no signed zeros, reciprocal allowed.
@@ -1052,3 +1054,123 @@ def explicit_steps(nsteps, u, v, beta, ex_r, ex_h, ey_r, ey_h, rz, hz, lam, mu, 
                           fzs, fzero, fc, has_fc, inv_mxy, mxy, emxy, emask, bot_coef, yrow_coef, xend_coef,
                           track, eacc, scratch[b], hist)
     return nsteps
+
+
+@njit(cache=True)
+def interface_planes(u, v, phase, ratio, iplane, iu0, iu1, dtf):
+    """Set each rate interface's coarse-side plane to its value at fine step ``phase`` of the cycle.
+
+    Group ``g`` (coarsest first) steps every ``ratio[g]`` fine steps; the top
+    node plane ``iplane[g]`` of group ``g`` is read, not updated, by group
+    ``g + 1`` above. Between its own steps it moves linearly in time
+    (Belytschko-Yen-Mullen): ``u0 + off dtf v`` with ``off = phase mod
+    ratio[g]``, ``u0 = iu0[g]`` its displacement at the start of the group's
+    step and ``v`` its mid-step velocity; at ``off = 0`` it is the group's own
+    ``u_{n+1}`` (``iu1[g]``, exactly).
+
+    Parameters
+    ----------
+    u, v : ndarray (3, nnz, nny, nnx)
+        Displacement [m] (interface planes overwritten) and velocity [m/s].
+    phase : int
+        Fine steps since the start of the coarsest group's step.
+    ratio : ndarray of int (G,)
+        Step ratios of the groups to the fine step, coarsest first.
+    iplane : ndarray of int (G - 1,)
+    iu0, iu1 : ndarray (G - 1, 3, nny, nnx)
+        Interface plane displacement at the start and the end of the coarse group's step [m].
+    dtf : float
+        Fine time step [s].
+    """
+    nny = u.shape[2]
+    nnx = u.shape[3]
+    for g in range(iplane.size):
+        c = iplane[g]
+        off = phase % ratio[g]
+        s = off * dtf
+        for d in range(3):
+            for j in range(nny):
+                for i in range(nnx):
+                    if off == 0:
+                        u[d, c, j, i] = iu1[g, d, j, i]
+                    else:
+                        u[d, c, j, i] = iu0[g, d, j, i] + s * v[d, c, j, i]
+
+
+@njit(cache=True)
+def subcycled_steps(nsteps, phase, ratio, kbf, kbo, iplane, iu0, iu1, qa_all, qb_all, ha_all, hb_all,
+                    u, v, beta, ex_r, ex_h, ey_r, ey_h, rz, hz, lam, mu, c1, c2, muf,
+                    mz, cz, dtf, fzs, fc, has_fc, inv_mxy, mxy, emxy, emask,
+                    bot_coef, yrow_coef, xend_coef, chunk_rows, bufs, zero_plane, scratch, track, eacc,
+                    w, use_w, hist):
+    """``nsteps`` fine steps of multi-time-step (subcycled) central differences; returns the new phase.
+
+    The element slabs form ``G`` groups of contiguous slab ranges, coarsest
+    (bottom) first; group ``g`` advances its node planes with step
+    ``ratio[g] dtf`` (integer ratios, each a multiple of the next). Nodal
+    partition (Belytschko, Yen & Mullen 1979): every node plane belongs to one
+    group; a group computes every element slab touching its planes, so the
+    slab below its lowest plane (the interface slab) is computed by both
+    groups. A coarse group steps first, from a state where all groups are
+    synchronised; the finer group above then takes its substeps with the
+    coarse interface plane moving linearly in time between the coarse
+    group's ``u_n`` and ``u_{n+1}`` (:func:`interface_planes`). The whole
+    cycle runs here (no Python per substep); each group step is one
+    :func:`explicit_steps` step on the group's slab range with its own
+    update factors and branch-history coefficients, so damping, boundaries,
+    energy increments and thread-count independence are those of the
+    single-rate step.
+
+    Parameters
+    ----------
+    nsteps : int
+        Fine steps to take.
+    phase : int
+        Fine steps already taken in the current cycle (``0 <= phase < ratio[0]``).
+    ratio : ndarray of int (G,)
+    kbf, kbo : ndarray of int
+        Thread-block slab boundaries of all groups, concatenated; group ``g``'s
+        are ``kbf[kbo[g]:kbo[g + 1]]`` (the ``kblock`` of :func:`explicit_steps`).
+    iplane, iu0, iu1 :
+        Rate interfaces (see :func:`interface_planes`).
+    qa_all, qb_all : ndarray (G, nnz)
+        Plane update factors of each group's step (see :func:`plane_update`).
+    ha_all, hb_all : ndarray (G, m)
+        Branch-history factors of each group's step (see :func:`history_rows`).
+    dtf : float
+        Fine time step [s].
+    others
+        As :func:`explicit_steps` (``hist``: its ``ha``, ``hb`` are replaced per group).
+    """
+    G = ratio.size
+    nny = u.shape[2]
+    nnx = u.shape[3]
+    has_h, hq, ha0, hb0, hg, hka, hbeta, hc, hw = hist
+    for _n in range(nsteps):
+        for g in range(G):
+            R = ratio[g]
+            if phase % R != 0:
+                continue
+            top = g < G - 1
+            if top:
+                c = iplane[g]
+                for d in range(3):
+                    for j in range(nny):
+                        for i in range(nnx):
+                            iu0[g, d, j, i] = u[d, c, j, i]
+            explicit_steps(1, u, v, beta, ex_r, ex_h, ey_r, ey_h, rz, hz, lam, mu, c1, c2, muf,
+                           qa_all[g], qb_all[g], mz, cz, R * dtf, fzs, fc, has_fc, inv_mxy, mxy, emxy, emask,
+                           bot_coef, yrow_coef, xend_coef, kbf[kbo[g]:kbo[g + 1]], chunk_rows, bufs, zero_plane,
+                           scratch, track, eacc, w, use_w, (has_h, hq, ha_all[g], hb_all[g], hg, hka, hbeta, hc, hw))
+            if top:
+                c = iplane[g]
+                for d in range(3):
+                    for j in range(nny):
+                        for i in range(nnx):
+                            iu1[g, d, j, i] = u[d, c, j, i]
+                            u[d, c, j, i] = iu0[g, d, j, i]
+        phase += 1
+        if phase == ratio[0]:
+            phase = 0
+        interface_planes(u, v, phase, ratio, iplane, iu0, iu1, dtf)
+    return phase
