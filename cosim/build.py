@@ -318,6 +318,7 @@ def build_simulation(scn: Scenario, *, check_memory: bool = True, static_analysi
                               formulation=scn.solver.formulation,
                               safety=scn.solver.safety, dt=None, threads=threads, track_energy=True, pole=pole,
                               dt_estimate=scn.solver.dt_estimate,
+                              subcycling=scn.solver.subcycling, max_ratio=scn.solver.max_ratio,
                               # band-damping histories in single precision: half the memory of 3 mechanisms
                               history_dtype=history_dtype)
     stable = pavement.stable_dt  # the one stable step: the solver's own (its boundary springs included)

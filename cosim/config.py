@@ -64,6 +64,8 @@ Schema (SI units; defaults in brackets; "req." = required)
       formulation = "incompatible" | "full", energy_every = 100, health_every = 100 (steps, 0 => off),
       dt_estimate = "element" (rigorous element bound) | "global" (the mesh's omega_max by Lanczos, +1 % margin:
                     a 1.3-1.4x longer step on large meshes; pavement.explicit.ExplicitSolver)
+      subcycling = "off" | "auto" (multi-time-stepping: groups of z-slabs take integer multiples of dt,
+                   pavement.explicit.subcycling_plan), max_ratio = 4 (1..64; largest multiple)
     [vehicle]
       kind = "exudyn" | "fmu" | "quarter_car";  model = "truck" | "half_truck" | "quarter_car" (exudyn)
       preset = "eq1168g1";  load = "standard" | "overload"
@@ -515,6 +517,8 @@ class SolverConfig:
     energy_every: int = spec_field(Num(integer=True, lo=0), 100)
     health_every: int = spec_field(Num(integer=True, lo=0), 100)
     dt_estimate: str = spec_field(Choice(("element", "global")), "element")
+    subcycling: str = spec_field(Choice(("off", "auto")), "off")
+    max_ratio: int = spec_field(Num(integer=True, lo=1, hi=64), 4)
 
 
 @dataclass(frozen=True)

@@ -645,6 +645,15 @@ class ExplicitSolver:
             self._sc_ha = np.zeros((R.shape[0], 1))
             self._sc_hb = np.zeros((R.shape[0], 1))
 
+    def plane_dt(self) -> NDArray[np.float64]:
+        """Time step of each node plane [s], (nnz,): ``dt`` times its rate group's ratio."""
+        out = np.full(self.mesh.node_shape[0], self._dt)
+        if self._sc is not None:
+            fp = list(self._sc.first_plane) + [out.size]
+            for g, R in enumerate(self._sc.ratio):
+                out[fp[g]:fp[g + 1]] = R * self._dt
+        return out
+
     def synchronized_u(self) -> NDArray[np.float64]:
         """Displacement of every node at :attr:`time` [m], (3, nnz, nny, nnx).
 
@@ -1202,19 +1211,27 @@ class ExplicitSolver:
 
         ``u_n = u_{n+1} - dt v_{n+1/2}``; ``K u_n`` comes from the kernel with
         ``beta = -dt`` (no extra displacement array). With subcycling ``u_{n+1}``
-        is :meth:`synchronized_u` and ``dt`` the fine step.
+        is :meth:`synchronized_u` and each node plane pairs with its group's step
+        (``u_n = u_{n+1} - R_g dt v``, one transient field).
         """
         u = self.synchronized_u()
         f = np.empty_like(u)
-        _k.internal_forces(u, self.v, np.full(self.mesh.shape[0], -self._dt), self._ex_r, self._ex_h, self._ey_r,
-                           self._ey_h, self._rz, self._hz, self._lam, self._mu, self._c1, self._c2, self._muf, f)
+        dtp = self.plane_dt()
+        if self._sc is None:
+            _k.internal_forces(u, self.v, np.full(self.mesh.shape[0], -self._dt), self._ex_r, self._ex_h, self._ey_r,
+                               self._ey_h, self._rz, self._hz, self._lam, self._mu, self._c1, self._c2, self._muf, f)
+        else:
+            up = u - dtp[None, :, None, None] * self.v
+            _k.internal_forces(up, up, self._beta0, self._ex_r, self._ex_h, self._ey_r, self._ey_h, self._rz, self._hz,
+                               self._lam, self._mu, self._c1, self._c2, self._muf, f)
+            del up
         se = 0.5 * float(np.vdot(u, f))
         del f
         if self.springs:
             for (k, j, i), g in zip(self._boundary_nodes(), self._group_views(), strict=True):
                 u1 = u[:, k, j, i]
                 d1 = u1 - g[4]
-                d0 = u1 - self._dt * self.v[:, k, j, i] - g[4]
+                d0 = u1 - dtp[k] * self.v[:, k, j, i] - g[4]
                 se += 0.5 * float(np.sum(g[2] * d1 * d0))
         return se
 
