@@ -13,7 +13,13 @@ rounds (every case sees the same machine load):
                (its ``beta K`` term shortens the stable step ~5x);
 * ``none``     undamped, for the cost of the damping itself;
 * ``band_global`` the default damping with ``solver.dt_estimate = "global"``
-               (the mesh's own highest frequency instead of the element bound).
+               (the mesh's own highest frequency instead of the element bound);
+* ``band_sc2``, ``band_sc4``, ``band_sc6`` the default damping with
+               multi-time-stepping (``solver.subcycling = "auto"``, ``max_ratio`` 2, 4, 6).
+
+Element-steps/s count the work actually done: with subcycling a fine step
+computes ``plan.cost`` of the ``nz`` element slabs (each coarse slab once per
+its group's step), so it is ``elements x cost / nz`` element-steps.
 
 For each it prints the time step, wall time, coupled steps/s, pavement
 element-steps/s, the time split, the bytes per element (the solver's arrays;
@@ -63,6 +69,9 @@ CASES = {
     "band_global": {"pavement.damping": "band", "solver.dt_estimate": "global"},
     "rayleigh": {"pavement.damping": "rayleigh"},
     "none": {"pavement.damping_ratio": 0.0},
+    "band_sc2": {"pavement.damping": "band", "solver.subcycling": "auto", "solver.max_ratio": 2},
+    "band_sc4": {"pavement.damping": "band", "solver.subcycling": "auto", "solver.max_ratio": 4},
+    "band_sc6": {"pavement.damping": "band", "solver.subcycling": "auto", "solver.max_ratio": 6},
 }
 
 
@@ -107,6 +116,7 @@ def build_case(name: str, threads: int, warmup: int):
         "solver_B": sim.pavement.memory_bytes() / n_el, "traced_B": traced / n_el, "traced_peak_B": traced_peak / n_el,
         "rss_MiB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
         "fused": None if sim.pavement.viscoelastic is None else sim.pavement.viscoelastic.describe(),
+        "plan": sim.pavement.subcycling_plan, "nz": sim.mesh.shape[0],
         "steps": 0, "wall_s": 0.0, "rounds": [], "timers": {k: 0.0 for k in c.timers},
     }
     return sim, info
@@ -132,8 +142,10 @@ def finish(sim, info: dict) -> dict:
     n_el = info["elements"]
     tm = info["timers"]
     info["per_step_s"] = info["wall_s"] / info["steps"]
-    info["element_steps_per_s"] = n_el * info["steps"] / tm["pavement"]
-    info["coupled_element_steps_per_s"] = n_el * info["steps"] / info["wall_s"]
+    work = n_el if info["plan"] is None else n_el * info["plan"].cost / info["nz"]  # element-steps per fine step
+    info["work_per_step"] = work
+    info["element_steps_per_s"] = work * info["steps"] / tm["pavement"]
+    info["coupled_element_steps_per_s"] = work * info["steps"] / info["wall_s"]
     info["crossing_steps"] = math.ceil(CROSSING_S / info["dt"])
     info["projection_s"] = info["crossing_steps"] * info["per_step_s"]
     info["best_projection_s"] = info["crossing_steps"] * min(info["rounds"])
@@ -145,6 +157,10 @@ def report(m: dict) -> None:
     tot = m["wall_s"]
     print(f"\n[{m['name']}] {m['elements']} elements, dt = {m['dt']:.4g} s, {m['threads']} thread(s), "
           f"build {m['build_s']:.1f} s; {m['fused'] or 'no branch histories'}")
+    if m["plan"] is not None:
+        p = m["plan"]
+        print(f"  subcycling: groups from node planes {p.first_plane}, steps {p.ratio} x dt, slabs {p.slabs}: "
+              f"{p.cost:.2f} of {m['nz']} slabs per step (x{m['nz'] / p.cost:.2f} fewer element-steps)")
     print(f"  {m['steps']} coupled steps in {len(m['rounds'])} rounds: {tot:.2f} s wall = {1e3 * m['per_step_s']:.2f} ms/step"
           f" (rounds {', '.join(f'{1e3 * r:.1f}' for r in m['rounds'])} ms)")
     print(f"  pavement {m['element_steps_per_s'] / 1e6:.1f} M element-steps/s; coupled step "
@@ -177,8 +193,8 @@ def main(argv=None) -> int:
     ap.add_argument("--warmup", type=int, default=20, help="untimed steps first (default 20)")
     ap.add_argument("--rounds", type=int, default=5, help="interleaved timing rounds over the cases (default 5)")
     ap.add_argument("--threads", type=int, default=0, help="pavement threads (0: all cores)")
-    ap.add_argument("--cases", default="band,rayleigh,none,band_global",
-                    help="comma-separated subset of band,rayleigh,none,band_global")
+    ap.add_argument("--cases", default="band,rayleigh,none,band_global,band_sc4",
+                    help="comma-separated subset of " + ",".join(CASES))
     ap.add_argument("--full", action="store_true", help="run the whole crossing (default damping) instead")
     ap.add_argument("--out", default="model3-run", help="output folder of --full")
     a = ap.parse_args(argv)
@@ -202,7 +218,7 @@ def main(argv=None) -> int:
     if "band" in res:
         b = res["band"]
         print("\nsummary (same process, same machine state as printed above):")
-        for other in ("rayleigh", "none", "band_global"):
+        for other in ("rayleigh", "none", "band_global", "band_sc2", "band_sc4", "band_sc6"):
             if other in res:
                 o = res[other]
                 ratios = sorted(rb / ro for rb, ro in zip(b["rounds"], o["rounds"], strict=True))
@@ -210,7 +226,7 @@ def main(argv=None) -> int:
                       f" median x{ratios[len(ratios) // 2]:.3f}, range {ratios[0]:.3f}-{ratios[-1]:.3f}), "
                       f"x{o['element_steps_per_s'] / b['element_steps_per_s']:.3f} (pavement step); dt x"
                       f"{b['dt'] / o['dt']:.3f}; crossing {b['projection_s'] / 60:.1f} min vs {o['projection_s'] / 60:.1f} min"
-                      f" (x{o['projection_s'] / b['projection_s']:.2f} faster)")
+                      f" (other / band x{o['projection_s'] / b['projection_s']:.2f})")
     return 0
 
 

@@ -289,7 +289,8 @@ def build_simulation(scn: Scenario, *, check_memory: bool = True, static_analysi
     mesh = scn.pavement.build_mesh()
     layers = scn.pavement.build_layers()
     history_dtype = "float32" if scn.pavement.damping == "band" else "float64"
-    need = ExplicitSolver.estimate_memory(mesh, layers=layers, history_dtype=history_dtype)
+    need = ExplicitSolver.estimate_memory(mesh, layers=layers, history_dtype=history_dtype,
+                                          subcycling=scn.solver.subcycling)
     have = available_memory()
     logger.info("mesh: %d elements, %d nodes, %g x %g x %g m; explicit solver memory estimate %.1f MiB", mesh.n_elements,
                 mesh.n_nodes, mesh.bounds[0][1] - mesh.bounds[0][0], mesh.bounds[1][1] - mesh.bounds[1][0], mesh.depth,

@@ -54,6 +54,27 @@ branches on the elastic layers: it damps without shortening the step as
 ``beta K`` does. A run starts fully relaxed (zero histories), so its
 initial static state is the one of the long-term moduli.
 
+Multi-time-stepping (``subcycling="auto"``)
+------------------------------------------
+The thin stiff asphalt slabs set ``dt``; the soil slabs below could take
+several times longer steps. :func:`subcycling_plan` splits the z-slabs into
+up to :data:`MAX_GROUPS` contiguous rate groups (coarsest at the bottom) whose
+steps are integer multiples of ``dt`` (each a multiple of the next, at most
+``max_ratio``) within every element bound of the group's slabs, and picks the
+cheapest. Interface: nodal partition of Belytschko, Yen & Mullen (1979), the
+interface node plane in the finer group; the finer group computes the slab
+below its lowest plane too, with the coarse plane under it moving linearly
+in time over the coarse step (:func:`pavement.kernels.subcycled_steps`; the
+whole cycle runs in the compiled kernel). Between a coarse group's steps its
+planes in :attr:`ExplicitSolver.u` hold the end of its current step
+(:meth:`ExplicitSolver.synchronized_u` gives every node at :attr:`time`). The
+far field is evaluated once per coarsest cycle. The scheme is not
+unconditionally energy-stable: undamped, it is weakly unstable at some
+ratios (measured in docs/subcycling.md: ratio 7 on the tiny mesh grows the
+energy 4x in 10^5 steps, ratio 4 close to its bound 1.2x; ratios 2-3 stayed
+within 0.4 %), so it is off by default and ``max_ratio`` defaults to 4 in the
+scenarios.
+
 Energies
 --------
 ABAQUS-like, see :meth:`ExplicitSolver.energies`. The path integrals are
@@ -385,6 +406,12 @@ class ExplicitSolver:
         :mod:`pavement.damping`, is such branches). ``"float32"`` halves their
         memory and traffic and rounds the branch terms to 6e-8 relative; the
         arithmetic stays double. Results are deterministic either way.
+    subcycling : {"off", "auto"}
+        Multi-time-stepping by rate groups of z-slabs (module docstring), planned
+        for the initial ``dt``; "auto" falls back to one rate where nothing is
+        gained or the viscoelastic branches are in the separate form.
+    max_ratio : int
+        Largest step ratio of a group, 1..64.
 
     Attributes
     ----------
@@ -416,7 +443,7 @@ class ExplicitSolver:
         far_field_fraction: float = _ff.COARSE_FRACTION,
         history_dtype: str = "float64",
         subcycling: str = "off",
-        max_ratio: int = 8,
+        max_ratio: int = 4,
     ) -> None:
         if boundary not in _BOUNDARIES:
             raise ValueError(f"boundary={boundary!r} must be one of {_BOUNDARIES}")
@@ -1375,13 +1402,14 @@ class ExplicitSolver:
 
     @staticmethod
     def estimate_memory(mesh: LayeredMesh, threads: int | None = None, layers: Sequence[Layer] | None = None,
-                        history_dtype: str = "float64") -> int:
+                        history_dtype: str = "float64", subcycling: str = "off") -> int:
         """Bytes :class:`ExplicitSolver` will allocate for ``mesh`` (without ``f_ext``).
 
         With ``layers`` given, viscoelastic layers (and band damping) add their
         branch histories and one full nodal field: the fused branch field (both
         in ``history_dtype``) or, in the separate form, the branch-force array
         and the combined histories, forces and old velocities of the region.
+        ``subcycling="auto"`` adds the interface planes of :data:`MAX_GROUPS` groups (an upper bound).
         """
         nz, ny, nx = mesh.shape
         nnz, nny, nnx = mesh.node_shape
@@ -1399,6 +1427,8 @@ class ExplicitSolver:
             + 15 * (npl + nnz * 2 * nnx + nnz * nny * 2)  # boundary coefficients
             + 16 * nz + 6 * nnz + nnx + nny + 4 * nnz + 3  # slab/plane constants, tributary lengths, energies
         )
+        if subcycling == "auto":
+            b += 8 * 2 * (MAX_GROUPS - 1) * 3 * npl  # interface planes at the start and end of the coarse steps
         region = None if layers is None else viscoelastic_slabs(mesh, layers)
         if region is not None:
             tau, g, g_inf = region_weights(mesh, layers)

@@ -267,3 +267,43 @@ def test_validation():
         override(load_builtin("demo"), {"solver.subcycling": "sometimes"})
     with pytest.raises(ScenarioError, match="solver.max_ratio"):
         override(load_builtin("demo"), {"solver.max_ratio": 0})
+
+
+# ---------------------------------------------------------------------------
+# the coupled demo
+# ---------------------------------------------------------------------------
+def demo_probe_differences(tmp_path, max_ratio=4):
+    """Run the built-in demo single-rate and subcycled; peak-normalised max difference of every probe history,
+    the plan and the largest energy balance error of the subcycled run."""
+    import xarray as xr
+
+    from cosim.build import build_simulation
+    from cosim.config import load_builtin, override
+    from cosim.jobs import run_scenario
+
+    base = load_builtin("demo")
+    out = {}
+    for sc in ("off", "auto"):
+        scn = override(base, {"solver.subcycling": sc, "solver.max_ratio": max_ratio, "output.snapshot_times": []})
+        run_scenario(scn, tmp_path / sc, progress=False)
+        with xr.open_dataset(tmp_path / sc / "results.nc") as ds:
+            out[sc] = ds.load()
+    plan = build_simulation(override(base, {"solver.subcycling": "auto", "solver.max_ratio": max_ratio,
+                                            "static.enabled": False})).pavement.subcycling_plan
+    diffs = {}
+    for p in base.probes:
+        x, y = np.asarray(out["off"][p.name].values, float), np.asarray(out["auto"][p.name].values, float)
+        diffs[p.name] = float(np.max(np.abs(y - x)) / np.max(np.abs(x)))
+    bal = float(np.nanmax(np.abs(out["auto"].energy_balance_error_rel.values)))
+    return diffs, plan, bal
+
+
+@pytest.mark.slow
+def test_coupled_demo_probes_match_single_rate(tmp_path):
+    """The built-in demo (truck at 60 km/h, band damping, far field) subcycled (ratio 3 below the base) against
+    the single-rate run: every probe history within 0.5 % (peak-normalised, the issue's tolerance) and the
+    energy balance within 1 %."""
+    diffs, plan, bal = demo_probe_differences(tmp_path)
+    assert plan is not None and plan.ratio[0] > 1
+    assert max(diffs.values()) < 0.005, diffs
+    assert bal < 0.01
