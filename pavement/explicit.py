@@ -259,12 +259,16 @@ class SubcyclingPlan:
         Element slabs ``[a, b)`` each group computes: those touching its planes.
     cost : float
         Element slabs computed per fine step (the single-rate step computes ``nz``).
+    span : float
+        Slabs per fine step on the busiest thread (a group's slabs are split into
+        ``threads`` contiguous blocks): the wall-time measure the plan minimises.
     """
 
     first_plane: tuple[int, ...]
     ratio: tuple[int, ...]
     slabs: tuple[tuple[int, int], ...]
     cost: float
+    span: float = 0.0
 
     @property
     def groups(self) -> int:
@@ -280,7 +284,14 @@ def _group_slabs(first_plane: Sequence[int], nz: int) -> tuple[tuple[int, int], 
     return tuple((max(p - 1, 0), e) for p, e in zip(first_plane, ends, strict=True))
 
 
-def subcycling_plan(slab_dt: NDArray, dt: float, max_ratio: int = 8, max_groups: int = MAX_GROUPS) -> SubcyclingPlan:
+def _span(n: int, threads: int) -> int:
+    """Slabs of the busiest of ``threads`` blocks of ``n`` slabs (:func:`_blocks`)."""
+    kb = _blocks(n, threads)
+    return int(np.diff(kb).max())
+
+
+def subcycling_plan(slab_dt: NDArray, dt: float, max_ratio: int = 8, max_groups: int = MAX_GROUPS,
+                    threads: int = 1) -> SubcyclingPlan:
     """The cheapest partition of the element slabs into rate groups.
 
     Group ``g`` may step ``ratio[g] dt`` where that does not exceed the
@@ -289,7 +300,9 @@ def subcycling_plan(slab_dt: NDArray, dt: float, max_ratio: int = 8, max_groups:
     above (nested cycles), at most ``max_ratio``, and decrease upwards
     (the interface plane belongs to the finer, upper group). Exhaustive over
     the interface planes (at most ``max_groups - 1`` of them) and the nested
-    ratio chains; the cost counts the interface slabs twice.
+    ratio chains; it minimises the slabs per fine step of the busiest thread
+    (each group is split into ``threads`` blocks), then the total (the
+    interface slabs count twice).
 
     Parameters
     ----------
@@ -301,6 +314,8 @@ def subcycling_plan(slab_dt: NDArray, dt: float, max_ratio: int = 8, max_groups:
         Largest step ratio, >= 1 (1: a single group).
     max_groups : int
         Most groups, >= 1.
+    threads : int
+        Thread blocks per group (>= 1).
 
     Returns
     -------
@@ -310,6 +325,8 @@ def subcycling_plan(slab_dt: NDArray, dt: float, max_ratio: int = 8, max_groups:
     >>> p = subcycling_plan(np.array([4.0, 4.0, 4.0, 1.0, 1.0]), 1.0)
     >>> p.first_plane, p.ratio, p.slabs, p.cost
     ((0, 3), (4, 1), ((0, 3), (2, 5)), 3.75)
+    >>> subcycling_plan(np.array([4.0, 4.0, 4.0, 1.0, 1.0]), 1.0, threads=2).span
+    2.25
     """
     slab_dt = np.asarray(slab_dt, dtype=float)
     nz = slab_dt.size
@@ -322,25 +339,29 @@ def subcycling_plan(slab_dt: NDArray, dt: float, max_ratio: int = 8, max_groups:
     # the top group steps dt whatever its slabs' element bound says (dt_estimate="global" may exceed it);
     # a coarser group needs ratio x dt within every element bound of its slabs
     allowed = np.maximum(np.floor(slab_dt / dt * (1.0 + 1e-12)).astype(int), 1)
-    best = SubcyclingPlan((0,), (1,), ((0, nz),), float(nz))
+    if not (isinstance(threads, (int, np.integer)) and threads >= 1):
+        raise ValueError(f"threads={threads!r} must be an integer >= 1")
+    best = SubcyclingPlan((0,), (1,), ((0, nz),), float(nz), float(_span(nz, threads)))
     for ng in range(2, min(max_groups, nz) + 1):
         for cut in itertools.combinations(range(1, nz), ng - 1):
             fp = (0,) + cut
             slabs = _group_slabs(fp, nz)
             cap = [min(int(allowed[a:b].min()), int(max_ratio)) for a, b in slabs]
             # nested chains from the top (ratio 1) down, each a strict multiple of the one above
-            chains = [((1,), float(slabs[-1][1] - slabs[-1][0]))] if cap[-1] >= 1 else []
+            n_top = slabs[-1][1] - slabs[-1][0]
+            chains = [((1,), float(n_top), float(_span(n_top, threads)))] if cap[-1] >= 1 else []
             for g in range(ng - 2, -1, -1):
                 n = slabs[g][1] - slabs[g][0]
+                sp = _span(n, threads)
                 nxt = []
-                for rs, c in chains:
+                for rs, c, w in chains:
                     r0 = rs[0]
                     for r in range(2 * r0, cap[g] + 1, r0):
-                        nxt.append(((r,) + rs, c + n / r))
+                        nxt.append(((r,) + rs, c + n / r, w + sp / r))
                 chains = nxt
-            for rs, c in chains:
-                if c < best.cost - 1e-12:
-                    best = SubcyclingPlan(fp, rs, slabs, c)
+            for rs, c, w in chains:
+                if w < best.span - 1e-12 or (abs(w - best.span) <= 1e-12 and c < best.cost - 1e-12):
+                    best = SubcyclingPlan(fp, rs, slabs, c, w)
     return best
 
 
@@ -626,13 +647,13 @@ class ExplicitSolver:
         if self._ve is not None and not self._ve.fused:
             logger.info("subcycling: off (viscoelastic branches in the separate form advance in Python each step)")
             return
-        plan = subcycling_plan(self.safety * self._slab_dt, self._dt, self.max_ratio)
+        nthr = self._kblock.size - 1
+        plan = subcycling_plan(self.safety * self._slab_dt, self._dt, self.max_ratio, threads=nthr)
         if plan.groups == 1:
             logger.info("subcycling: off (no slab group may take a step of 2 dt)")
             return
         nz = self.mesh.shape[0]
         nnz, nny, nnx = self.mesh.node_shape
-        nthr = self._kblock.size - 1
         kbs = [a + _blocks(b - a, nthr) for a, b in plan.slabs]
         self._sc_kbf = np.ascontiguousarray(np.concatenate(kbs), dtype=np.int64)
         self._sc_kbo = np.cumsum([0] + [k.size for k in kbs]).astype(np.int64)

@@ -67,12 +67,17 @@ def test_plan_is_cheapest_and_feasible():
 
 def test_model3_plan_numbers():
     """The Model 3 slab steps (far field included, as measured on the built scenario) give 3 groups at
-    ratios 4/2/1 with the default max_ratio, 9.5 of 16 slabs per step (1.68x fewer element-steps)."""
+    ratios 4/2/1 with the default max_ratio, 9.5 of 16 slabs per step on one thread (1.68x fewer
+    element-steps)."""
     slab_dt = 0.9 * np.array([1.755e-04, 1.754e-04, 1.748e-04, 1.748e-04, 1.747e-04, 1.742e-04, 1.734e-04, 1.722e-04,
                               6.143e-05, 5.785e-05, 5.619e-05, 5.396e-05, 4.776e-05, 3.782e-05, 3.142e-05, 2.574e-05])
     p = subcycling_plan(slab_dt, float(slab_dt.min()), max_ratio=4)
     assert p.first_plane == (0, 8, 12) and p.ratio == (4, 2, 1)
     assert p.slabs == ((0, 8), (7, 12), (11, 16)) and p.cost == pytest.approx(9.5)
+    # on 2 threads each group splits into 2 slab blocks: the plan balances them (5 slabs on the busiest thread
+    # per fine step instead of 5.5; the single-rate step has 8)
+    p2 = subcycling_plan(slab_dt, float(slab_dt.min()), max_ratio=4, threads=2)
+    assert p2.first_plane == (0, 8, 11) and p2.ratio == (4, 2, 1) and p2.span == pytest.approx(5.0)
 
 
 # ---------------------------------------------------------------------------
