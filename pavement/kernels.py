@@ -1102,6 +1102,24 @@ def interface_planes(u, v, phase, ratio, iplane, iu0, iu1, dtf):
 
 
 @njit(cache=True)
+def _plane_to(u, c, dst):
+    """``dst[:] = u[:, c]`` (one node plane, (3, nny, nnx))."""
+    for d in range(3):
+        for j in range(u.shape[2]):
+            for i in range(u.shape[3]):
+                dst[d, j, i] = u[d, c, j, i]
+
+
+@njit(cache=True)
+def _plane_from(u, c, src):
+    """``u[:, c] = src`` (one node plane, (3, nny, nnx))."""
+    for d in range(3):
+        for j in range(u.shape[2]):
+            for i in range(u.shape[3]):
+                u[d, c, j, i] = src[d, j, i]
+
+
+@njit(cache=True)
 def subcycled_steps(nsteps, phase, ratio, kbf, kbo, iplane, iu0, iu1, qa_all, qb_all, ha_all, hb_all,
                     u, v, beta, ex_r, ex_h, ey_r, ey_h, rz, hz, lam, mu, c1, c2, muf,
                     mz, cz, dtf, fzs, fc, has_fc, inv_mxy, mxy, emxy, emask,
@@ -1147,8 +1165,6 @@ def subcycled_steps(nsteps, phase, ratio, kbf, kbo, iplane, iu0, iu1, qa_all, qb
         As :func:`explicit_steps` (``hist``: its ``ha``, ``hb`` are replaced per group).
     """
     G = ratio.size
-    nny = u.shape[2]
-    nnx = u.shape[3]
     has_h, hq, ha0, hb0, hg, hka, hbeta, hc, hw = hist
     for _n in range(nsteps):
         for g in range(G):
@@ -1157,22 +1173,14 @@ def subcycled_steps(nsteps, phase, ratio, kbf, kbo, iplane, iu0, iu1, qa_all, qb
                 continue
             top = g < G - 1
             if top:
-                c = iplane[g]
-                for d in range(3):
-                    for j in range(nny):
-                        for i in range(nnx):
-                            iu0[g, d, j, i] = u[d, c, j, i]
+                _plane_to(u, iplane[g], iu0[g])
             explicit_steps(1, u, v, beta, ex_r, ex_h, ey_r, ey_h, rz, hz, lam, mu, c1, c2, muf,
                            qa_all[g], qb_all[g], mz, cz, R * dtf, fzs, fc, has_fc, inv_mxy, mxy, emxy, emask,
                            bot_coef, yrow_coef, xend_coef, kbf[kbo[g]:kbo[g + 1]], chunk_rows, bufs, zero_plane,
                            scratch, track, eacc, w, use_w, (has_h, hq, ha_all[g], hb_all[g], hg, hka, hbeta, hc, hw))
             if top:
-                c = iplane[g]
-                for d in range(3):
-                    for j in range(nny):
-                        for i in range(nnx):
-                            iu1[g, d, j, i] = u[d, c, j, i]
-                            u[d, c, j, i] = iu0[g, d, j, i]
+                _plane_to(u, iplane[g], iu1[g])
+                _plane_from(u, iplane[g], iu0[g])
         phase += 1
         if phase == ratio[0]:
             phase = 0
