@@ -297,7 +297,7 @@ def demo_probe_differences(tmp_path, max_ratio=4):
                                             "static.enabled": False})).pavement.subcycling_plan
     diffs = {}
     for p in base.probes:
-        x, y = np.asarray(out["off"][p.name].values, float), np.asarray(out["auto"][p.name].values, float)
+        x, y = (np.asarray(out[k]["probe_" + p.name].values, float) for k in ("off", "auto"))
         diffs[p.name] = float(np.max(np.abs(y - x)) / np.max(np.abs(x)))
     bal = float(np.nanmax(np.abs(out["auto"].energy_balance_error_rel.values)))
     return diffs, plan, bal
