@@ -297,7 +297,8 @@ def build_simulation(scn: Scenario, *, check_memory: bool = True, static_analysi
     mesh = scn.pavement.build_mesh()
     layers = scn.pavement.build_layers()
     history_dtype = "float32" if scn.pavement.damping == "band" else "float64"
-    need = ExplicitSolver.estimate_memory(mesh, layers=layers, history_dtype=history_dtype)
+    need = ExplicitSolver.estimate_memory(mesh, layers=layers, history_dtype=history_dtype,
+                                          subcycling=scn.solver.subcycling)
     have = available_memory()
     logger.info("mesh: %d elements, %d nodes, %g x %g x %g m; explicit solver memory estimate %.1f MiB", mesh.n_elements,
                 mesh.n_nodes, mesh.bounds[0][1] - mesh.bounds[0][0], mesh.bounds[1][1] - mesh.bounds[1][0], mesh.depth,
@@ -326,6 +327,7 @@ def build_simulation(scn: Scenario, *, check_memory: bool = True, static_analysi
                               formulation=scn.solver.formulation,
                               safety=scn.solver.safety, dt=None, threads=threads, track_energy=True, pole=pole,
                               dt_estimate=scn.solver.dt_estimate,
+                              subcycling=scn.solver.subcycling, max_ratio=scn.solver.max_ratio,
                               # band-damping histories in single precision: half the memory of 3 mechanisms
                               history_dtype=history_dtype)
     stable = pavement.stable_dt  # the one stable step: the solver's own (its boundary springs included)
