@@ -460,10 +460,12 @@ class ProbeRecorder:
 
     def values(self, pavement) -> dict[str, float]:
         out: dict[str, float] = {}
+        # every node at the current time (with subcycling, coarse-group planes of ``u`` run ahead mid-cycle)
+        u = pavement.synchronized_u() if hasattr(pavement, "synchronized_u") else pavement.u
         for idx, ps in self._sets:
             qs = sorted({self.quantities[i] for i in idx})
             ve = getattr(pavement, "viscoelastic", None)
-            vals = quantity_values(ps, pavement.u, pavement.v, qs, None if ve is None else ve.Q)
+            vals = quantity_values(ps, u, pavement.v, qs, None if ve is None else ve.Q)
             for j, i in enumerate(idx):
                 out[self.names[i]] = float(vals[j, qs.index(self.quantities[i])])
         return out

@@ -79,12 +79,14 @@ def _callbacks(sim: Simulation, writer, out_dir: Path, ident=None):
 
     def snapshot(coupling, n):
         ve = coupling.pavement.viscoelastic
+        pav = coupling.pavement  # every node at the current time (subcycled coarse planes run ahead mid-cycle)
+        u_now = pav.synchronized_u() if hasattr(pav, "synchronized_u") else pav.u
         for plane, ps in samplers.items():
-            for f, arr in ps.fields(coupling.pavement.u, coupling.pavement.v, sim.output.snapshot_fields,
+            for f, arr in ps.fields(u_now, coupling.pavement.v, sim.output.snapshot_fields,
                                     None if ve is None else ve.Q).items():
                 writer.write_snapshot(plane, coupling.time, f, arr)
         if series is not None:
-            series.write(n, coupling.time, coupling.pavement.u, coupling.pavement.v, None if ve is None else ve.Q)
+            series.write(n, coupling.time, u_now, coupling.pavement.v, None if ve is None else ve.Q)
 
     def checkpoint(coupling, n):
         from cosim.checkpoint import save_checkpoint

@@ -312,3 +312,38 @@ def test_coupled_demo_probes_match_single_rate(tmp_path):
     assert plan is not None and plan.ratio[0] > 1
     assert max(diffs.values()) < 0.005, diffs
     assert bal < 0.01
+
+
+def test_probes_read_every_node_at_the_current_time():
+    """Mid-cycle the coarse groups' planes of ``u`` hold the end of their step; the recorder's probes (and
+    snapshots) read ``synchronized_u()``: a probe in the coarsest group equals the value interpolated back
+    to the current time (exactly), not the raw ``u`` (which differs), and a surface probe reads ``u``."""
+    from types import SimpleNamespace
+
+    from cosim.build import ProbeRecorder, quantity_values
+    from pavement.response import ProbeSet
+
+    m = preset_mesh("tiny")
+    layers = table1_layers()
+    s = ExplicitSolver(m, layers, boundary="absorbing", subcycling="auto", threads=1)
+    plan = s.subcycling_plan
+    assert plan is not None and max(plan.ratio) > 1
+    _run(s, 0, 101)
+    while s.cycle_phase == 0:
+        _run(s, 0, 1)
+    x, y = float(m.x[m.x.size // 2]), float(m.y[m.y.size // 2])
+    deep = SimpleNamespace(name="deep", quantity="uz", x=x, y=y, z=float(m.z[1]) + 1e-9, layer=None)
+    top = SimpleNamespace(name="top", quantity="uz", x=x, y=y, z=0.0, layer=None)
+    rec = ProbeRecorder(m, layers, [deep, top])
+    got = rec.values(s)
+    su = s.synchronized_u()
+    assert su is not s.u and not np.array_equal(su, s.u)
+    for p in (deep, top):
+        ps = ProbeSet(m, layers, np.array([[p.x, p.y, p.z]]), analysis="dynamic")
+        want = float(quantity_values(ps, su, s.v, ["uz"])[0, 0])
+        raw = float(quantity_values(ps, s.u, s.v, ["uz"])[0, 0])
+        assert got[p.name] == want
+        if p is deep:
+            assert raw != want
+        else:
+            assert raw == want
