@@ -94,7 +94,7 @@ def _cmd_run(args) -> int:
     from cosim.jobs import run_scenario
 
     s = run_scenario(load_with_overrides(args.scenario, args.set), args.out, progress=not args.quiet,
-                     overwrite=args.overwrite)
+                     overwrite=args.overwrite, scenario_path=args.scenario)
     print(f"{s.status}: {s.steps} steps, t = {s.time:.5f} s, wall {s.wall:.1f} s -> {Path(args.out) / 'results.nc'}")
     return 0 if s.status == "finished" else 130
 
@@ -126,7 +126,7 @@ def _cmd_resume(args) -> int:
 def _cmd_static(args) -> int:
     from cosim.static_report import STATIC_FILE, static_analysis
 
-    rep = static_analysis(load_with_overrides(args.scenario, args.set), args.out)
+    rep = static_analysis(load_with_overrides(args.scenario, args.set), args.out, scenario_path=args.scenario)
     print(rep.table())
     if not args.no_plot:
         from cosim.plot import plot_static

@@ -145,7 +145,8 @@ def _finish(sim: Simulation, summary: RunSummary, out_dir: Path, static_info: di
 
 
 def run_scenario(scn: Scenario | str | os.PathLike, out_dir: str | os.PathLike, *, progress: bool = True,
-                 stop_after_steps: int | None = None, overwrite: bool = False) -> RunSummary:
+                 stop_after_steps: int | None = None, overwrite: bool = False,
+                 scenario_path: str | os.PathLike | None = None) -> RunSummary:
     """Run a coupled simulation and write ``results.nc``, ``scenario.toml`` and ``summary.json`` in ``out_dir``.
 
     Parameters
@@ -161,13 +162,16 @@ def run_scenario(scn: Scenario | str | os.PathLike, out_dir: str | os.PathLike, 
         Stop early after this many steps (tests of interruption/resume).
     overwrite : bool
         Move the old contents of a non-empty ``out_dir`` aside instead of refusing it.
+    scenario_path : path, optional
+        The user's scenario file ``scn`` came from when ``scn`` is a :class:`Scenario` (e.g. with
+        ``--set`` overrides): it is never overwritten (the resolved copy is written beside it).
     """
     from cosim.outdir import check_out_dir, start_run_dir
     from cosim.placement import edge_warnings
     from cosim.ranges import check_physical_ranges
     from cosim.runner import check_run_budget  # before the static solve: endless runs are refused at once
 
-    source = None if isinstance(scn, Scenario) else scn
+    source = scenario_path if isinstance(scn, Scenario) else scn
     if not isinstance(scn, Scenario):
         scn = load_scenario(scn)
     check_physical_ranges(scn)

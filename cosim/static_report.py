@@ -227,7 +227,8 @@ def at_rest_scenario(scn: Scenario) -> Scenario:
     return dataclasses.replace(scn, run=run)
 
 
-def static_analysis(scn: Scenario | str | os.PathLike, out_dir: str | os.PathLike) -> StaticReport:
+def static_analysis(scn: Scenario | str | os.PathLike, out_dir: str | os.PathLike, *,
+                    scenario_path: str | os.PathLike | None = None) -> StaticReport:
     """The vehicle at rest on the pavement (implicit static, Table 1 compressive moduli).
 
     Parameters
@@ -236,6 +237,9 @@ def static_analysis(scn: Scenario | str | os.PathLike, out_dir: str | os.PathLik
         The scenario or its TOML file; ``run.duration`` is irrelevant here.
     out_dir : path
         Output folder, created only once the model is built and checked.
+    scenario_path : path, optional
+        The user's scenario file ``scn`` came from when ``scn`` is a :class:`Scenario` (``--set``):
+        never overwritten (the resolved copy is written beside it).
 
     Returns
     -------
@@ -248,7 +252,7 @@ def static_analysis(scn: Scenario | str | os.PathLike, out_dir: str | os.PathLik
     from cosim.ranges import check_physical_ranges
     from pavement.layered_elastic import CircularLoad, ElasticLayer
 
-    source = None if isinstance(scn, Scenario) else scn
+    source = scenario_path if isinstance(scn, Scenario) else scn
     if not isinstance(scn, Scenario):
         scn = load_scenario(scn)
     check_physical_ranges(scn)

@@ -191,15 +191,19 @@ def test_cosim_plot_draws_the_static_figures(static_run, tmp_path):
 
 
 def test_cosim_static_command(tmp_path):
-    """`cosim static FILE --out DIR --set ...` prints the tables (with the probes) and draws both figures."""
-    p = tmp_path / "coarse.toml"
-    p.write_text(STATIC_SCENARIO)
+    """`cosim static DIR/scenario.toml --out DIR --set ...` prints the tables (with the probes) and draws both
+    figures; the user's own file in DIR is not overwritten by the resolved (overridden) copy."""
+    (tmp_path / "o").mkdir()
+    p = tmp_path / "o" / "scenario.toml"
+    user_text = "# the user's own comments\n" + STATIC_SCENARIO
+    p.write_text(user_text)
     r = subprocess.run([sys.executable, "-m", "cosim", "-q", "static", str(p), "--out", str(tmp_path / "o"),
                         "--set", "run.x_start=7.2"], capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
     assert "critical strains" in r.stdout and "exx_ac_bottom" in r.stdout and "2 figures" in r.stdout
     assert {f.name for f in (tmp_path / "o" / "figures").iterdir()} == {"static_basin.png", "static_strains.png"}
-    assert 'x_start = 7.2' in (tmp_path / "o" / "scenario.toml").read_text()
+    assert p.read_text() == user_text
+    assert 'x_start = 7.2' in (tmp_path / "o" / "scenario.resolved.toml").read_text()
 
 
 def test_refused_static_creates_no_folder(tmp_path):
