@@ -152,10 +152,10 @@ def _same_results(a: Path, b: Path) -> None:
 
 @pytest.fixture(scope="module")
 def reference_run(tmp_path_factory):
-    """An uninterrupted ``cosim run`` of the small scenario (0.008 s, 203 steps, checkpoints every 40)."""
+    """An uninterrupted ``cosim run`` of the small scenario (0.015 s, 203 steps of 7.4e-5 s with the far-field default, checkpoints every 40)."""
     base = tmp_path_factory.mktemp("ref")
     s1 = base / "s1.toml"
-    s1.write_text(_scenario_text(0.008))
+    s1.write_text(_scenario_text(0.015))
     r = _cosim("run", s1, "--out", base / "ref1", "-q")
     assert r.returncode == 0, r.stderr
     return s1, base / "ref1"
@@ -195,7 +195,7 @@ def test_different_scenario_in_reused_out_with_foreign_checkpoints(tmp_path, ref
     s1, ref1 = reference_run
     d = tmp_path / "D"
     shutil.copytree(ref1, d)
-    user_text = "# the user's own comments\n" + _scenario_text(0.006, x_start=6.6)
+    user_text = "# the user's own comments\n" + _scenario_text(0.011, x_start=6.6)
     ref2 = tmp_path / "ref2"
     (tmp_path / "s2.toml").write_text(user_text)
     r = _cosim("run", tmp_path / "s2.toml", "--out", ref2, "-q")
