@@ -75,6 +75,25 @@ def apply_param_overrides(params, overrides: dict[str, float], key: str = "vehic
     return out
 
 
+def check_fmu_start_values(fc) -> None:
+    """Refuse ``[vehicle.fmu.start_values]`` outside the FMU's min/max or our mapped parameter ranges.
+
+    Raises
+    ------
+    ScenarioError
+        One entry per value, keyed ``vehicle.fmu.start_values."<variable>"``, with the allowed range.
+    """
+    from vehicle_models.fmu_description import open_model_description
+    from vehicle_models.fmu_ranges import start_value_problems
+
+    if not fc.start_values:
+        return
+    _, md = open_model_description(fc.path)
+    problems = start_value_problems(md, dict(fc.start_values), [c.name for c in fc.contacts])
+    if problems:
+        raise ScenarioError([f'vehicle.fmu.start_values."{name}": {msg}' for name, msg in problems], "scenario")
+
+
 def build_vehicle(scn: Scenario):
     """The vehicle of a scenario (Exudyn, FMU or NumPy quarter car)."""
     vc = scn.vehicle
@@ -85,16 +104,19 @@ def build_vehicle(scn: Scenario):
     if vc.kind == "fmu":
         # the scenario schema validated [vehicle.fmu] already: build the adapter from the typed table
         from vehicle_models.fmu_vehicle import ContactMap, FmuVehicle
+        from vehicle_models.fmu_worker import IsolatedFmuVehicle
 
         fc = vc.fmu
+        check_fmu_start_values(fc)
         if prof is not None and any(a != 0.0 for a in prof.accelerations):
             logger.warning("vehicle.kind = 'fmu': an FMU has no longitudinal-force or acceleration input, so the"
                            " braking/traction of run.%s gives it no pitch load (its tyres still load the pavement"
                            " in shear)", "speed_profile" if scn.run.speed_profile is not None else "speed_profile_kmh")
         contacts = [ContactMap(**{k: v for k, v in dataclasses.asdict(c).items() if v is not None}) for c in fc.contacts]
-        return FmuVehicle(fc.path, causality=fc.causality, contacts=contacts, outputs=dict(fc.outputs),
-                          start_values=dict(fc.start_values), speed=speed, x0=x0 + fc.reference_offset_x,
-                          y0=y0 + fc.reference_offset_y, speed_profile=prof, **fc.vehicle_options())
+        make = IsolatedFmuVehicle if fc.isolate else FmuVehicle  # isolate: the FMU runs in a worker process
+        return make(fc.path, causality=fc.causality, contacts=contacts, outputs=dict(fc.outputs),
+                    start_values=dict(fc.start_values), speed=speed, x0=x0 + fc.reference_offset_x,
+                    y0=y0 + fc.reference_offset_y, speed_profile=prof, **fc.vehicle_options())
     from vehicle_models import params as P
 
     if vc.model == "quarter_car" or vc.kind == "quarter_car":
@@ -297,7 +319,8 @@ def build_simulation(scn: Scenario, *, check_memory: bool = True, static_analysi
     mesh = scn.pavement.build_mesh()
     layers = scn.pavement.build_layers()
     history_dtype = "float32" if scn.pavement.damping == "band" else "float64"
-    need = ExplicitSolver.estimate_memory(mesh, layers=layers, history_dtype=history_dtype)
+    need = ExplicitSolver.estimate_memory(mesh, layers=layers, history_dtype=history_dtype,
+                                          subcycling=scn.solver.subcycling)
     have = available_memory()
     logger.info("mesh: %d elements, %d nodes, %g x %g x %g m; explicit solver memory estimate %.1f MiB", mesh.n_elements,
                 mesh.n_nodes, mesh.bounds[0][1] - mesh.bounds[0][0], mesh.bounds[1][1] - mesh.bounds[1][0], mesh.depth,
@@ -326,6 +349,7 @@ def build_simulation(scn: Scenario, *, check_memory: bool = True, static_analysi
                               formulation=scn.solver.formulation,
                               safety=scn.solver.safety, dt=None, threads=threads, track_energy=True, pole=pole,
                               dt_estimate=scn.solver.dt_estimate,
+                              subcycling=scn.solver.subcycling, max_ratio=scn.solver.max_ratio,
                               # band-damping histories in single precision: half the memory of 3 mechanisms
                               history_dtype=history_dtype)
     stable = pavement.stable_dt  # the one stable step: the solver's own (its boundary springs included)
@@ -458,10 +482,12 @@ class ProbeRecorder:
 
     def values(self, pavement) -> dict[str, float]:
         out: dict[str, float] = {}
+        # every node at the current time (with subcycling, coarse-group planes of ``u`` run ahead mid-cycle)
+        u = pavement.synchronized_u() if hasattr(pavement, "synchronized_u") else pavement.u
         for idx, ps in self._sets:
             qs = sorted({self.quantities[i] for i in idx})
             ve = getattr(pavement, "viscoelastic", None)
-            vals = quantity_values(ps, pavement.u, pavement.v, qs, None if ve is None else ve.Q)
+            vals = quantity_values(ps, u, pavement.v, qs, None if ve is None else ve.Q)
             for j, i in enumerate(idx):
                 out[self.names[i]] = float(vals[j, qs.index(self.quantities[i])])
         return out

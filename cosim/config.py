@@ -64,6 +64,8 @@ Schema (SI units; defaults in brackets; "req." = required)
       formulation = "incompatible" | "full", energy_every = 100, health_every = 100 (steps, 0 => off),
       dt_estimate = "element" (rigorous element bound) | "global" (the mesh's omega_max by Lanczos, +1 % margin:
                     a 1.3-1.4x longer step on large meshes; pavement.explicit.ExplicitSolver)
+      subcycling = "off" | "auto" (multi-time-stepping: groups of z-slabs take integer multiples of dt,
+                   pavement.explicit.subcycling_plan), max_ratio = 4 (1..64; largest multiple)
     [vehicle]
       kind = "exudyn" | "fmu" | "quarter_car";  model = "truck" | "half_truck" | "quarter_car" (exudyn)
       preset = "eq1168g1";  load = "standard" | "overload"
@@ -74,6 +76,7 @@ Schema (SI units; defaults in brackets; "req." = required)
                          rolling_resistance = 0.008 (0..0.1; f_r: the longitudinal force -f_r fz of a rolling tyre)
       [vehicle.fmu]      (req. when kind = "fmu")
         path (req., existing file), causality = "motion" | "force",
+        isolate = true (the FMU in a worker process: a crashing FMU is an error, not a dead run),
         reference_offset_x = 0.0, reference_offset_y = 0.0 [m]
         FMU-vehicle options (vehicle_models.fmu_options.FMU_OPTIONS, the FmuVehicle keywords):
         step_multiple = 1 (1..1e6): hint: step the FMU every n pavement steps
@@ -539,6 +542,8 @@ class SolverConfig:
     energy_every: int = spec_field(Num(integer=True, lo=0), 100)
     health_every: int = spec_field(Num(integer=True, lo=0), 100)
     dt_estimate: str = spec_field(Choice(("element", "global")), "element")
+    subcycling: str = spec_field(Choice(("off", "auto")), "off")
+    max_ratio: int = spec_field(Num(integer=True, lo=1, hi=64), 4)
 
 
 @dataclass(frozen=True)
@@ -617,6 +622,7 @@ class FmuConfig(FmuOptionsConfig):
 
     path: Path = spec_field(File(), required=True, doc="path to the .fmu file")
     causality: str = spec_field(Choice(("motion", "force")), "motion")
+    isolate: bool = spec_field(Bool(), True, doc="run the FMU in a worker process (vehicle_models.fmu_worker)")
     reference_offset_x: float = spec_field(Num(unit="m"), 0.0)
     reference_offset_y: float = spec_field(Num(unit="m"), 0.0)
     start_values: tuple[tuple[str, Any], ...] = spec_field(Map(Scalar(), identifier_keys=False), ())
