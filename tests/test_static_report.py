@@ -295,8 +295,9 @@ def test_measured_edge_error_on_small(tmp_path):
     table's 67.2 % comes from `demo`, `small` measured 66.2 %; both within 60-70 %)."""
     from cosim.static_report import static_analysis
 
+    # measured with the paper's fixed supports (the rigid-base column is that model's reference)
     scn = override(load_builtin("demo"), {"pavement.mesh.preset": "small", "run.x_start": 5.8, "run.duration": 0.001,
-                                          "output.snapshot_times": [], "probes": []})
+                                          "output.snapshot_times": [], "probes": [], "pavement.boundary": "fixed"})
     rep = static_analysis(scn, tmp_path / "out")
     ex = 100 * (rep.fe_deflection / rep.let_rigid_deflection - 1)
     rear = [i for i, n in enumerate(rep.contact_names) if n.startswith("rear")]
@@ -314,7 +315,9 @@ def test_static_strains_mid_mesh_against_layered_theory(tmp_path):
     coarse-mesh error between -45 and -25 % rather than pretending the demo mesh resolves it."""
     from cosim.static_report import static_analysis
 
-    scn = override(load_builtin("demo"), {"run.x_start": 10.8, "run.duration": 0.001, "output.snapshot_times": []})
+    # the fixed supports at the mesh depth: the rigid-base layered column is exactly that model's reference
+    scn = override(load_builtin("demo"), {"run.x_start": 10.8, "run.duration": 0.001, "output.snapshot_times": [],
+                                          "pavement.boundary": "fixed"})
     rep = static_analysis(scn, tmp_path / "out")
     assert np.all(np.abs(rep.fe_deflection / rep.let_rigid_deflection - 1) < 0.06)
     rel = {r.name: r.fe / r.let_rigid - 1 for r in rep.critical}
