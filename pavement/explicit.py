@@ -108,7 +108,7 @@ from pavement import kernels as _k
 from pavement import farfield as _ff
 from pavement.element import brick_stiffness
 from pavement.materials import Layer, material_arrays
-from pavement.mesh import LayeredMesh
+from pavement.mesh import LayeredMesh, tributary
 from pavement.viscoelastic import MaxwellBranches, branch_passes, fused_form, region_weights, viscoelastic_slabs
 
 __all__ = ["InstabilityError", "ExplicitSolver", "stable_time_step", "element_omega_max", "MIN_PARALLEL_ELEMENTS",
@@ -220,14 +220,6 @@ def stable_time_step(mesh: LayeredMesh, layers: Sequence[Layer], safety: float =
 def _check_layers(mesh: LayeredMesh, layers: Sequence[Layer]) -> None:
     if len(layers) == 0 or int(mesh.slab_layer.max()) >= len(layers):
         raise ValueError(f"layers has {len(layers)} entries but mesh.slab_layer refers to layer {int(mesh.slab_layer.max())}")
-
-
-def _tributary(d: NDArray) -> NDArray:
-    """Nodal tributary lengths of a 1-D grid with element sizes ``d`` [m]."""
-    t = np.zeros(d.size + 1)
-    t[:-1] += 0.5 * d
-    t[1:] += 0.5 * d
-    return t
 
 
 def _plane_slab_sum(per_slab: NDArray) -> NDArray:
@@ -542,7 +534,7 @@ class ExplicitSolver:
         ey_h[:ny, :nx] = dy[:, None]
         self._ex_r, self._ex_h, self._ey_r, self._ey_h = (a.ravel() for a in (ex_r, ex_h, ey_r, ey_h))
         # lumped mass and alpha damping, separable: m = Lx[i] Ly[j] Mz[k]
-        Lx, Ly = _tributary(dx), _tributary(dy)
+        Lx, Ly = tributary(dx), tributary(dy)
         self._Lx, self._Ly = Lx, Ly
         self._mz = _plane_slab_sum(self._rho * dz)
         self._cz = _plane_slab_sum(self._alpha * self._rho * dz)

@@ -61,7 +61,7 @@ from numba import njit
 from numpy.typing import NDArray
 
 from pavement.materials import Layer, MaterialArrays, material_arrays
-from pavement.mesh import LayeredMesh
+from pavement.mesh import LayeredMesh, tributary
 
 logger = logging.getLogger(__name__)
 
@@ -856,15 +856,7 @@ def boundary_masses(mesh: LayeredMesh, layers, nodes: NDArray) -> NDArray[np.flo
     """Lumped masses [kg] of the flat node indices ``nodes`` (each brick's mass in eighths to its corners)."""
     mat = layers if isinstance(layers, MaterialArrays) else material_arrays(layers, "dynamic")
     rho = np.asarray(mat.rho, dtype=float)[mesh.slab_layer]
-    mz = np.zeros(mesh.z.size)
-    mz[:-1] += 0.5 * rho * mesh.dz
-    mz[1:] += 0.5 * rho * mesh.dz
-    lx = np.zeros(mesh.x.size)
-    lx[:-1] += 0.5 * mesh.dx
-    lx[1:] += 0.5 * mesh.dx
-    ly = np.zeros(mesh.y.size)
-    ly[:-1] += 0.5 * mesh.dy
-    ly[1:] += 0.5 * mesh.dy
+    mz, lx, ly = tributary(rho * mesh.dz), tributary(mesh.dx), tributary(mesh.dy)
     nny, nnx = mesh.y.size, mesh.x.size
     k, rem = np.divmod(np.asarray(nodes, dtype=np.int64), nny * nnx)
     j, i = np.divmod(rem, nnx)

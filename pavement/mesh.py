@@ -52,6 +52,14 @@ def _size(s: NDArray, fine: Sequence[Interval], h_min: float, h_max: float, grow
     return np.minimum(h_max, h_min + (growth - 1.0) * d)
 
 
+def tributary(d: NDArray) -> NDArray[np.float64]:
+    """Nodal tributary lengths [m] of a 1-D grid with element sizes ``d`` [m], shape ``(d.size + 1,)``."""
+    t = np.zeros(d.size + 1)
+    t[:-1] += 0.5 * d
+    t[1:] += 0.5 * d
+    return t
+
+
 def graded_axis(
     start: float,
     stop: float,

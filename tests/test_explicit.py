@@ -360,6 +360,15 @@ def test_energy_balance_damping_absorbing_moving_load(beta):
     assert abs(e["balance_error_rel"]) < 0.01, e
 
 
+def _static_fixed(mesh, s_fix, f):
+    """Static displacement (3, nnz, nny, nnx) of the fixed-boundary solver's free dofs under nodal forces ``f``."""
+    Kg = _assemble(mesh, s_fix)
+    fr = _free_mask(s_fix).ravel() > 0
+    u0 = np.zeros(f.size)
+    u0[fr] = spl.spsolve(Kg[fr][:, fr].tocsc(), f.ravel()[fr])
+    return u0.reshape(f.shape)
+
+
 def test_preloaded_absorbing_model_stays_static():
     """Static solution of a loaded two-layer box (bottom fixed, sides on rollers; sparse direct solve of the
     assembled brick_stiffness), handed to the explicit solver with absorbing boundaries under the same held
@@ -373,11 +382,7 @@ def test_preloaded_absorbing_model_stays_static():
     fs[2:5, 2:5] = -500.0
     f = np.zeros((3, nnz, nny, nnx))
     f[2, -1] = fs
-    Kg = _assemble(mesh, s_fix)
-    fr = _free_mask(s_fix).ravel() > 0
-    u0 = np.zeros(f.size)
-    u0[fr] = spl.spsolve(Kg[fr][:, fr].tocsc(), f.ravel()[fr])
-    u0 = u0.reshape(f.shape)
+    u0 = _static_fixed(mesh, s_fix, f)
     s = ExplicitSolver(mesh, layers, boundary="absorbing", threads=1)
     s.f_surface = fs
     s.set_initial_state(u0)
@@ -434,11 +439,7 @@ def test_preloaded_absorbing_model_with_shear_stays_static():
     f[2, -1, 2:5, 2:5] = -500.0
     f[0, -1, 2:5, 2:5] = 150.0
     f[1, -1, 2:5, 2:5] = -60.0
-    Kg = _assemble(mesh, s_fix)
-    fr = _free_mask(s_fix).ravel() > 0
-    u0 = np.zeros(f.size)
-    u0[fr] = spl.spsolve(Kg[fr][:, fr].tocsc(), f.ravel()[fr])
-    u0 = u0.reshape(f.shape)
+    u0 = _static_fixed(mesh, s_fix, f)
     s = ExplicitSolver(mesh, layers, boundary="absorbing", threads=1)
     s.f_surface = f[2, -1]
     s.f_surface_xy = f[:2, -1]
