@@ -322,8 +322,9 @@ PRESETS: dict[str, dict] = {
     # Tiny meshes for tests and examples.
     "tiny": dict(length=4.0, width=3.0, thicknesses=_TABLE1, h_fine=0.25, h_max=0.6, growth=1.5),
     "small": dict(length=8.0, width=4.0, thicknesses=_TABLE1, h_fine=0.1, h_max=0.6, growth=1.3, fine_y=[_WHEEL_BAND]),
-    # Coupled demo: finishes in a few minutes on 2 cores.
-    "demo": dict(length=16.0, width=4.0, thicknesses=_TABLE1, h_fine=0.1, h_max=0.8, h_surface=0.05, growth=1.3, fine_y=[_WHEEL_BAND]),
+    # Coupled demo: finishes in a few minutes on 2 cores. 8 m wide: with the far field the whole truck at rest
+    # is within 4-6 % of the layered half-space (4 m: 28-36 % stiff; see the README, far field).
+    "demo": dict(length=16.0, width=8.0, thicknesses=_TABLE1, h_fine=0.1, h_max=0.8, h_surface=0.05, growth=1.3, fine_y=[_WHEEL_BAND]),
     # Paper Table 2, Model 1 (static, 15 m x 10 m x 2.69 m, about 60 000 elements), fine under the parked truck.
     "model1": dict(length=(-5.0, 10.0), width=10.0, thicknesses=_TABLE1, h_fine=0.045, h_max=1.0, h_surface=0.05, growth=1.3,
                    fine_x=[(-0.4, 0.4), (5.2, 6.0)], fine_y=[(-1.3, -0.6), (0.6, 1.3)]),
