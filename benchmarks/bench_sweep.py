@@ -42,7 +42,7 @@ from cosim.config import override  # noqa: E402
 from cosim.study import load_study, study_from_dict  # noqa: E402
 
 #: the tests' coarse box (tests/test_sweep.py): 2 310 elements
-TINY_MESH = {"preset": "demo", "x_range": [0.0, 13.0], "h_fine": 0.25, "h_max": 1.0, "h_surface": 0.15,
+TINY_MESH = {"preset": "demo", "width": 4.0, "x_range": [0.0, 13.0], "h_fine": 0.25, "h_max": 1.0, "h_surface": 0.15,
              "h_max_z": 1.0, "growth": 1.5, "fine_x": [[5.5, 7.5]]}
 
 

@@ -118,8 +118,8 @@ SAMPLE_SPACING = 0.005  # [m] of travel between recorded samples
 
 #: pavement.mesh overrides of the full mode (demo settings on a shorter, x-graded box)
 FULL_MESH = {"preset": "demo", "x_range": list(X_RANGE), "fine_x": [[PROBE_X - 1.5, PROBE_X + 1.5]]}
-#: tiny mesh of quick mode (~2 000 elements)
-QUICK_MESH = {"preset": "demo", "x_range": list(X_RANGE), "h_fine": 0.25, "h_max": 1.0, "h_surface": 0.15,
+#: tiny mesh of quick mode (~2 000 elements; 4 m wide: a cheap smoke test of the trends, not of the half-space)
+QUICK_MESH = {"preset": "demo", "width": 4.0, "x_range": list(X_RANGE), "h_fine": 0.25, "h_max": 1.0, "h_surface": 0.15,
               "h_max_z": 1.0, "growth": 1.5, "fine_x": [[PROBE_X - 1.0, PROBE_X + 1.0]]}
 
 PROBES = [

@@ -568,6 +568,8 @@ class ExplicitSolver:
             self._ff_ub_prev = np.zeros((nbf, 3))  # u_{n-1}
             self._ff_f = np.zeros((nbf, 3))        # -K_far u_n
             self._ff_work = np.zeros(1)            # work of the far-field forces (counted as W_ext by the kernel)
+            self._ff_op = self._ffc.kernel_arrays
+            self._ff_coef = (self._bot_coef, self._yrow_coef, self._xend_coef)
         # state and loads
         self.u = np.zeros((3, nnz, nny, nnx))
         self.v = np.zeros((3, nnz, nny, nnx))
@@ -865,11 +867,8 @@ class ExplicitSolver:
                           self._ff_data)
 
     def _ff_pre(self) -> None:
-        c = self._ffc
-        _ff.pre_step(self.u.reshape(3, -1), c.bnodes, c.P_idx, c.P_w, c.PT_indptr, c.PT_indices, c.PT_w, c.slot,
-                     c.dinv, c.cells, self._ff_data,
-                     self._ff_scratch, self._ff_fb0, self._ff_ub, self._ff_f, self._bot_coef, self._yrow_coef,
-                     self._xend_coef)
+        _ff.pre_step(self.u.reshape(3, -1), self._ff_op, self._ff_data, self._ff_scratch, self._ff_fb0, self._ff_ub,
+                     self._ff_f, self._ff_coef)
 
     def _ff_post(self) -> None:
         if not self.track_energy:

@@ -599,6 +599,12 @@ class CoarseFarField:
     def n_cells(self) -> int:
         return int(self.cells.shape[0])
 
+    @property
+    def kernel_arrays(self) -> tuple:
+        """``(bnodes, P_idx, P_w, PT_indptr, PT_indices, PT_w, slot, dinv, cells)``: the ``op`` of :func:`pre_step`."""
+        return (self.bnodes, self.P_idx, self.P_w, self.PT_indptr, self.PT_indices, self.PT_w, self.slot, self.dinv,
+                self.cells)
+
     @classmethod
     def of(cls, mesh: LayeredMesh, layers, pole_y: float | None = None, fraction: float = COARSE_FRACTION,
            cap: float = CAP, interfaces: bool | None = None) -> CoarseFarField:
@@ -975,51 +981,73 @@ def coarse_forces(ub, P_idx, P_w, PT_indptr, PT_indices, PT_w, dinv, cells, mats
     _prolong(work[1], P_idx, P_w, out)
 
 
+@njit(cache=True, fastmath=True)
+def _prolong_to_slots(fc, P_idx, P_w, slot, fb0, fff, bot_coef, yrow_coef, xend_coef):
+    """``fff = -P fc`` (node-major (nb, 3)) and ``fb0 + fff`` into each node's boundary force slot."""
+    for b in range(fff.shape[0]):
+        s0 = 0.0
+        s1 = 0.0
+        s2 = 0.0
+        for e in range(4):
+            c = P_idx[b, e]
+            p = P_w[b, e]
+            s0 += p * fc[c, 0]
+            s1 += p * fc[c, 1]
+            s2 += p * fc[c, 2]
+        fff[b, 0] = -s0
+        fff[b, 1] = -s1
+        fff[b, 2] = -s2
+        g = slot[b, 0]
+        a = slot[b, 1]
+        bb = slot[b, 2]
+        cc = slot[b, 3]
+        if g == 0:
+            for c in range(3):
+                bot_coef[3, c, a] = fb0[b, c] + fff[b, c]
+        elif g == 1:
+            for c in range(3):
+                yrow_coef[a, bb, 3, c, cc] = fb0[b, c] + fff[b, c]
+        else:
+            for c in range(3):
+                xend_coef[a, bb, cc, 3, c] = fb0[b, c] + fff[b, c]
+
+
 @njit(cache=True)
-def pre_step(u, bnodes, P_idx, P_w, PT_indptr, PT_indices, PT_w, slot, dinv, cells, mats, work, fb0, ub, fff,
-             bot_coef, yrow_coef, xend_coef):
+def pre_step(u, op, mats, work, fb0, ub, fff, coef):
     """Far-field forces of the current displacement written into the boundary force slots.
 
     ``ub <- u`` at the far-field nodes, ``fff <- -P D^-1 K_c D^-1 P^T ub`` and ``f_b <- fb0 + fff``
-    in the solver's boundary coefficient arrays (slot 3; see :func:`pavement.kernels.coef_update`).
+    in the solver's boundary coefficient arrays (slot 3; see :func:`pavement.kernels.coef_update`),
+    the prolongation and the slot writes in one pass.
 
     Parameters
     ----------
     u : ndarray (3, n_nodes)
         Displacement at ``t_n`` [m] (flat view of the solver's field).
-    bnodes, P_idx, P_w, PT_indptr, PT_indices, PT_w, slot, dinv, cells : ndarray
-        The :class:`CoarseFarField` arrays; ``mats`` its cell matrices for the current pole,
-        ``work`` (2, nc, 3) scratch.
+    op : tuple of ndarray
+        :attr:`CoarseFarField.kernel_arrays`: ``(bnodes, P_idx, P_w, PT_indptr, PT_indices, PT_w, slot,
+        dinv, cells)``.
+    mats : ndarray (ncell, 12, 12)
+        The cell matrices for the current pole [N/m] (:func:`combine_cells`).
+    work : ndarray (2, nc, 3)
+        Scratch.
     fb0 : ndarray (nb, 3)
         Constant boundary forces (static reactions) of the far-field nodes [N].
     ub, fff : ndarray (nb, 3)
-        Outputs: displacement at ``t_n`` and far-field force [N] of the far-field nodes.
-    bot_coef, yrow_coef, xend_coef : ndarray
-        The solver's boundary coefficient groups.
+        Outputs: displacement at ``t_n`` [m] and far-field force [N] of the far-field nodes.
+    coef : tuple of ndarray
+        The solver's boundary coefficient groups ``(bot_coef, yrow_coef, xend_coef)``.
     """
-    nb = bnodes.size
-    for b in range(nb):
+    bnodes, P_idx, P_w, PT_indptr, PT_indices, PT_w, slot, dinv, cells = op
+    bot_coef, yrow_coef, xend_coef = coef
+    for b in range(bnodes.size):
         n = bnodes[b]
         ub[b, 0] = u[0, n]
         ub[b, 1] = u[1, n]
         ub[b, 2] = u[2, n]
-        fff[b, 0] = 0.0
-        fff[b, 1] = 0.0
-        fff[b, 2] = 0.0
-    coarse_forces(ub, P_idx, P_w, PT_indptr, PT_indices, PT_w, dinv, cells, mats, work, fff)
-    for b in range(nb):
-        g = slot[b, 0]
-        a = slot[b, 1]
-        bb = slot[b, 2]
-        cc = slot[b, 3]
-        for c in range(3):
-            val = fb0[b, c] + fff[b, c]
-            if g == 0:
-                bot_coef[3, c, a] = val
-            elif g == 1:
-                yrow_coef[a, bb, 3, c, cc] = val
-            else:
-                xend_coef[a, bb, cc, 3, c] = val
+    _restrict(ub, PT_indptr, PT_indices, PT_w, work[0])
+    _cell_forces(work[0], dinv, cells, mats, work[1])
+    _prolong_to_slots(work[1], P_idx, P_w, slot, fb0, fff, bot_coef, yrow_coef, xend_coef)
 
 
 @njit(cache=True)

@@ -345,7 +345,7 @@ def preset_mesh(name: str, **overrides) -> LayeredMesh:
     =========  ====================  ==========  ===================================================
     ``tiny``   4 x 3 x 2.69          560         unit tests; shorter than the EQ1168G1's 5.6 m wheelbase
     ``small``  8 x 4 x 2.69          25 200      quick coupled runs (the truck fits for ~2 m of travel)
-    ``demo``   16 x 4 x 2.69         67 200      ``cosim demo`` (0.55 s at 60 km/h)
+    ``demo``   16 x 8 x 2.69         80 640      ``cosim demo`` (0.55 s at 60 km/h)
     ``model1`` 15 x 10 x 2.69        59 904      the paper's static Model 1 (truck parked at x = 0..5.6 m)
     ``model2`` 80 x 5 x 2.69         1 017 600   the paper's Model 2
     ``model3`` 200 x 10 x 2.69       644 000     the paper's Model 3 (11.6 s at 60 km/h fit)

@@ -409,3 +409,61 @@ def test_coarse_far_field_matches_the_exact_elements_for_the_whole_truck(positio
     ue = probe.displacement(exact.u)[0, 2]
     uc = probe.displacement(coarse.u)[0, 2]
     assert ue < 0 and abs(uc / ue - 1) < tol, (uc / ue, ue, uc)
+
+
+def _demo_truck_at_rest(sim, probe_x: float, ahead: float):
+    """Surface loads of the demo truck's six static wheel loads with the rear axle ``ahead`` [m] behind the
+    front axle's position ``probe_x + ahead`` (``ahead`` = wheelbase: rear axle over ``probe_x``), the load
+    centroid's pole, and the Burmister deflection at the probe (same loads, the model's long-term moduli,
+    the last layer a half-space)."""
+    from pavement.layered_elastic import ElasticLayer, layered_response
+
+    forces = np.asarray(sim.vehicle.static_equilibrium(np.zeros(len(sim.vehicle.contact_names))), float)
+    pm = sim.patch_model
+    # run.speed = 1 m/s: the front axle is at x_start + t
+    xy, length, width, _ = sim.coupling.patches(probe_x + ahead - float(sim.scenario.run.x_start), forces)
+    w = sim.contact.weights(Patches(xy[:, 0], xy[:, 1], length, width, shape=pm.shape, profile=pm.profile))
+    f = np.zeros(sim.mesh.node_shape[1:])
+    sim.contact.spread(w, -forces, f)
+    px = F.clamp_pole(sim.mesh, F.load_centroid(xy, forces)[0])
+    layers = tuple(ly.long_term() for ly in sim.layers)
+    half = [ElasticLayer(ly.E, ly.nu, ly.thickness) for ly in layers[:-1]] + [ElasticLayer(layers[-1].E, layers[-1].nu, None)]
+    loads = [CircularLoad.from_force(x, y, fz, p) for (x, y), fz, p in zip(xy, forces, sim.vehicle.tyres().pressure)]
+    return f, px, layers, -layered_response(half, loads, np.array([[probe_x, -1.095, 0.0]])).displacement[0, 2]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("position, ahead, tol_exact, tol_coarse", [("rear", 5.6, 0.055, 0.05), ("mid", 2.8, 0.07, 0.07)])
+def test_default_demo_model_at_rest_is_the_layered_half_space(position, ahead, tol_exact, tol_coarse):
+    """The default demo model (mesh preset ``demo``, 16 x 8 m, far field + natural soil to 5.38 m, 94 080
+    elements) with the EQ1168G1 at rest: the deflection at the demo's probe (x = 8 m, y = -1.095 m, under
+    the right rear outer tyre path) with the rear axle over it and with the mid-wheelbase over it, against
+    Burmister on the layered half-space (same six loads, the model's long-term moduli). Both far fields:
+    the exact infinite elements (``cosim static``, ``StaticSolver``) and the explicit solver's coarse far
+    field (what the coupled demo starts from and carries the load with).
+
+    Measured (this mesh, Burmister 0.3458 / 0.2078 mm): exact -3.6 % (rear) / -5.0 % (mid), coarse -2.8 % /
+    -4.9 % (its interface lines are dropped here, they would cost 12.5 % of the step; with them -1.6 % /
+    -2.4 %). On the former 4 m wide preset the exact elements were -28.5 % / -35.5 % (speed-study layout).
+    Tolerances: the measured error plus about 2 points (the remaining error is the mesh and the 5.38 m deep
+    extension: 3.5 % / 3.0 % at 10 m wide); a 6 m wide mesh (-11 / -12 %) fails them."""
+    from cosim.build import build_simulation
+    from cosim.config import load_builtin, override
+    from pavement.static import StaticSolver
+
+    scn = override(load_builtin("demo"), {"run.speed_kmh": None, "run.speed": 1.0, "run.duration": 9.0,
+                                          "output.snapshot_times": [], "solver.threads": 1,
+                                          "probes": [{"name": "d", "x": 8.0, "y": -1.095, "z": 0.0, "quantity": "uz"}]})
+    sim = build_simulation(scn)
+    assert sim.mesh.n_elements == 94_080 and sim.pavement.boundary == "farfield"
+    f, px, layers, let = _demo_truck_at_rest(sim, 8.0, ahead)
+    pole = (px, sim.pavement.far_field.pole[1])
+    probe = ProbeSet(sim.mesh, layers, [[8.0, -1.095, 0.0]])
+    exact = StaticSolver(sim.mesh, layers, boundary="farfield", analysis="dynamic", pole=pole).solve(f).u
+    sim.pavement.far_field_pole = px
+    coarse = StaticSolver(sim.mesh, layers, boundary="farfield", analysis="dynamic", pole=pole,
+                          far_field_operator=sim.pavement.far_field_operator()).solve(f, x0=exact).u
+    de = -probe.displacement(exact)[0, 2]
+    dc = -probe.displacement(coarse)[0, 2]
+    assert abs(de / let - 1) < tol_exact, (de, let)
+    assert abs(dc / let - 1) < tol_coarse, (dc, let)

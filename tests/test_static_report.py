@@ -271,7 +271,7 @@ def test_presets_listing_matches_the_path_check():
 
     rows = {r.name: r for r in preset_rows()}
     assert rows["tiny"].travel_fit < 0  # 4 m is shorter than the truck
-    assert rows["demo"].elements == 67_200
+    assert rows["demo"].elements == 12 * 42 * 160  # 12 slabs; 8 m wide: 42 lateral elements (fine band |y| < 1.35 m)
     span, back = truck_footprint()
     v = 60 / 3.6
     t = rows["small"].travel_fit / v
@@ -282,7 +282,7 @@ def test_presets_listing_matches_the_path_check():
     r = subprocess.run([sys.executable, "-m", "cosim", "presets", "--speed-kmh", "60"], capture_output=True, text=True,
                        timeout=120)
     assert r.returncode == 0, r.stderr
-    assert "does not fit" in r.stdout and f"{t:.3f}" in r.stdout and "67,200" in r.stdout
+    assert "does not fit" in r.stdout and f"{t:.3f}" in r.stdout and "80,640" in r.stdout
 
 
 # ---------------------------------------------------------------------------- slow validations

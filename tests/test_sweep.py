@@ -22,7 +22,8 @@ from cosim.study import study_from_dict
 
 pytestmark = pytest.mark.integration
 
-MESH = {"preset": "demo", "x_range": [0.0, 13.0], "h_fine": 0.25, "h_max": 1.0, "h_surface": 0.15,
+# the cheap coarse box these tests were measured on (4 m wide: they check consistency, not the half-space)
+MESH = {"preset": "demo", "width": 4.0, "x_range": [0.0, 13.0], "h_fine": 0.25, "h_max": 1.0, "h_surface": 0.15,
         "h_max_z": 1.0, "growth": 1.5, "fine_x": [[5.5, 7.5]]}
 PROBES = [{"name": "defl", "x": 6.5, "y": -1.095, "quantity": "uz"},
           {"name": "ezz_base", "x": 6.5, "y": -1.095, "z": -0.15, "quantity": "ezz", "layer": "base"}]
