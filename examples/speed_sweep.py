@@ -33,12 +33,13 @@ before it and the run ends when the rear axle is ``TAIL = 0.5 m`` past it
 coupled static equilibrium (computed once and shared by all speeds).
 
 Mesh (full mode): the demo mesh settings (``h_fine = 0.1 m``, ``h_surface =
-0.05 m``, fine lateral band ``|y| < 1.35 m``, 4 m wide, 2.69 m deep) on
+0.05 m``, fine lateral band ``|y| < 1.35 m``, 8 m wide, 2.69 m deep) on
 ``x in [0, 13] m``, fine along x only in ``x_p +- 1.5 m`` and graded (ratio 1.3)
-to 0.8 m elements away from it: 21 420 elements instead of 54 600. Against the
-all-fine 13 m mesh the static probe values differ by -1.4 % (deflection, rear
-axle over the probe) and -6.5 % (base-top strain; the probe lies mid-element
-here and on an element face there).
+to 0.8 m elements away from it: 25 704 elements (29 988 with the far field's
+natural-soil extension). On the former 4 m wide layout, against the all-fine 13 m
+mesh, the static probe values differed by -1.4 % (deflection, rear axle over the
+probe) and -6.5 % (base-top strain; the probe lies mid-element here and on an
+element face there).
 
 Damping: ``pavement.damping_ratio = 0`` by default; ``--damping-ratio 0.02``
 gives the scenario default (2 % band damping over 2-100 Hz, the undamped stable
@@ -46,12 +47,14 @@ step; with ``pavement.damping = "rayleigh"`` the stiffness term would cut the
 step 5x). Without it the pavement is purely elastic, with wave radiation
 through the boundary as its only loss.
 
-Measured with the default far field (full mode, 24 990 elements, 1 thread,
-loaded 2-core machine, 29 min): overlap 0.427, 0.423, 0.418, 0.411 at 5, 30, 60,
-90 km/h; rear peak 0.1968-0.1970 mm, equal to the static solution of the
-explicit model's own (coarse) far field to 0.05 % at 5 km/h, and 13 % below the
-exact infinite elements (0.2267 mm), which are 28.5 % below the layered
-half-space (0.317 mm) on this 4 m wide mesh (README, speed sweep).
+Measured with the default far field (full mode, 29 988 elements, 1 thread,
+2-core machine at load 3-6, 18.7 min): overlap 0.560, 0.549, 0.536, 0.524 at 5,
+30, 60, 90 km/h; rear peak 0.3074-0.3104 mm, equal to the static solution of the
+explicit model's own (coarse) far field (0.3072 mm) to 0.07 % at 5 km/h and 0.8 %
+above the exact infinite elements (0.3048 mm), which are 3.8 % below the layered
+half-space (0.3170 mm); static overlap 0.591 (half-space 0.601). On the former 4 m
+wide mesh the exact elements were 28.5 % below the half-space and the runs gave
+an overlap of 0.427-0.411 (README, speed sweep).
 
 Measured before the far field existed (absorbing boundary, 21 420 elements):
 
