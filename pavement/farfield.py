@@ -952,19 +952,26 @@ def _cell_forces(v, dinv, cells, mats, fc):
         fc[c, 2] *= d
 
 
+@njit(cache=True, fastmath=True, inline="always")
+def _interp_node(fc, P_idx, P_w, b):
+    """``(P fc)[b]`` as three floats: far-field node ``b`` interpolated from its (up to) 4 coarse nodes."""
+    s0 = 0.0
+    s1 = 0.0
+    s2 = 0.0
+    for e in range(4):
+        c = P_idx[b, e]
+        p = P_w[b, e]
+        s0 += p * fc[c, 0]
+        s1 += p * fc[c, 1]
+        s2 += p * fc[c, 2]
+    return s0, s1, s2
+
+
 @njit(cache=True, fastmath=True)
 def _prolong(fc, P_idx, P_w, out):
     """``out -= P fc`` (node-major (nb, 3))."""
     for b in range(out.shape[0]):
-        s0 = 0.0
-        s1 = 0.0
-        s2 = 0.0
-        for e in range(4):
-            c = P_idx[b, e]
-            p = P_w[b, e]
-            s0 += p * fc[c, 0]
-            s1 += p * fc[c, 1]
-            s2 += p * fc[c, 2]
+        s0, s1, s2 = _interp_node(fc, P_idx, P_w, b)
         out[b, 0] -= s0
         out[b, 1] -= s1
         out[b, 2] -= s2
@@ -985,15 +992,7 @@ def coarse_forces(ub, P_idx, P_w, PT_indptr, PT_indices, PT_w, dinv, cells, mats
 def _prolong_to_slots(fc, P_idx, P_w, slot, fb0, fff, bot_coef, yrow_coef, xend_coef):
     """``fff = -P fc`` (node-major (nb, 3)) and ``fb0 + fff`` into each node's boundary force slot."""
     for b in range(fff.shape[0]):
-        s0 = 0.0
-        s1 = 0.0
-        s2 = 0.0
-        for e in range(4):
-            c = P_idx[b, e]
-            p = P_w[b, e]
-            s0 += p * fc[c, 0]
-            s1 += p * fc[c, 1]
-            s2 += p * fc[c, 2]
+        s0, s1, s2 = _interp_node(fc, P_idx, P_w, b)
         fff[b, 0] = -s0
         fff[b, 1] = -s1
         fff[b, 2] = -s2

@@ -411,6 +411,30 @@ def test_coarse_far_field_matches_the_exact_elements_for_the_whole_truck(positio
     assert ue < 0 and abs(uc / ue - 1) < tol, (uc / ue, ue, uc)
 
 
+def test_pre_step_writes_static_reactions_plus_coarse_forces_into_every_slot():
+    """The explicit solver's far-field pass (one compiled kernel, grouped arguments) against the NumPy
+    path of the same operator (``CoarseFarField.forces``): every far-field node's boundary force slot
+    holds ``fb0 + f`` and the kept force ``f`` equals it exactly (same arithmetic, same order), and every
+    node's slot is written (a node missed would keep the sentinel)."""
+    m = preset_mesh("tiny")
+    s = ExplicitSolver(m, table1_layers()[:4], boundary="farfield", track_energy=False)
+    rng = np.random.default_rng(3)
+    u = s.u.reshape(3, -1)
+    u[...] = rng.standard_normal(u.shape) * 1e-4
+    s._ff_fb0[...] = rng.standard_normal(s._ff_fb0.shape)
+    s._bot_coef[3] = np.nan  # slot 3 (f_b) of each group: a slot not written stays NaN
+    s._yrow_coef[:, :, 3] = np.nan
+    s._xend_coef[:, :, :, 3] = np.nan
+    s._ff_pre()
+    c = s._ffc
+    ref = c.forces(u[:, c.bnodes], mats=s._ff_data).T
+    assert np.array_equal(s._ff_f, ref)
+    got = np.empty((c.n_nodes, 3))
+    for b, (g, a, bb, cc) in enumerate(c.slot):
+        got[b] = s._bot_coef[3, :, a] if g == 0 else s._yrow_coef[a, bb, 3, :, cc] if g == 1 else s._xend_coef[a, bb, cc, 3, :]
+    assert np.array_equal(got, s._ff_fb0 + ref)
+
+
 def _demo_truck_at_rest(sim, probe_x: float, ahead: float):
     """Surface loads of the demo truck's six static wheel loads with the rear axle ``ahead`` [m] behind the
     front axle's position ``probe_x + ahead`` (``ahead`` = wheelbase: rear axle over ``probe_x``), the load
