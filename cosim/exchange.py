@@ -72,7 +72,7 @@ than a dozen arguments:
     ``PBR``, ``COVER`` (coverage).
 ``w`` float64 (k,)
     Weights of the patches (``ic[OFFSET, m]`` entries used).
-``xn``, ``yn``; ``glx``, ``glw``; ``road_h``, ``road_s``
+``grid = (xn, yn)``; ``gauss = (glx, glw)``; ``road = (road_h, road_s)``
     Surface node coordinates [m], the Gauss-Legendre table of
     :mod:`pavement.kernels_contact`, the road table (n_tracks, m): heights [m], slopes [-], one
     row per wheel track (:meth:`cosim.road.TabulatedRoad.tables`).
@@ -119,12 +119,13 @@ def new_state(n: int, n_scratch: int) -> tuple[np.ndarray, np.ndarray, np.ndarra
 
 
 @njit(cache=True)
-def patch_layout(pf, pi, fc, ic, cp, w, scratch, xn, yn, glx, glw):
+def patch_layout(pf, pi, fc, ic, cp, w, scratch, grid, gauss):
     """Patch force, geometry and surface weights of all contacts at one time level.
 
     Reads ``fc[X, Y]``, the forces (``pi[I_PREDICT]``), the tyre and patch parameters; writes
     ``fc[F_SIZE, LENGTH, WIDTH]``, ``ic[ON_FE]``, the compacted patches (``ic[IDX..OFFSET]``,
-    ``cp``), ``w`` and ``pi[I_M]``.
+    ``cp``), ``w`` and ``pi[I_M]``. ``grid = (xn, yn)``: the surface nodes [m]; ``gauss = (glx, glw)``:
+    the Gauss-Legendre table of :mod:`pavement.kernels_contact`.
 
     Returns
     -------
@@ -183,16 +184,17 @@ def patch_layout(pf, pi, fc, ic, cp, w, scratch, xn, yn, glx, glw):
     nys = ic[NY, :m]
     status = ic[STATUS, :m]
     offset = ic[OFFSET, :m + 1]
-    size = weights_layout(xn, yn, px, py, pl, pw, ix0, iy0, nxs, nys, offset, status)
+    layout = (ix0, iy0, nxs, nys, offset)
+    size = weights_layout(grid, (px, py, pl, pw), layout, status)
     if pi[I_CLIP] == 0:
         for p in range(m):
             if status[p] != 0:
                 return m
     if size > w.size:
         return -size
-    weights_fill(xn, yn, px, py, pl, pw, ic[PSHAPE, :m], ic[PPROF, :m], cp[PB0, :m], cp[PB1, :m], cp[PBR, :m],
-                 ic[PNG, :m], pi[I_NSUB_ELL], pi[I_NSUB_BOWL], glx, glw, ix0, iy0, nxs, nys, offset, w,
-                 cp[COVER, :m], scratch)
+    weights_fill(grid, (px, py, pl, pw), (ic[PSHAPE, :m], ic[PPROF, :m], cp[PB0, :m], cp[PB1, :m], cp[PBR, :m],
+                 ic[PNG, :m]), (pi[I_NSUB_ELL], pi[I_NSUB_BOWL], gauss[0], gauss[1]), layout, w, cp[COVER, :m],
+                 scratch)
     return m
 
 
@@ -220,15 +222,16 @@ def sample_field(ic, m, w, field, out):
 
 
 @njit(cache=True)
-def sample_motion(pf, pi, fc, ic, w, uz, road_h, road_s):
+def sample_motion(pf, pi, fc, ic, w, uz, road):
     """Surface height under each patch and its rate into ``fc[Z_SURF]``, ``fc[VZ_SURF]``; advances the history.
 
     ``Z_SURF``: the pressure-weighted mean of ``uz`` (nny, nnx) [m] (0 off the pavement) plus the
     road height; ``VZ_SURF``: ``(3 w_n - 4 w_{n-1} + w_{n-2}) / (2 dt)`` (two history levels),
     ``(w_n - w_{n-1}) / dt`` (one), 0 (none) [m/s], plus ``speed * dh/dx`` of the road
     (``pi[I_ROAD]``: :func:`cosim.road.hermite_lookup` of the row ``ic[TRACK, i]`` of the table
-    ``road_h``, ``road_s`` (n_tracks, m)); the road height alone into ``fc[ROAD_Z]``.
+    ``road = (road_h, road_s)`` (n_tracks, m)); the road height alone into ``fc[ROAD_Z]``.
     """
+    road_h, road_s = road
     n = fc.shape[1]
     w_now = fc[Z_SURF]
     vz = fc[VZ_SURF]
@@ -327,12 +330,14 @@ def forces_and_spread(pf, pi, fc, ic, w, f_surface, f_surface_x):
 
 
 @njit(cache=True)
-def exchange(pf, pi, fc, ic, cp, w, scratch, xn, yn, glx, glw, uz, f_surface, f_surface_x, road_h, road_s):
+def exchange(pf, pi, fc, ic, cp, w, scratch, grid, gauss, uz, f_surface, f_surface_x, road):
     """One contact exchange (``pi[I_PHASE]``: 0 all of it; 1 the layout and the surface motion; 2 the rest).
 
     The contact points at ``pf[P_T]`` (``pi[I_KINEMATIC]``), :func:`patch_layout`,
     :func:`sample_motion` (phase 0, 1), then :func:`forces_and_spread` (phase 0, 2). A
-    motion-causality vehicle computes its forces between phase 1 and phase 2.
+    motion-causality vehicle computes its forces between phase 1 and phase 2. ``grid``, ``gauss`` as
+    :func:`patch_layout`; ``uz`` (nny, nnx) the surface displacement [m]; ``f_surface``,
+    ``f_surface_x`` as :func:`forces_and_spread`; ``road`` as :func:`sample_motion`.
 
     Returns
     -------
@@ -350,10 +355,10 @@ def exchange(pf, pi, fc, ic, cp, w, scratch, xn, yn, glx, glw, uz, f_surface, f_
             for i in range(fc.shape[1]):
                 fc[X, i] = fc[OFF_X, i] + sx
                 fc[Y, i] = fc[OFF_Y, i] + pf[P_Y0]
-        m = patch_layout(pf, pi, fc, ic, cp, w, scratch, xn, yn, glx, glw)
+        m = patch_layout(pf, pi, fc, ic, cp, w, scratch, grid, gauss)
         if m < 0:
             return m
-        sample_motion(pf, pi, fc, ic, w, uz, road_h, road_s)
+        sample_motion(pf, pi, fc, ic, w, uz, road)
         if phase == 1:
             return m
     forces_and_spread(pf, pi, fc, ic, w, f_surface, f_surface_x)

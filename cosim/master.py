@@ -184,7 +184,7 @@ class Coupling:
         self._exchanged: int | None = None
         self._force_causality = vehicle.causality == "force"
         self._grid = (np.ascontiguousarray(mesh.x, dtype=float), np.ascontiguousarray(mesh.y, dtype=float))
-        self._road = road.tables() if road is not None else (np.zeros((1, 2)), np.zeros((1, 2)))
+        self._road = tuple(road.tables()) if road is not None else (np.zeros((1, 2)), np.zeros((1, 2)))
         nscr = kc.weights_scratch_size(self._grid[0].size, self._grid[1].size)[1]
         self._pf, self._pi, self._fc, self._ic, self._cp, self._scratch = kx.new_state(n, nscr)
         self._w = np.zeros(64 * max(n, 1))
@@ -302,8 +302,8 @@ class Coupling:
     def _kernel_args(self) -> tuple:
         if self._args is None:
             p = self.pavement
-            self._args = (self._pf, self._pi, self._fc, self._ic, self._cp, self._w, self._scratch, *self._grid,
-                          kc.GL_X, kc.GL_W, p.surface_uz(), p.f_surface, self._fsx, *self._road)
+            self._args = (self._pf, self._pi, self._fc, self._ic, self._cp, self._w, self._scratch, self._grid,
+                          (kc.GL_X, kc.GL_W), p.surface_uz(), p.f_surface, self._fsx, self._road)
         return self._args
 
     def _set_points(self, t: float) -> None:
@@ -372,7 +372,7 @@ class Coupling:
         self._pi[kx.I_PHASE] = 0
         self._pi[kx.I_PREDICT] = 2
         while True:
-            m = kx.patch_layout(*self._kernel_args()[:11])
+            m = kx.patch_layout(*self._kernel_args()[:9])
             if m >= 0:
                 break
             self._w = np.zeros(2 * -m)

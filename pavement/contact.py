@@ -392,8 +392,9 @@ def patch_weights(
         if sel.any():
             b0[sel], b1[sel], br[sel] = bowl_parameters(name, peak_ratio, radius)
     status, ix0, iy0, nxs, nys, offset, w, cov = weights_kernel(
-        mesh.x, mesh.y, patches.x, patches.y, patches.length, patches.width, patches.shape, patches.profile,
-        b0, b1, br, ng, ELLIPSE_CELLS, BOWL_CELLS, 1 if outside == "clip" else 0, GL_X, GL_W,
+        (mesh.x, mesh.y), (patches.x, patches.y, patches.length, patches.width),
+        (patches.shape, patches.profile, b0, b1, br, ng), (ELLIPSE_CELLS, BOWL_CELLS, GL_X, GL_W),
+        1 if outside == "clip" else 0,
     )
     if outside == "error" and status.any():
         p = int(np.argmax(status))

@@ -487,6 +487,7 @@ class ExplicitSolver:
         self.boundary = boundary
         self.formulation = formulation
         self.safety = float(safety)
+        self._groups = None  # the kernels' argument groups (_pack), built at the end of the construction
         self.track_energy = bool(track_energy)
         self.threads = int(threads)
         self.bottom = bottom
@@ -627,6 +628,7 @@ class ExplicitSolver:
         self.dt = self.stable_dt if dt is None else dt
         if subcycling == "auto":
             self._setup_subcycling()
+        self._pack()
         self._reset_energy()
         logger.info(
             "ExplicitSolver: %d elements, boundary=%s, %s, dt=%.3e s (stable %.3e s), %d thread(s), %.1f MiB",
@@ -634,6 +636,40 @@ class ExplicitSolver:
         )
 
     # ------------------------------------------------------------------ setup
+    def _pack(self) -> None:
+        """Build the argument groups of :func:`pavement.kernels.explicit_steps` / ``subcycled_steps``.
+
+        The groups (module docstring of :mod:`pavement.kernels`, *Argument groups*) hold the
+        solver's arrays themselves, so in-place changes need nothing; call this again after
+        replacing one of them (``dt``, ``f_ext`` and ``track_energy`` do).
+        """
+        g = {
+            "kdamp": (self._beta_k, self._use_w, self._wfield),
+            "plane": (self._ex_r, self._ex_h, self._ey_r, self._ey_h),
+            "slabs": (self._rz, self._hz, self._lam, self._mu, self._c1, self._c2, self._muf),
+            "upd": (self._qa, self._qb, self._mz, self._cz, self._dt),
+            "loads": (self._fzs, self._fc, self._has_fc, self._zero_plane),
+            "trib": (self._inv_mxy, self._mxy, self._emxy, self._emask),
+            "bc": (self._bot_coef, self._yrow_coef, self._xend_coef),
+            "work": (self._chunk_rows, self._bufs, self._scratch),
+            "energy": (self.track_energy, self._eacc),
+        }
+        if self._sc is not None:
+            g["rates"] = (self._sc_ratio, self._sc_kbf, self._sc_kbo, self._sc_iplane, self._sc_iu0, self._sc_iu1,
+                          self._sc_qa, self._sc_qb, self._sc_ha, self._sc_hb)
+        self._groups = g
+
+    @property
+    def track_energy(self) -> bool:
+        """Whether the step accumulates the energy increments (:meth:`energies`)."""
+        return self._track_energy
+
+    @track_energy.setter
+    def track_energy(self, on: bool) -> None:
+        self._track_energy = bool(on)
+        if self._groups is not None:
+            self._pack()
+
     def _setup_subcycling(self) -> None:
         """Rate groups for ``subcycling="auto"`` (:func:`subcycling_plan`), planned for the current ``dt``."""
         if self._ve is not None and not self._ve.fused:
@@ -656,6 +692,8 @@ class ExplicitSolver:
         self._sc_phase = 0
         self._sc = plan
         self._sc_factors()
+        if self._groups is not None:
+            self._pack()
         logger.info("subcycling: %d groups, node planes from %s, steps %s x dt, slabs %s: %.2f of %d slabs per step "
                     "(x%.2f)", plan.groups, plan.first_plane, plan.ratio, plan.slabs, plan.cost, nz, plan.speedup(nz))
 
@@ -961,6 +999,8 @@ class ExplicitSolver:
             self._ve.set_dt(self._dt)
         if self._sc is not None:
             self._sc_factors()
+        if self._groups is not None:
+            self._pack()
 
     @property
     def f_surface(self) -> NDArray[np.float64]:
@@ -1022,13 +1062,14 @@ class ExplicitSolver:
             self._fc = np.zeros(self.u.shape) if value is None else value.copy()
             self._has_fc = True
             self._apply_branch_forces()
-            return
-        if value is None:
+        elif value is None:
             self._fc = np.zeros((3, 1, 1, 1))
             self._has_fc = False
-            return
-        self._fc = np.ascontiguousarray(value.copy())
-        self._has_fc = True
+        else:
+            self._fc = np.ascontiguousarray(value.copy())
+            self._has_fc = True
+        if self._groups is not None:
+            self._pack()
 
     def _apply_branch_forces(self) -> None:
         """``_fc = f_ext - f_branches`` on the viscoelastic planes (branch forces of the current histories)."""
@@ -1118,26 +1159,20 @@ class ExplicitSolver:
                 self._ff_post()
 
     def _sc_steps(self, n: int) -> None:
+        g = self._groups
         self._sc_phase = int(_k.subcycled_steps(
-            n, self._sc_phase, self._sc_ratio, self._sc_kbf, self._sc_kbo, self._sc_iplane, self._sc_iu0,
-            self._sc_iu1, self._sc_qa, self._sc_qb, self._sc_ha, self._sc_hb,
-            self.u, self.v, self._beta_k, self._ex_r, self._ex_h, self._ey_r, self._ey_h, self._rz, self._hz,
-            self._lam, self._mu, self._c1, self._c2, self._muf, self._mz, self._cz, self._dt,
-            self._fzs, self._fc, self._has_fc, self._inv_mxy, self._mxy, self._emxy, self._emask,
-            self._bot_coef, self._yrow_coef, self._xend_coef, self._chunk_rows, self._bufs,
-            self._zero_plane, self._scratch, self.track_energy, self._eacc, self._wfield, self._use_w,
+            n, self._sc_phase, g["rates"], self.u, self.v, g["kdamp"], g["plane"], g["slabs"], g["upd"], g["loads"],
+            g["trib"], g["bc"], g["work"], g["energy"],
             self._ve.kernel_args() if self._ve is not None and self._ve.fused else self._no_hist,
         ))
 
     def _steps(self, n: int) -> None:
+        g = self._groups
         _k.explicit_steps(
-                n, self.u, self.v, self._beta_k, self._ex_r, self._ex_h, self._ey_r, self._ey_h, self._rz, self._hz,
-                self._lam, self._mu, self._c1, self._c2, self._muf, self._qa, self._qb, self._mz, self._cz, self._dt,
-                self._fzs, self._fc, self._has_fc, self._inv_mxy, self._mxy, self._emxy, self._emask,
-                self._bot_coef, self._yrow_coef, self._xend_coef, self._kblock, self._chunk_rows, self._bufs,
-                self._zero_plane, self._scratch, self.track_energy, self._eacc, self._wfield, self._use_w,
-                self._ve.kernel_args() if self._ve is not None and self._ve.fused else self._no_hist,
-            )
+            n, self.u, self.v, g["kdamp"], g["plane"], g["slabs"], g["upd"], g["loads"], g["trib"], g["bc"],
+            self._kblock, g["work"], g["energy"],
+            self._ve.kernel_args() if self._ve is not None and self._ve.fused else self._no_hist,
+        )
 
     # ------------------------------------------------------------------ state
     def set_initial_state(self, u0: NDArray, f_const: NDArray | None = None) -> None:

@@ -67,6 +67,42 @@ finished after the parallel region. Every nodal force is summed in the same
 order whatever the number of threads, so results are bit-identical for any
 thread count.
 
+Argument groups
+---------------
+The step kernels take their arrays in a few tuples with a fixed meaning
+(numba passes a tuple's members as separate arguments, so grouping costs
+nothing; :class:`pavement.explicit.ExplicitSolver` builds them once). Shapes:
+``nz`` slabs, ``nnz = nz + 1`` node planes, ``npl = nny * nnx`` plane positions.
+
+``plane = (ex_r, ex_h, ey_r, ey_h)``
+    Plane-position size factors (npl,): ``1/(4 dx_i)`` [1/m], ``dx_i`` [m],
+    ``1/(4 dy_j)``, ``dy_j``, zero in the dummy column and row.
+``slabs = (rz, hz, lam, mu, c1, c2, muf)``
+    Slab constants (nz,): ``1/(4 dz)`` [1/m], ``dz`` [m], Lame parameters and the
+    formulation constants of :func:`formulation_constants` [Pa].
+``kdamp = (beta, use_w, w)``
+    The stiffness-proportional term ``K_k (u + beta[k] x)``: ``beta`` (nz,) [s],
+    ``x = w`` where ``use_w[k]`` (bool (nz,)), else ``v``.
+``upd = (qa, qb, mz, cz, dt)``
+    Plane update factors (nnz,) (see :func:`plane_update`) and the step [s].
+``loads = (fzs, fc, has_fc, zero_plane)``
+    Surface nodal forces (3, npl) [N], optional constant nodal forces
+    (3, nnz, nny, nnx) [N] and whether they are given, zeros (3, npl).
+``trib = (inv_mxy, mxy, emxy, emask)``
+    Tributary areas (npl,): ``1/(Lx Ly)`` [1/m^2], ``Lx Ly``, ``emask Lx Ly`` [m^2], interior mask.
+``bc = (bot_coef, yrow_coef, xend_coef)``
+    Boundary coefficients of the bottom plane, the y-face rows and the x-face nodes (:func:`coef_update`).
+``parts = (t0, t1, b0, b1)``
+    The four force parts (3, npl) [N] of one node plane (top pair of the slab below, bottom pair of the slab above).
+``work = (chunk_rows, bufs, scratch)``
+    Element rows per chunk and the per-thread-block buffers (:func:`explicit_steps`).
+``energy = (track, eacc)``
+    Whether energy increments are accumulated, into ``eacc`` (nnz, 4) [J].
+``hist = (has, hq, ha, hb, hg, hka, hbeta, hc, w)``
+    The fused viscoelastic branch histories (:func:`history_rows`).
+``rates``
+    The rate groups of :func:`subcycled_steps`.
+
 LLVM refuses to vectorise these loops with its default limits on runtime
 alias checks (numba cannot mark arrays non-aliasing). Importing this module
 calls :func:`pavement.runtime.configure` (process-wide settings, documented
@@ -341,8 +377,17 @@ def _w4(a, an, b, bn, e, beta, use_v):
 
 
 @njit(inline="always")
-def _element_at(e, u0, u0n, u1, u1n, v0, v0n, v1, v1n, beta, use_v, rx, ry, rz, Ax, Ay, Az, lam, mu, c1, c2, muf):
-    """Nodal forces of one element (8 per component, order of :func:`ifwht8`) from the 3 x 4 row views."""
+def _element_at(e, rows, beta, use_v, size, mat):
+    """Nodal forces of one element (8 per component, order of :func:`ifwht8`).
+
+    ``rows``: the 3 x 4 row views ``(U0, U0n, U1, U1n, V0, V0n, V1, V1n)`` of
+    :func:`element_plane_forces` (each a 3-tuple of components); ``size``:
+    ``(rx, ry, rz, Ax, Ay, Az)`` of this element; ``mat``: ``(lam, mu, c1, c2, muf)``
+    (see :func:`brick_generalized_forces`).
+    """
+    u0, u0n, u1, u1n, v0, v0n, v1, v1n = rows
+    rx, ry, rz, Ax, Ay, Az = size
+    lam, mu, c1, c2, muf = mat
     xa = _w4(u0[0], u0n[0], v0[0], v0n[0], e, beta, use_v)
     xb = _w4(u1[0], u1n[0], v1[0], v1n[0], e, beta, use_v)
     ya = _w4(u0[1], u0n[1], v0[1], v0n[1], e, beta, use_v)
@@ -360,8 +405,7 @@ def _element_at(e, u0, u0n, u1, u1n, v0, v0n, v1, v1n, beta, use_v, rx, ry, rz, 
 # element pass over one slab
 # ---------------------------------------------------------------------------
 @njit(cache=True, fastmath=_FM)
-def element_plane_forces(u, v, k, e0, e1, beta, ex_r, ex_h, ey_r, ey_h, rz, hz, lam, mu, c1, c2, muf,
-                         bx, by, bz, bux, buy, buz, tx, ty, tz, tux, tuy, tuz):
+def element_plane_forces(u, v, k, e0, e1, beta, plane, slabs, out):
     """Internal forces of ``K (u + beta v)`` of the elements ``e0 <= e < e1`` of slab ``k`` [N].
 
     Parameters
@@ -376,13 +420,14 @@ def element_plane_forces(u, v, k, e0, e1, beta, ex_r, ex_h, ey_r, ey_h, rz, hz, 
         start a row (``e0 % nnx == 0``) and ``e1 <= ny nnx - 1``.
     beta : float
         Stiffness-proportional Rayleigh coefficient of the slab [s].
-    ex_r, ex_h, ey_r, ey_h : ndarray (nny * nnx,)
-        Per plane position: ``1/(4 dx_i)``, ``dx_i``, ``1/(4 dy_j)``, ``dy_j``;
-        all zero in the dummy column ``i = nx``, which makes the dummy
-        element's forces exactly zero.
-    rz, hz, lam, mu, c1, c2, muf : float
-        Slab constants (see :func:`brick_generalized_forces`).
-    bx, by, bz, bux, buy, buz, tx, ty, tz, tux, tuy, tuz : ndarray (nny * nnx,)
+    plane : tuple ``(ex_r, ex_h, ey_r, ey_h)`` of ndarray (nny * nnx,)
+        The plane-position size factors (module docstring, *Argument groups*):
+        ``1/(4 dx_i)`` [1/m], ``dx_i`` [m], ``1/(4 dy_j)``, ``dy_j``; all zero
+        in the dummy column ``i = nx``, which makes the dummy element's forces
+        exactly zero.
+    slabs : tuple ``(rz, hz, lam, mu, c1, c2, muf)`` of ndarray (nz,)
+        The slab constants; entry ``k`` is used (see :func:`brick_generalized_forces`).
+    out : tuple ``(bx, by, bz, bux, buy, buz, tx, ty, tz, tux, tuy, tuz)`` of ndarray (nny * nnx,)
         Outputs (x, y, z components), overwritten (not accumulated): the
         forces on the bottom node plane from the element row below (``b*`` at
         position ``e``, i.e. node row ``j``) and above (``bu*`` at ``e + nnx``,
@@ -391,10 +436,16 @@ def element_plane_forces(u, v, k, e0, e1, beta, ex_r, ex_h, ey_r, ey_h, rz, hz, 
         ``ny`` and ``bu``/``tu`` row 0 are never written (keep them zero). The
         value written at ``e1`` (``e1 + nnx``) is the right-node force of
         element ``e1 - 1``: zero unless ``e1`` ends the plane. The outputs are
-        separate arguments on purpose: LLVM then treats them as distinct
-        objects and vectorises with runtime alias checks (rows of one 2-D
-        array defeat its dependence analysis).
+        twelve separate arrays on purpose (a tuple of them, unpacked here; numba
+        passes a tuple's members as separate arguments): LLVM then treats them as
+        distinct objects and vectorises with runtime alias checks (rows of one
+        2-D array defeat its dependence analysis).
     """
+    ex_r, ex_h, ey_r, ey_h = plane
+    rz = slabs[0][k]
+    hz = slabs[1][k]
+    mat = (slabs[2][k], slabs[3][k], slabs[4][k], slabs[5][k], slabs[6][k])
+    bx, by, bz, bux, buy, buz, tx, ty, tz, tux, tuy, tuz = out
     nnx = u.shape[3]
     n = e1 - e0
     # All arrays are viewed from e0 (row j + 1 from e0 + nnx), so every index
@@ -464,6 +515,7 @@ def element_plane_forces(u, v, k, e0, e1, beta, ex_r, ex_h, ey_r, ey_h, rz, hz, 
     V0n = (v0xn, v0yn, v0zn)
     V1 = (v1x, v1y, v1z)
     V1n = (v1xn, v1yn, v1zn)
+    rows = (U0, U0n, U1, U1n, V0, V0n, V1, V1n)
     # x-neighbour carries (first-order recurrences): right-node forces of element e - 1
     # (zero at e0: the element before a row start is a dummy)
     pbx = 0.0
@@ -485,8 +537,7 @@ def element_plane_forces(u, v, k, e0, e1, beta, ex_r, ex_h, ey_r, ey_h, rz, hz, 
             hx = exh[e]
             ry = eyr[e]
             hy = eyh[e]
-            fa, fb, fc = _element_at(e, U0, U0n, U1, U1n, V0, V0n, V1, V1n, beta, True, rx, ry, rz, hy * hz4, hx * hz4,
-                                     0.25 * hx * hy, lam, mu, c1, c2, muf)
+            fa, fb, fc = _element_at(e, rows, beta, True, (rx, ry, rz, hy * hz4, hx * hz4, 0.25 * hx * hy), mat)
             obx[e] = fa[0] + pbx
             pbx = fa[1]
             obux[e] = fa[2] + pbux
@@ -517,8 +568,7 @@ def element_plane_forces(u, v, k, e0, e1, beta, ex_r, ex_h, ey_r, ey_h, rz, hz, 
             hx = exh[e]
             ry = eyr[e]
             hy = eyh[e]
-            fa, fb, fc = _element_at(e, U0, U0n, U1, U1n, V0, V0n, V1, V1n, beta, False, rx, ry, rz, hy * hz4, hx * hz4,
-                                     0.25 * hx * hy, lam, mu, c1, c2, muf)
+            fa, fb, fc = _element_at(e, rows, beta, False, (rx, ry, rz, hy * hz4, hx * hz4, 0.25 * hx * hy), mat)
             obx[e] = fa[0] + pbx
             pbx = fa[1]
             obux[e] = fa[2] + pbux
@@ -569,15 +619,17 @@ def internal_forces(u, v, beta, ex_r, ex_h, ey_r, ey_h, rz, hz, lam, mu, c1, c2,
     nz = rz.size
     npl = u.shape[2] * u.shape[3]
     ne = npl - u.shape[3] - 1
+    plane = (ex_r, ex_h, ey_r, ey_h)
+    slabs = (rz, hz, lam, mu, c1, c2, muf)
     out[...] = 0.0
     for parity in range(2):
         nsl = (nz - parity + 1) // 2
         for s in prange(nsl):
             k = parity + 2 * s
             buf = np.zeros((4, 3, npl))
-            element_plane_forces(u, v, k, 0, ne, beta[k], ex_r, ex_h, ey_r, ey_h, rz[k], hz[k], lam[k], mu[k], c1[k], c2[k], muf[k],
-                                 buf[0, 0], buf[0, 1], buf[0, 2], buf[1, 0], buf[1, 1], buf[1, 2],
-                                 buf[2, 0], buf[2, 1], buf[2, 2], buf[3, 0], buf[3, 1], buf[3, 2])
+            element_plane_forces(u, v, k, 0, ne, beta[k], plane, slabs,
+                                 (buf[0, 0], buf[0, 1], buf[0, 2], buf[1, 0], buf[1, 1], buf[1, 2],
+                                  buf[2, 0], buf[2, 1], buf[2, 2], buf[3, 0], buf[3, 1], buf[3, 2]))
             for c in range(3):
                 ob = out[c, k].ravel()
                 ot = out[c, k + 1].ravel()
@@ -594,7 +646,7 @@ def internal_forces(u, v, beta, ex_r, ex_h, ey_r, ey_h, rz, hz, lam, mu, c1, c2,
 # central-difference update of node rows of one plane
 # ---------------------------------------------------------------------------
 @njit(cache=True, fastmath=_FM_RED)
-def plane_update(u, v, kp, p0, p1, qa, qb, cz, dt, t0, t1, b0, b1, fz, fzero, fc, has_fc, inv_mxy, emxy, emask, track, eacc):
+def plane_update(u, v, kp, p0, p1, upd, parts, loads, trib, energy):
     """Central-difference update of node plane ``kp`` at plane positions ``p0 <= p < p1``.
 
     ``v <- qa v + qb / (Lx Ly) (f_ext - f_int)``, ``u <- u + dt v``, where
@@ -613,27 +665,35 @@ def plane_update(u, v, kp, p0, p1, qa, qb, cz, dt, t0, t1, b0, b1, fz, fzero, fc
         Node plane.
     p0, p1 : int
         Range of plane positions ``j nnx + i``.
-    qa, qb : float
-        Plane update factors [-], [s m^2/kg] (see above).
-    cz : float
-        ``Cz`` [kg/(m^2 s)], for the alpha-damping energy.
-    dt : float
-        Time step [s].
-    t0, t1, b0, b1 : ndarray (3, nny * nnx)
-        Force parts from the slab below (its top-plane buffers) and above.
-    fz : ndarray (3, nny * nnx)
-        External nodal forces on this plane [N], components x, y, z (zeros
-        unless top plane).
-    fzero : ndarray (nny * nnx,)
-        Zeros (stand-in for ``fc`` when ``has_fc`` is False).
-    fc : ndarray (3, nnz, nny, nnx)
-        Constant external nodal forces [N], used if ``has_fc``.
-    inv_mxy, emxy, emask : ndarray (nny * nnx,)
-        ``1/(Lx Ly)`` [1/m^2]; ``emask Lx Ly`` [m^2]; ``emask`` is 0 on face
-        nodes (their energies come from :func:`xend_update`), else 1.
-    track : bool
-        Accumulate energies into ``eacc[kp]``: ``[W_int, W_ext, D_alpha, 0]`` [J].
+    upd : tuple ``(qa, qb, mz, cz, dt)``
+        Plane update factors (entry ``kp`` used): ``qa`` [-], ``qb`` [s m^2/kg]
+        (see above), ``Mz`` [kg/m^2] (not used here), ``Cz`` [kg/(m^2 s)] (for the
+        alpha-damping energy), each ndarray (nnz,); the time step ``dt`` [s].
+    parts : tuple ``(t0, t1, b0, b1)`` of ndarray (3, nny * nnx)
+        Force parts from the slab below (its top-plane buffers) and above [N].
+    loads : tuple ``(fzs, fc, has_fc, zero_plane)``
+        External loads: ``fzs`` (3, nny * nnx) the surface plane's nodal forces
+        [N] (components x, y, z; the other planes get ``zero_plane``), ``fc``
+        (3, nnz, nny, nnx) constant nodal forces [N], used if ``has_fc``, and
+        ``zero_plane`` (3, nny * nnx) zeros (the stand-in for absent parts).
+    trib : tuple ``(inv_mxy, mxy, emxy, emask)`` of ndarray (nny * nnx,)
+        Tributary areas: ``1/(Lx Ly)`` [1/m^2], ``Lx Ly`` [m^2], ``emask Lx Ly``
+        [m^2]; ``emask`` is 0 on face nodes (their energies come from
+        :func:`xend_update`), else 1.
+    energy : tuple ``(track, eacc)``
+        Accumulate energies into ``eacc[kp]`` (``eacc`` (nnz, 4)) when ``track``:
+        ``[W_int, W_ext, D_alpha, 0]`` [J].
     """
+    qa = upd[0][kp]
+    qb = upd[1][kp]
+    cz = upd[3][kp]
+    dt = upd[4]
+    t0, t1, b0, b1 = parts
+    fzs, fc, has_fc, zero_plane = loads
+    fz = fzs if kp == u.shape[1] - 1 else zero_plane
+    fzero = zero_plane[0]
+    inv_mxy, _mxy, emxy, emask = trib
+    track, eacc = energy
     n = p1 - p0
     im = inv_mxy[p0:]
     ew = emask[p0:]
@@ -679,7 +739,7 @@ def plane_update(u, v, kp, p0, p1, qa, qb, cz, dt, t0, t1, b0, b1, fz, fzero, fc
 
 
 @njit(cache=True, fastmath=_FM_RED)
-def coef_update(u, v, kp, p0, n, coef, mz, cz, dt, t0, t1, b0, b1, fz, fzero, fc, has_fc, mxy, track, eacc):
+def coef_update(u, v, kp, p0, n, coef, upd, parts, loads, trib, energy):
     """Boundary update of ``n`` consecutive nodes of plane ``kp`` from position ``p0`` (vectorised).
 
     Per node and component: ``f = f_ext + f_b - f_int - k_s (u - u_ref)``,
@@ -693,13 +753,23 @@ def coef_update(u, v, kp, p0, n, coef, mz, cz, dt, t0, t1, b0, b1, fz, fzero, fc
         Per component and node: ``free`` [-], dashpot ``c_d`` [N s/m], spring
         ``k_s`` [N/m], constant boundary force ``f_b`` [N], spring anchor
         ``u_ref`` [m].
-    mz, cz : float
-        Tributary mass and alpha-damping factors of the plane [kg/m^2], [kg/(m^2 s)].
+    upd : tuple ``(qa, qb, mz, cz, dt)``
+        As :func:`plane_update`; here ``mz[kp]``, ``cz[kp]`` (the tributary mass and
+        alpha-damping factors of the plane [kg/m^2], [kg/(m^2 s)]) and ``dt``.
 
     Other arguments as :func:`plane_update`. Energies go to ``eacc[kp]``:
     ``W_int`` (elastic + spring + beta part), ``W_ext`` (applied + boundary
     forces), ``D_alpha``, absorbed ``A``.
     """
+    mz = upd[2][kp]
+    cz = upd[3][kp]
+    dt = upd[4]
+    t0, t1, b0, b1 = parts
+    fzs, fc, has_fc, zero_plane = loads
+    fz = fzs if kp == u.shape[1] - 1 else zero_plane
+    fzero = zero_plane[0]
+    mxy = trib[1]
+    track, eacc = energy
     mx = mxy[p0:]
     wint = 0.0
     wext = 0.0
@@ -748,14 +818,22 @@ def coef_update(u, v, kp, p0, n, coef, mz, cz, dt, t0, t1, b0, b1, fz, fzero, fc
 
 
 @njit(cache=True, fastmath=_FM)
-def xend_update(u, v, kp, ja, jb, coef, mz, cz, dt, t0, t1, b0, b1, fz, fc, has_fc, mxy, track, eacc, scratch):
+def xend_update(u, v, kp, ja, jb, coef, upd, parts, loads, trib, energy, scratch):
     """The two x-face nodes (``i = 0, nnx - 1``) of node rows ``ja <= j < jb`` of plane ``kp`` (scalar).
 
-    Same formula as :func:`coef_update`; ``coef`` is ``(nny, 2, 5, 3)``.
-    Results go to ``scratch[j, side]`` (``u`` then ``v``) because
-    :func:`plane_update` overwrites these nodes afterwards; see
-    :func:`apply_xend_scratch`.
+    Same formula and argument groups as :func:`coef_update`; ``coef`` is
+    ``(nny, 2, 5, 3)``. Results go to ``scratch[j, side]`` (``u`` then ``v``;
+    ``scratch`` (nny, 2, 6)) because :func:`plane_update` overwrites these nodes
+    afterwards; see :func:`apply_xend_scratch`.
     """
+    mz = upd[2][kp]
+    cz = upd[3][kp]
+    dt = upd[4]
+    t0, t1, b0, b1 = parts
+    fzs, fc, has_fc, zero_plane = loads
+    fz = fzs if kp == u.shape[1] - 1 else zero_plane
+    mxy = trib[1]
+    track, eacc = energy
     nnx = u.shape[3]
     wint = 0.0
     wext = 0.0
@@ -880,19 +958,18 @@ def history_rows(v, kp, p0, p1, hq, ha, hb, hg, hka, hbeta, hc, w):
 
 
 @njit(cache=True)
-def _finish_rows(u, v, kp, ja, jb, nnz_top, qa, qb, mz, cz, dt, t0, t1, b0, b1, fzs, fzero, fc, has_fc,
-                 inv_mxy, mxy, emxy, emask, bot_coef, yrow_coef, xend_coef, track, eacc, scratch, hist):
-    """Update node rows ``ja <= j < jb`` of plane ``kp`` once their four force parts are complete.
+def _finish_rows(u, v, kp, ja, jb, parts, upd, loads, trib, bc, energy, scratch, hist):
+    """Update node rows ``ja <= j < jb`` of plane ``kp`` once their four force parts ``parts`` are complete.
 
-    ``fzs`` (3, nny * nnx): the surface plane's nodal forces; ``fzero``: the
-    zero plane (3, nny * nnx).
+    ``parts``, ``upd``, ``loads``, ``trib``, ``energy`` as :func:`plane_update`;
+    ``bc = (bot_coef, yrow_coef, xend_coef)`` the boundary coefficients
+    (:func:`explicit_steps`); ``scratch`` (nny, 2, 6) this block's x-face buffer.
     ``hist``: the fused branch histories ``(has, hq, ha, hb, hg, hka, hbeta, hc, w)``
     (see :func:`history_rows`), advanced on these rows afterwards when ``has``.
     """
     nnx = u.shape[3]
     nny = u.shape[2]
-    fz = fzs if kp == nnz_top else fzero
-    f0 = fzero[0]
+    bot_coef, yrow_coef, xend_coef = bc
     has_h, hq, ha, hb, hg, hka, hbeta, hc, hw = hist
     if has_h and hka <= kp < hka + hq.shape[2]:
         p0h = ja * nnx
@@ -902,104 +979,96 @@ def _finish_rows(u, v, kp, ja, jb, nnz_top, qa, qb, mz, cz, dt, t0, t1, b0, b1, 
         p1h = 0
     if kp == 0:  # the bottom plane: every node is a boundary node
         p0 = ja * nnx
-        coef_update(u, v, 0, p0, (jb - ja) * nnx, bot_coef[:, :, p0:], mz, cz, dt, t0, t1, b0, b1, fz, f0, fc, has_fc,
-                    mxy, track, eacc)
+        coef_update(u, v, 0, p0, (jb - ja) * nnx, bot_coef[:, :, p0:], upd, parts, loads, trib, energy)
         if p1h > p0h:
             history_rows(v, kp, p0h, p1h, hq, ha, hb, hg, hka, hbeta, hc, hw)
         return
     if ja == 0:  # y-face row j = 0
-        coef_update(u, v, kp, 0, nnx, yrow_coef[kp, 0], mz, cz, dt, t0, t1, b0, b1, fz, f0, fc, has_fc, mxy, track, eacc)
+        coef_update(u, v, kp, 0, nnx, yrow_coef[kp, 0], upd, parts, loads, trib, energy)
         ja = 1
     if jb == nny:  # y-face row j = nny - 1
-        coef_update(u, v, kp, (nny - 1) * nnx, nnx, yrow_coef[kp, 1], mz, cz, dt, t0, t1, b0, b1, fz, f0, fc, has_fc,
-                    mxy, track, eacc)
+        coef_update(u, v, kp, (nny - 1) * nnx, nnx, yrow_coef[kp, 1], upd, parts, loads, trib, energy)
         jb = nny - 1
     if ja < jb:
         xc = xend_coef[kp]
-        xend_update(u, v, kp, ja, jb, xc, mz, cz, dt, t0, t1, b0, b1, fz, fc, has_fc, mxy, track, eacc, scratch)
-        plane_update(u, v, kp, ja * nnx, jb * nnx, qa, qb, cz, dt, t0, t1, b0, b1, fz, f0, fc, has_fc, inv_mxy, emxy,
-                     emask, track, eacc)
+        xend_update(u, v, kp, ja, jb, xc, upd, parts, loads, trib, energy, scratch)
+        plane_update(u, v, kp, ja * nnx, jb * nnx, upd, parts, loads, trib, energy)
         apply_xend_scratch(u, v, kp, ja, jb, scratch)
     if p1h > p0h:
         history_rows(v, kp, p0h, p1h, hq, ha, hb, hg, hka, hbeta, hc, hw)
 
 
 @njit(cache=True)
-def _finish_plane(u, v, kp, chunk_rows, nnz_top, qa, qb, mz, cz, dt, t0, t1, b0, b1, fzs, fzero, fc, has_fc,
-                  inv_mxy, mxy, emxy, emask, bot_coef, yrow_coef, xend_coef, track, eacc, scratch, hist):
+def _finish_plane(u, v, kp, chunk_rows, parts, upd, loads, trib, bc, energy, scratch, hist):
     """Update a whole plane, in the same row chunks as the fused pass (identical arithmetic and sums)."""
     ny = u.shape[2] - 1
     for ja in range(0, ny, chunk_rows):
         jb = ja + chunk_rows
         if jb >= ny:
             jb = ny + 1
-        _finish_rows(u, v, kp, ja, jb, nnz_top, qa, qb, mz, cz, dt, t0, t1, b0, b1, fzs, fzero, fc, has_fc,
-                     inv_mxy, mxy, emxy, emask, bot_coef, yrow_coef, xend_coef, track, eacc, scratch, hist)
+        _finish_rows(u, v, kp, ja, jb, parts, upd, loads, trib, bc, energy, scratch, hist)
 
 
 @njit(cache=True, parallel=True)
-def explicit_steps(nsteps, u, v, beta, ex_r, ex_h, ey_r, ey_h, rz, hz, lam, mu, c1, c2, muf,
-                   qa, qb, mz, cz, dt, fzs, fc, has_fc, inv_mxy, mxy, emxy, emask,
-                   bot_coef, yrow_coef, xend_coef, kblock, chunk_rows, bufs, zero_plane, scratch, track, eacc,
-                   w, use_w, hist):
+def explicit_steps(nsteps, u, v, kdamp, plane, slabs, upd, loads, trib, bc, kblock, work, energy, hist):
     """``nsteps`` fused central-difference steps (internal forces + update + boundaries + damping).
 
     Each thread block runs through its slabs; a slab is done in chunks of
     ``chunk_rows`` element rows, and the node rows of the bottom plane that a
     chunk completes are updated right away, while their data are in cache.
+    The argument groups are described in the module docstring (*Argument groups*).
 
     Parameters
     ----------
     nsteps : int
     u, v : ndarray (3, nnz, nny, nnx)
         ``u_n`` [m] and ``v_{n-1/2}`` [m/s], advanced in place.
-    beta, rz, hz, lam, mu, c1, c2, muf : ndarray (nz,)
-        Slab constants (see :func:`element_plane_forces`).
-    ex_r, ex_h, ey_r, ey_h : ndarray (nny * nnx,)
+    kdamp : tuple ``(beta, use_w, w)``
+        The stiffness-proportional term of the element pass, ``K_k (u + beta[k] x)``:
+        ``beta`` ndarray (nz,) [s]; ``x = w`` in the slabs with ``use_w[k]``
+        (ndarray of bool (nz,)), else ``x = v``. ``w`` (3, nnz, nny, nnx),
+        float64 or float32, is the second field of the viscoelastic slabs
+        (:mod:`pavement.viscoelastic`: the Rayleigh and branch terms, ``beta[k]``
+        their slab factor); pass ``v`` when unused.
+    plane : tuple ``(ex_r, ex_h, ey_r, ey_h)`` of ndarray (nny * nnx,)
         Plane-position size factors (see :func:`element_plane_forces`).
-    qa, qb, mz, cz : ndarray (nnz,)
-        Plane update factors (see :func:`plane_update`, :func:`coef_update`).
-    dt : float
-        Time step [s].
-    fzs : ndarray (3, nny * nnx)
-        Nodal forces on the surface plane [N], components x, y, z (the
-        tangential rows cost nothing extra: the other planes read zeros there).
-    fc, has_fc :
-        Optional constant nodal forces (3, nnz, nny, nnx) [N].
-    inv_mxy, mxy, emxy, emask : ndarray (nny * nnx,)
-        Tributary-area factors [1/m^2], [m^2] and the interior mask.
-    bot_coef, yrow_coef, xend_coef : ndarray
+    slabs : tuple ``(rz, hz, lam, mu, c1, c2, muf)`` of ndarray (nz,)
+        Slab constants (see :func:`element_plane_forces`).
+    upd : tuple ``(qa, qb, mz, cz, dt)``
+        Plane update factors (nnz,) and the time step [s] (see :func:`plane_update`).
+    loads : tuple ``(fzs, fc, has_fc, zero_plane)``
+        Surface nodal forces (3, nny * nnx) [N] (components x, y, z: the
+        tangential rows cost nothing extra, the other planes read zeros there),
+        optional constant nodal forces (3, nnz, nny, nnx) [N] and zeros (3, nny * nnx)
+        (see :func:`plane_update`).
+    trib : tuple ``(inv_mxy, mxy, emxy, emask)`` of ndarray (nny * nnx,)
+        Tributary-area factors [1/m^2], [m^2] and the interior mask (see :func:`plane_update`).
+    bc : tuple ``(bot_coef, yrow_coef, xend_coef)``
         Boundary coefficients (see :func:`coef_update`) of the bottom plane
         (5, 3, nny*nnx), of the y-face rows (nnz, 2, 5, 3, nnx) and of the
         x-face nodes (nnz, nny, 2, 5, 3).
     kblock : ndarray of int (nblocks + 1,)
         Slab ranges of the thread blocks.
-    chunk_rows : int
-        Element rows per chunk.
-    bufs : ndarray (nblocks, 8, 3, nny * nnx)
-        Per-block force parts: bottom pair, interface bottom pair, two top pairs.
-    zero_plane : ndarray (3, nny * nnx)
-        Zeros (missing force parts at the bottom and top planes).
-    scratch : ndarray (nblocks, nny, 2, 6)
-    track : bool
-        Accumulate energy increments into ``eacc`` (nnz, 4).
-    w : ndarray (3, nnz, nny, nnx), float64 or float32
-        Second field of the slabs with ``use_w[k]``: their forces are ``K_k (u + beta[k] w)``
-        instead of ``K_k (u + beta[k] v)`` (viscoelastic slabs, :mod:`pavement.viscoelastic`:
-        ``w`` holds the Rayleigh and branch terms, ``beta[k]`` their slab factor). Pass ``v`` when unused.
-    use_w : ndarray of bool (nz,)
+    work : tuple ``(chunk_rows, bufs, scratch)``
+        Element rows per chunk (int); per-block force parts ``bufs`` (nblocks, 8, 3, nny * nnx):
+        bottom pair, interface bottom pair, two top pairs; per-block x-face buffers
+        ``scratch`` (nblocks, nny, 2, 6).
+    energy : tuple ``(track, eacc)``
+        Accumulate energy increments into ``eacc`` (nnz, 4) when ``track``.
     hist : tuple ``(has, hq, ha, hb, hg, hka, hbeta, hc, w)``
         Fused branch histories, advanced node row by node row right after
         the central-difference update (:func:`history_rows`); they also
         write ``w``. ``has = False`` (and small dummies) when unused.
     """
-    nz = rz.size
+    beta, use_w, w = kdamp
+    chunk_rows, bufs, scratch = work
+    zero_plane = loads[3]
+    nz = slabs[0].size
     nnx = u.shape[3]
     ny = u.shape[2] - 1
-    npl = inv_mxy.size
+    npl = plane[0].size
     ne = npl - nnx - 1
     nb = kblock.size - 1
-    fzero = zero_plane
     for _step in range(nsteps):
         for b in prange(nb):
             k0 = kblock[b]
@@ -1024,6 +1093,7 @@ def explicit_steps(nsteps, u, v, beta, ex_r, ex_h, ey_r, ey_h, rz, hz, lam, mu, 
                 else:
                     tlo = bb[4 + 2 * sp]
                     tlu = bb[5 + 2 * sp]
+                out = (o0[0], o0[1], o0[2], o1[0], o1[1], o1[2], o2[0], o2[1], o2[2], o3[0], o3[1], o3[2])
                 for ja in range(0, ny, chunk_rows):
                     jb = ja + chunk_rows
                     if jb >= ny:
@@ -1031,22 +1101,15 @@ def explicit_steps(nsteps, u, v, beta, ex_r, ex_h, ey_r, ey_h, rz, hz, lam, mu, 
                     e0 = ja * nnx
                     e1 = min(jb * nnx, ne)
                     if use_w[k]:  # two calls: w may be stored in single precision
-                        element_plane_forces(u, w, k, e0, e1, beta[k], ex_r, ex_h, ey_r, ey_h, rz[k], hz[k], lam[k],
-                                             mu[k], c1[k], c2[k], muf[k], o0[0], o0[1], o0[2], o1[0], o1[1], o1[2],
-                                             o2[0], o2[1], o2[2], o3[0], o3[1], o3[2])
+                        element_plane_forces(u, w, k, e0, e1, beta[k], plane, slabs, out)
                     else:
-                        element_plane_forces(u, v, k, e0, e1, beta[k], ex_r, ex_h, ey_r, ey_h, rz[k], hz[k], lam[k],
-                                             mu[k], c1[k], c2[k], muf[k], o0[0], o0[1], o0[2], o1[0], o1[1], o1[2],
-                                             o2[0], o2[1], o2[2], o3[0], o3[1], o3[2])
+                        element_plane_forces(u, v, k, e0, e1, beta[k], plane, slabs, out)
                     if not interface:
-                        _finish_rows(u, v, k, ja, jb, nz, qa[k], qb[k], mz[k], cz[k], dt, tlo, tlu, o0, o1,
-                                     fzs, fzero, fc, has_fc, inv_mxy, mxy, emxy, emask, bot_coef, yrow_coef, xend_coef,
-                                     track, eacc, sc, hist)
+                        _finish_rows(u, v, k, ja, jb, (tlo, tlu, o0, o1), upd, loads, trib, bc, energy, sc, hist)
             if k1 == nz:
                 s = (k1 - 1 - k0) & 1
-                _finish_plane(u, v, nz, chunk_rows, nz, qa[nz], qb[nz], mz[nz], cz[nz], dt, bb[4 + 2 * s], bb[5 + 2 * s],
-                              zero_plane, zero_plane, fzs, fzero, fc, has_fc, inv_mxy, mxy, emxy, emask, bot_coef,
-                              yrow_coef, xend_coef, track, eacc, sc, hist)
+                _finish_plane(u, v, nz, chunk_rows, (bb[4 + 2 * s], bb[5 + 2 * s], zero_plane, zero_plane), upd,
+                              loads, trib, bc, energy, sc, hist)
         # planes shared by two blocks
         for b in range(1, nb):
             k = kblock[b]
@@ -1054,9 +1117,8 @@ def explicit_steps(nsteps, u, v, beta, ex_r, ex_h, ey_r, ey_h, rz, hz, lam, mu, 
             s = (k - 1 - kb0) & 1
             lo = bufs[b - 1]
             hi = bufs[b]
-            _finish_plane(u, v, k, chunk_rows, nz, qa[k], qb[k], mz[k], cz[k], dt, lo[4 + 2 * s], lo[5 + 2 * s], hi[2], hi[3],
-                          fzs, fzero, fc, has_fc, inv_mxy, mxy, emxy, emask, bot_coef, yrow_coef, xend_coef,
-                          track, eacc, scratch[b], hist)
+            _finish_plane(u, v, k, chunk_rows, (lo[4 + 2 * s], lo[5 + 2 * s], hi[2], hi[3]), upd, loads, trib, bc,
+                          energy, scratch[b], hist)
     return nsteps
 
 
@@ -1120,11 +1182,7 @@ def _plane_from(u, c, src):
 
 
 @njit(cache=True)
-def subcycled_steps(nsteps, phase, ratio, kbf, kbo, iplane, iu0, iu1, qa_all, qb_all, ha_all, hb_all,
-                    u, v, beta, ex_r, ex_h, ey_r, ey_h, rz, hz, lam, mu, c1, c2, muf,
-                    mz, cz, dtf, fzs, fc, has_fc, inv_mxy, mxy, emxy, emask,
-                    bot_coef, yrow_coef, xend_coef, chunk_rows, bufs, zero_plane, scratch, track, eacc,
-                    w, use_w, hist):
+def subcycled_steps(nsteps, phase, rates, u, v, kdamp, plane, slabs, upd, loads, trib, bc, work, energy, hist):
     """``nsteps`` fine steps of multi-time-step (subcycled) central differences; returns the new phase.
 
     The element slabs form ``G`` groups of contiguous slab ranges, coarsest
@@ -1149,21 +1207,22 @@ def subcycled_steps(nsteps, phase, ratio, kbf, kbo, iplane, iu0, iu1, qa_all, qb
         Fine steps to take.
     phase : int
         Fine steps already taken in the current cycle (``0 <= phase < ratio[0]``).
-    ratio : ndarray of int (G,)
-    kbf, kbo : ndarray of int
-        Thread-block slab boundaries of all groups, concatenated; group ``g``'s
-        are ``kbf[kbo[g]:kbo[g + 1]]`` (the ``kblock`` of :func:`explicit_steps`).
-    iplane, iu0, iu1 :
-        Rate interfaces (see :func:`interface_planes`).
-    qa_all, qb_all : ndarray (G, nnz)
-        Plane update factors of each group's step (see :func:`plane_update`).
-    ha_all, hb_all : ndarray (G, m)
-        Branch-history factors of each group's step (see :func:`history_rows`).
-    dtf : float
-        Fine time step [s].
+    rates : tuple ``(ratio, kbf, kbo, iplane, iu0, iu1, qa_all, qb_all, ha_all, hb_all)``
+        The rate groups: ``ratio`` ndarray of int (G,); ``kbf``, ``kbo`` the
+        thread-block slab boundaries of all groups, concatenated (group ``g``'s
+        are ``kbf[kbo[g]:kbo[g + 1]]``, the ``kblock`` of :func:`explicit_steps`);
+        ``iplane``, ``iu0``, ``iu1`` the rate interfaces (see :func:`interface_planes`);
+        ``qa_all``, ``qb_all`` (G, nnz) the plane update factors of each group's
+        step (see :func:`plane_update`); ``ha_all``, ``hb_all`` (G, m) its
+        branch-history factors (see :func:`history_rows`).
+    upd : tuple ``(qa, qb, mz, cz, dtf)``
+        As :func:`explicit_steps`, with the fine time step ``dtf`` [s]; ``qa``,
+        ``qb`` are replaced by each group's rows of ``qa_all``, ``qb_all``.
     others
         As :func:`explicit_steps` (``hist``: its ``ha``, ``hb`` are replaced per group).
     """
+    ratio, kbf, kbo, iplane, iu0, iu1, qa_all, qb_all, ha_all, hb_all = rates
+    _qa, _qb, mz, cz, dtf = upd
     G = ratio.size
     has_h, hq, ha0, hb0, hg, hka, hbeta, hc, hw = hist
     for _n in range(nsteps):
@@ -1174,10 +1233,9 @@ def subcycled_steps(nsteps, phase, ratio, kbf, kbo, iplane, iu0, iu1, qa_all, qb
             top = g < G - 1
             if top:
                 _plane_to(u, iplane[g], iu0[g])
-            explicit_steps(1, u, v, beta, ex_r, ex_h, ey_r, ey_h, rz, hz, lam, mu, c1, c2, muf,
-                           qa_all[g], qb_all[g], mz, cz, R * dtf, fzs, fc, has_fc, inv_mxy, mxy, emxy, emask,
-                           bot_coef, yrow_coef, xend_coef, kbf[kbo[g]:kbo[g + 1]], chunk_rows, bufs, zero_plane,
-                           scratch, track, eacc, w, use_w, (has_h, hq, ha_all[g], hb_all[g], hg, hka, hbeta, hc, hw))
+            explicit_steps(1, u, v, kdamp, plane, slabs, (qa_all[g], qb_all[g], mz, cz, R * dtf), loads, trib, bc,
+                           kbf[kbo[g]:kbo[g + 1]], work, energy,
+                           (has_h, hq, ha_all[g], hb_all[g], hg, hka, hbeta, hc, hw))
             if top:
                 _plane_to(u, iplane[g], iu1[g])
                 _plane_from(u, iplane[g], iu0[g])

@@ -14,6 +14,27 @@ inside its own kernel:
 
 Arrays and scalars only; outputs are written into arrays the caller allocates
 (except :func:`weights_kernel`, which is the one-off allocating driver).
+
+Argument groups
+---------------
+The weight kernels take their inputs in tuples with a fixed meaning (``n``
+patches, surface of ``nny x nnx`` nodes):
+
+``grid = (xn, yn)``
+    Surface node coordinates (nnx,), (nny,) [m], increasing.
+``patches = (px, py, pl, pw)``
+    Patch centres and extents along x and y (n,) [m].
+``profile = (shape, prof, bowl_c0, bowl_c1, bowl_r0, ngauss)``
+    Per patch: shape code (0 rectangle, else ellipse), pressure profile code
+    (1: bowl, else uniform), the bowl parameters of
+    :func:`pavement.contact.bowl_parameters` and the Gauss-Legendre order
+    (int64 (n,) and float64 (n,)).
+``quad = (nsub_ell, nsub_bowl, glx, glw)``
+    Equal cells of the ellipse and dome quadratures (int) and the table of
+    :func:`gauss_table` (rows = rules).
+``layout = (ix0, iy0, nxs, nys, offset)``
+    The node block of each patch (int64 (n,)) and the start of its weights
+    (int64 (n + 1,)), written by :func:`weights_layout`.
 """
 
 from __future__ import annotations
@@ -118,13 +139,21 @@ def line_weights(grid, lo, hi, c, sig, mode, h2, i0, out):
 
 
 @njit(cache=True)
-def ellipse_add(xn, yn, cx, cy, a, b, mode, scale, ng, gx, gw, nsub, ix0, iy0, nxp, w, o, lu, tmp):
-    """Add ``scale * int_E f N dA`` over the ellipse ``E`` (centre ``cx, cy``, semi-axes ``a, b``)
-    to the block ``w[o:]`` (rows of ``nxp`` nodes from ``(iy0, ix0)``) and return ``scale * int_E f dA``
-    (also the part beyond the mesh). ``f = 1`` (``mode`` 0) or the dome ``(1 - rho^2)^2`` (``mode``
-    2, ``rho`` the normalised radius). Gauss-Legendre (``ng`` points) in ``phi``,
-    ``y = cy + b sin(phi)``, on cells split at the y mesh lines, their mirrors, the crossings of the
-    boundary with the x mesh lines and ``nsub`` equal parts; chords integrated exactly."""
+def ellipse_add(grid, ellipse, mode, scale, rule, block, w, lu, tmp):
+    """Add ``scale * int_E f N dA`` over the ellipse ``E`` to a weight block and return ``scale * int_E f dA``
+    (also the part beyond the mesh).
+
+    ``grid = (xn, yn)`` the surface nodes [m]; ``ellipse = (cx, cy, a, b)`` its centre and semi-axes
+    [m]; ``f = 1`` (``mode`` 0) or the dome ``(1 - rho^2)^2`` (``mode`` 2, ``rho`` the normalised
+    radius); ``rule = (ng, gx, gw, nsub)``: Gauss-Legendre (``ng`` points ``gx``, weights ``gw``) in
+    ``phi``, ``y = cy + b sin(phi)``, on cells split at the y mesh lines, their mirrors, the crossings
+    of the boundary with the x mesh lines and ``nsub`` equal parts; chords integrated exactly.
+    ``block = (ix0, iy0, nxp, o)``: the block ``w[o:]``, rows of ``nxp`` nodes from ``(iy0, ix0)``.
+    ``lu`` (>= nxp,) and ``tmp`` are float scratch rows (see :func:`weights_scratch_size`)."""
+    xn, yn = grid
+    cx, cy, a, b = ellipse
+    ng, gx, gw, nsub = rule
+    ix0, iy0, nxp, o = block
     Y0 = yn[0]
     Y1 = yn[-1]
     tol = 1e-13
@@ -189,12 +218,15 @@ def weights_scratch_size(nnx: int, nny: int) -> tuple[int, int]:
 
 
 @njit(cache=True)
-def weights_layout(xn, yn, px, py, pl, pw, ix0, iy0, nxs, nys, offset, status):
-    """Node blocks of the patches ``(px, py, pl, pw)`` (n,) on the surface grid ``xn`` x ``yn``.
+def weights_layout(grid, patches, layout, status):
+    """Node blocks of the ``patches`` (n,) on the surface ``grid`` (module docstring, *Argument groups*).
 
-    Writes ``ix0, iy0, nxs, nys, status`` (n,) and ``offset`` (n + 1,) in place (``status[p] = 1``
+    Writes ``layout = (ix0, iy0, nxs, nys, offset)`` and ``status`` (n,) in place (``status[p] = 1``
     if patch p reaches beyond the mesh, 0 otherwise) and returns ``offset[n]``, the number of weights.
     """
+    xn, yn = grid
+    px, py, pl, pw = patches
+    ix0, iy0, nxs, nys, offset = layout
     n = px.size
     offset[0] = 0
     X0 = xn[0]
@@ -232,11 +264,11 @@ def weights_layout(xn, yn, px, py, pl, pw, ix0, iy0, nxs, nys, offset, status):
 
 
 @njit(cache=True)
-def weights_fill(xn, yn, px, py, pl, pw, shape, prof, bowl_c0, bowl_c1, bowl_r0, ngauss, nsub_ell, nsub_bowl, glx, glw,
-                  ix0, iy0, nxs, nys, offset, w, coverage, scratch):
+def weights_fill(grid, patches, profile, quad, layout, w, coverage, scratch):
     """Weights ``w[offset[p]:offset[p+1]]`` and ``coverage`` (n,) of the patches laid out by
     :func:`weights_layout`, in place (``w`` needs at least ``offset[n]`` entries; ``scratch``: float
-    ``(5, m)`` of :func:`weights_scratch_size`).
+    ``(5, m)`` of :func:`weights_scratch_size`). The groups ``grid``, ``patches``, ``profile``,
+    ``quad``, ``layout`` are described in the module docstring.
 
     Pressure ``q = c0 + c1 (1 - rho^2/r0^2)^2`` inside the central dome ``rho < r0``, ``c0``
     elsewhere (``bowl_c0, bowl_c1, bowl_r0`` of :func:`bowl_parameters`; uniform: ``c0 = 1,
@@ -244,6 +276,11 @@ def weights_fill(xn, yn, px, py, pl, pw, shape, prof, bowl_c0, bowl_c1, bowl_r0,
     by :func:`ellipse_add`; the dome (an ellipse of semi-axes ``r0 L/2, r0 W/2``) by
     :func:`ellipse_add`. The same integrals normalise (partition of unity to rounding).
     """
+    xn, yn = grid
+    px, py, pl, pw = patches
+    shape, prof, bowl_c0, bowl_c1, bowl_r0, ngauss = profile
+    nsub_ell, nsub_bowl, glx, glw = quad
+    ix0, iy0, nxs, nys, offset = layout
     n = px.size
     for p in range(n):
         nxp = nxs[p]
@@ -272,12 +309,12 @@ def weights_fill(xn, yn, px, py, pl, pw, shape, prof, bowl_c0, bowl_c1, bowl_r0,
                 for ii in range(nxp):
                     w[o + jj * nxp + ii] = c0 * ru[jj] * lu[ii]
         else:
-            total = ellipse_add(xn, yn, cx, cy, a, b, 0, c0, ng, glx[ng], glw[ng], nsub_ell, ix0[p], iy0[p], nxp,
-                                 w, o, lu, scratch[4])
+            total = ellipse_add(grid, (cx, cy, a, b), 0, c0, (ng, glx[ng], glw[ng], nsub_ell), (ix0[p], iy0[p], nxp, o),
+                                w, lu, scratch[4])
         if c1 != 0.0:
             r0 = bowl_r0[p]
-            total += ellipse_add(xn, yn, cx, cy, r0 * a, r0 * b, 2, c1, ng, glx[ng], glw[ng], nsub_bowl, ix0[p],
-                                  iy0[p], nxp, w, o, lu, scratch[4])
+            total += ellipse_add(grid, (cx, cy, r0 * a, r0 * b), 2, c1, (ng, glx[ng], glw[ng], nsub_bowl),
+                                 (ix0[p], iy0[p], nxp, o), w, lu, scratch[4])
         cov = 0.0
         for q in range(o, o + nxp * nyp):
             val = w[q] / total
@@ -287,20 +324,23 @@ def weights_fill(xn, yn, px, py, pl, pw, shape, prof, bowl_c0, bowl_c1, bowl_r0,
 
 
 @njit(cache=True)
-def weights_kernel(xn, yn, px, py, pl, pw, shape, prof, bowl_c0, bowl_c1, bowl_r0, ngauss, nsub_ell, nsub_bowl, clip, glx,
-                    glw):
+def weights_kernel(grid, patches, profile, quad, clip):
     """Weights of all patches (allocating driver of :func:`weights_layout` and :func:`weights_fill`;
-    see :func:`patch_weights`). Returns ``(status, ix0, iy0, nx, ny, offset, w, coverage)``;
-    ``status[p] = 1`` if patch p leaves the mesh (then, unless ``clip``, no weights are computed).
+    see :func:`pavement.contact.patch_weights`; groups as in the module docstring). Returns
+    ``(status, ix0, iy0, nx, ny, offset, w, coverage)``; ``status[p] = 1`` if patch p leaves the mesh
+    (then, unless ``clip`` (int, 0 or 1), no weights are computed).
     """
-    n = px.size
+    xn, yn = grid
+    n = patches[0].size
+    nsub_ell, nsub_bowl = quad[0], quad[1]
     ix0 = np.empty(n, dtype=np.int64)
     iy0 = np.empty(n, dtype=np.int64)
     nxs = np.empty(n, dtype=np.int64)
     nys = np.empty(n, dtype=np.int64)
     status = np.zeros(n, dtype=np.int64)
     offset = np.zeros(n + 1, dtype=np.int64)
-    size = weights_layout(xn, yn, px, py, pl, pw, ix0, iy0, nxs, nys, offset, status)
+    layout = (ix0, iy0, nxs, nys, offset)
+    size = weights_layout(grid, patches, layout, status)
     w = np.zeros(size)
     coverage = np.zeros(n)
     if clip == 0:
@@ -308,8 +348,7 @@ def weights_kernel(xn, yn, px, py, pl, pw, shape, prof, bowl_c0, bowl_c1, bowl_r
             if status[p] != 0:
                 return status, ix0, iy0, nxs, nys, offset, w, coverage
     scratch = np.empty((5, 2 * xn.size + 2 * yn.size + max(nsub_ell, nsub_bowl) + 2))
-    weights_fill(xn, yn, px, py, pl, pw, shape, prof, bowl_c0, bowl_c1, bowl_r0, ngauss, nsub_ell, nsub_bowl, glx,
-                  glw, ix0, iy0, nxs, nys, offset, w, coverage, scratch)
+    weights_fill(grid, patches, profile, quad, layout, w, coverage, scratch)
     return status, ix0, iy0, nxs, nys, offset, w, coverage
 
 

@@ -171,3 +171,77 @@ def test_fmu_slave_is_a_real_module_and_the_exported_script():
 
     assert issubclass(slave.VpcosimVehicle, Fmi2Slave)
     assert fe.SLAVE_SOURCE_PATH.resolve() == Path(slave.__file__).resolve()
+
+
+#: most arguments a numba kernel may take: beyond it, group them (tuples of arrays, see pavement.kernels)
+MAX_KERNEL_ARGS = 15
+#: kernels allowed above the limit for now, with the reason (each one is a debt to pay; an entry at or below
+#: the limit fails the test too, so the list cannot go stale)
+ALLOWED_LONG_KERNELS: dict[tuple[str, str], str] = {
+    ("pavement/farfield.py", "pre_step"): "the far field's own module, grouped by its owner (issue 10 follow-up)",
+}
+
+
+def _kernel_arg_counts(path: Path) -> list[tuple[int, str, int]]:
+    """``(line, name, number of arguments)`` of every numba-compiled function of ``path``: functions decorated
+    with ``njit``/``jit`` (bare, called, or as ``numba.njit``) and module functions wrapped as
+    ``njit(...)(f)``. Every argument counts (positional, keyword-only, ``*args``, ``**kwargs``)."""
+    import ast
+
+    def is_jit(node) -> bool:
+        f = node.func if isinstance(node, ast.Call) else node
+        name = f.attr if isinstance(f, ast.Attribute) else getattr(f, "id", None)
+        return name in ("njit", "jit")
+
+    def count(fn) -> int:
+        a = fn.args
+        return len(a.posonlyargs) + len(a.args) + len(a.kwonlyargs) + (a.vararg is not None) + (a.kwarg is not None)
+
+    tree = ast.parse(path.read_text(), str(path))
+    defs = {n.name: n for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)}
+    out = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.FunctionDef) and any(is_jit(d) for d in node.decorator_list):
+            out.append((node.lineno, node.name, count(node)))
+        # njit(...)(f): a call whose callee is a jit call, applied to a function defined here
+        if isinstance(node, ast.Call) and isinstance(node.func, ast.Call) and is_jit(node.func) and node.args \
+                and isinstance(node.args[0], ast.Name) and node.args[0].id in defs:
+            out.append((node.lineno, node.args[0].id, count(defs[node.args[0].id])))
+    return sorted(set(out))
+
+
+def test_no_numba_kernel_takes_more_than_15_arguments():
+    """Every numba kernel of cosim/, pavement/ and vehicle_models/ takes at most ``MAX_KERNEL_ARGS`` arguments
+    (long lists are grouped into documented tuples: see ``pavement.kernels``, *Argument groups*); the failure
+    names each function, its file and line, and its count. Listed exceptions must still be above the limit."""
+    bad, stale, seen = [], [], 0
+    for top in ("cosim", "pavement", "vehicle_models"):
+        for path in sorted((ROOT / top).rglob("*.py")):
+            rel = path.relative_to(ROOT).as_posix()
+            for line, name, n in _kernel_arg_counts(path):
+                seen += 1
+                allowed = (rel, name) in ALLOWED_LONG_KERNELS
+                if n > MAX_KERNEL_ARGS and not allowed:
+                    bad.append(f"{rel}:{line}: {name} takes {n} arguments (at most {MAX_KERNEL_ARGS})")
+                elif allowed and n <= MAX_KERNEL_ARGS:
+                    stale.append(f"{rel}: {name} takes {n} arguments now: remove it from ALLOWED_LONG_KERNELS")
+    assert seen > 40, seen  # the scan found the kernels (else it proves nothing)
+    assert not bad, "numba kernels with too many arguments (group them):\n" + "\n".join(bad)
+    assert not stale, "\n".join(stale)
+
+
+def test_kernel_argument_counter_catches_each_form():
+    """The counter itself: decorated (bare, called, ``numba.njit``, ``jit``) and wrapped (``njit(...)(f)``) kernels
+    are found with their full argument count; plain functions are not."""
+    args16 = ", ".join(f"a{i}" for i in range(14))
+    src = (f"import numba\nfrom numba import njit, jit\n@njit\ndef k1({args16}, b, c):\n    pass\n"
+           f"@njit(cache=True)\ndef k2(x, *args, y=1, **kw):\n    pass\n@numba.njit(parallel=True)\ndef k3(x):\n    pass\n"
+           f"@jit(nopython=True)\ndef k4(x, y):\n    pass\ndef plain({args16}, b, c, d):\n    pass\n"
+           "def wrapped(p, q, r):\n    pass\nk5 = njit(inline='always')(wrapped)\n")
+    path = ROOT / "tests" / "_probe_kernel_args.py"
+    try:
+        path.write_text(src)
+        found = [(name, n) for _, name, n in _kernel_arg_counts(path)]
+    finally:
+        path.unlink()
+    assert sorted(found) == [("k1", 16), ("k2", 4), ("k3", 1), ("k4", 2), ("wrapped", 3)]
