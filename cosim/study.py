@@ -34,7 +34,9 @@ Schema
 
 Validation
 ----------
-* Unknown top-level keys are errors, with a "did you mean".
+* The study's own keys are the frozen dataclass :class:`StudyFile`, parsed by
+  the scenario's schema machinery (:func:`cosim.schema.parse_dataclass`):
+  unknown top-level keys are errors, with a "did you mean" and the allowed keys.
 * Each axis must be a non-empty array; in product mode its values must be
   distinct, in zip mode the axes must have equal lengths and no two cases may
   be equal.
@@ -57,7 +59,6 @@ finished results) valid.
 
 from __future__ import annotations
 
-import difflib
 import hashlib
 import itertools
 import json
@@ -66,16 +67,17 @@ import os
 import re
 import tomllib
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
 from cosim.config import Scenario, ScenarioError, load_builtin, load_scenario, override, scenario_fingerprint
+from cosim.schema import INVALID, List, ParseContext, Spec, Str, ok, parse_dataclass, spec_field, suggest
 
-__all__ = ["StudyError", "Axis", "Case", "Study", "load_study", "study_from_dict", "builtin_studies", "MODES"]
+__all__ = ["StudyError", "Axis", "Case", "Study", "StudyFile", "load_study", "study_from_dict", "builtin_studies",
+           "MODES"]
 
 MODES = ("product", "zip")
-STUDY_KEYS = ("title", "base", "mode", "unset", "set", "axes")
 _DOTTED = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\[\d+\])?(\.[A-Za-z_][A-Za-z0-9_]*(\[\d+\])?)*$")
 _SLUG_BAD = re.compile(r"[^A-Za-z0-9.+]+")
 
@@ -184,11 +186,6 @@ class Study:
 
 
 # --------------------------------------------------------------------------- helpers
-def _suggest(word: str, choices: Sequence[str]) -> str:
-    m = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.6)
-    return f" (did you mean {m[0]!r}?)" if m else ""
-
-
 def _value_text(v: Any) -> str:
     r = repr(v)
     return r if len(r) <= 60 else r[:57] + "..."
@@ -233,12 +230,9 @@ def _resolve_paths(key: str, value: Any, base_dir: Path) -> Any:
     return value
 
 
-def _load_base(data: Mapping[str, Any], base_dir: Path, errors: list[str]) -> Scenario | None:
-    base = data.get("base")
+def _load_base(base: str | Mapping, base_dir: Path, errors: list[str]) -> Scenario | None:
+    """The base scenario from a file name, ``"builtin:NAME"`` or an inline table (problems into ``errors``)."""
     try:
-        if base is None:
-            errors.append("base: required (a scenario file, \"builtin:NAME\" or an inline [base] table)")
-            return None
         if isinstance(base, str):
             if base.startswith("builtin:"):
                 return load_builtin(base[len("builtin:"):])
@@ -252,12 +246,155 @@ def _load_base(data: Mapping[str, Any], base_dir: Path, errors: list[str]) -> Sc
             from cosim.config import scenario_from_dict
 
             return scenario_from_dict(base, base_dir, source="base")
-        errors.append(f"base: expected a file name or a table, got {type(base).__name__} {_value_text(base)}")
     except ScenarioError as exc:
         errors.extend(f"base: {e}" for e in exc.errors)
     except ValueError as exc:  # unknown built-in
         errors.append(f"base: {exc}")
     return None
+
+
+# --------------------------------------------------------------------------- the study file's own keys
+def _axis_key(k: str) -> str:
+    """The dotted name of axis ``k`` in messages: ``axes.k`` or ``axes."run.speed_kmh"``."""
+    return f"axes.{json.dumps(k)}" if not re.match(r"^[A-Za-z0-9_]+$", k) else f"axes.{k}"
+
+
+class StudyContext(ParseContext):
+    """A :class:`cosim.schema.ParseContext` that keeps the study's parsed fields even when some failed.
+
+    ``fields`` (set by :meth:`StudyFile.resolve_fields`): every field's value, ``INVALID`` where it
+    failed; the axes and ``[set]`` keys that parsed are kept, so the cases of the valid axes are still
+    validated and all problems are reported together.
+    """
+
+    def __init__(self, base_dir: Path):
+        super().__init__(base_dir)
+        self.fields: dict[str, Any] = {}
+
+
+@dataclass(frozen=True)
+class DottedKey(Spec):
+    """A dotted scenario key such as ``"run.speed_kmh"`` or ``"probes[0].x"``."""
+
+    def parse(self, v: Any, key: str, ctx: ParseContext) -> Any:
+        if not isinstance(v, str) or not _DOTTED.match(v):
+            return ctx.error(key, v, 'must be a dotted scenario key (like "run.speed_kmh")')
+        return v
+
+
+@dataclass(frozen=True)
+class ModeSpec(Spec):
+    """One of :data:`MODES`."""
+
+    def parse(self, v: Any, key: str, ctx: ParseContext) -> Any:
+        if not isinstance(v, str) or v not in MODES:
+            return ctx.fail(key, f"{_value_text(v)} is not one of {list(MODES)}"
+                                 f"{suggest(v, MODES) if isinstance(v, str) else ''}")
+        return v
+
+
+@dataclass(frozen=True)
+class BaseSpec(Spec):
+    """The base scenario as given: a file name, ``"builtin:NAME"`` or a table (loaded by :func:`study_from_dict`)."""
+
+    def parse(self, v: Any, key: str, ctx: ParseContext) -> Any:
+        if isinstance(v, (str, Mapping)):
+            return v
+        return ctx.fail(key, f"expected a file name or a table, got {type(v).__name__} {_value_text(v)}")
+
+
+@dataclass(frozen=True)
+class SetSpec(Spec):
+    """``[set]``: dotted scenario keys -> values, as ``((key, value), ...)`` (file paths resolved).
+
+    Keys that are not dotted scenario keys are errors; the others are kept (see :class:`StudyContext`).
+    """
+
+    def parse(self, v: Any, key: str, ctx: ParseContext) -> Any:
+        if not isinstance(v, Mapping):
+            return ctx.fail(key, f"expected a table of dotted keys, got {type(v).__name__}")
+        out = []
+        for k, x in v.items():
+            if not isinstance(k, str) or not _DOTTED.match(k):
+                ctx.fail(f"{key}.{k!r}", 'not a dotted scenario key (like "run.speed_kmh")')
+                continue
+            out.append((k, _resolve_paths(k, x, ctx.base_dir)))
+        return tuple(out)
+
+
+@dataclass(frozen=True)
+class AxesSpec(Spec):
+    """``[axes]``: dotted scenario keys -> non-empty arrays, as ``((key, values), ...)`` in file order.
+
+    Each bad axis is an error naming it (``axes."run.speed_kmh"``); the valid axes are kept (see
+    :class:`StudyContext`). The checks that need the mode and ``[set]`` are :meth:`StudyFile.resolve_fields`.
+    """
+
+    def parse(self, v: Any, key: str, ctx: ParseContext) -> Any:
+        if not isinstance(v, Mapping):
+            return ctx.fail(key, f"expected a table, got {type(v).__name__}")
+        if not v:
+            return ctx.fail(key, 'empty; give at least one axis, e.g. "run.speed_kmh" = [30.0, 60.0]')
+        out = []
+        for k, vals in v.items():
+            ak = _axis_key(str(k))
+            if not isinstance(k, str) or not _DOTTED.match(k):
+                ctx.fail(ak, 'not a dotted scenario key (like "run.speed_kmh")')
+            elif not isinstance(vals, list):
+                ctx.fail(ak, f"expected an array of values, got {type(vals).__name__} {_value_text(vals)}")
+            elif not vals:
+                ctx.fail(ak, "empty axis; give at least one value")
+            else:
+                out.append((k, tuple(_resolve_paths(k, x, ctx.base_dir) for x in vals)))
+        return tuple(out)
+
+
+@dataclass(frozen=True)
+class StudyFile:
+    """The study file's own keys (schema in the module docstring), parsed by :func:`cosim.schema.parse_dataclass`:
+    unknown keys are rejected with a "did you mean", each problem names its dotted key. The base scenario
+    is still as given here (loaded and validated with the cases by :func:`study_from_dict`)."""
+
+    title: str = spec_field(Str(nonempty=False), "", doc="free text")
+    base: Any = spec_field(BaseSpec(), None, doc='a scenario file, "builtin:NAME" or an inline [base] table')
+    mode: str = spec_field(ModeSpec(), "product", doc="product or zip")
+    unset: tuple = spec_field(List(DottedKey()), (), doc="dotted keys removed from the base")
+    set: tuple = spec_field(SetSpec(), (), doc="dotted keys applied to every case")
+    axes: tuple | None = spec_field(AxesSpec(), None, doc="dotted keys = arrays of values")
+
+    @classmethod
+    def resolve_fields(cls, vals: dict, key: str, ctx: StudyContext) -> None:
+        """Checks across fields: required ``base`` and ``axes``; an axis may not be in ``[set]``; product mode
+        needs distinct values per axis, zip mode equal lengths. Keeps the fields in ``ctx.fields``."""
+        if vals["base"] is None:
+            ctx.fail("base", 'required (a scenario file, "builtin:NAME" or an inline [base] table)')
+        if vals["axes"] is None:
+            ctx.fail("axes", "required: a table of dotted scenario keys with arrays of values")
+        mode = vals["mode"]
+        sets = dict(vals["set"]) if ok(vals["set"]) else {}
+        keep = []
+        for k, values in vals["axes"] if ok(vals["axes"]) and vals["axes"] is not None else ():
+            ak = _axis_key(k)
+            if k in sets:
+                ctx.fail(ak, "also given in [set]; a key is either fixed or an axis")
+                continue
+            if mode == "product":
+                keys = [json.dumps(x, sort_keys=True, default=str) for x in values]
+                dup = sorted({values[i] if not isinstance(values[i], (dict, list)) else keys[i]
+                              for i in range(len(values)) if keys.index(keys[i]) != i}, key=str)
+                if dup:
+                    ctx.fail(ak, f"repeated value(s) {dup}; each value once (product mode)")
+                    continue
+            keep.append((k, values))
+        if mode == "zip" and keep:
+            lens = {k: len(v) for k, v in keep}
+            if len(set(lens.values())) > 1:
+                ctx.fail("axes", f"zip mode needs axes of equal length, got {lens}")
+                mode = INVALID
+        vals["axes"] = tuple(keep)
+        vals["mode"] = mode
+        if isinstance(ctx, StudyContext):
+            ctx.fields = dict(vals)
 
 
 # --------------------------------------------------------------------------- loading
@@ -281,72 +418,21 @@ def study_from_dict(data: Mapping[str, Any], base_dir: str | os.PathLike | None 
         Listing every problem found (one line per problem).
     """
     bdir = Path(base_dir) if base_dir is not None else Path.cwd()
-    errors: list[str] = []
     if not isinstance(data, Mapping):
         raise StudyError([f"a study is a TOML table, got {type(data).__name__}"], source)
-    for k in data:
-        if k not in STUDY_KEYS:
-            errors.append(f"{k}: unknown key{_suggest(k, STUDY_KEYS)}; allowed: {', '.join(STUDY_KEYS)}")
-    title = data.get("title", "")
-    if not isinstance(title, str):
-        errors.append(f"title: expected a string, got {type(title).__name__} {_value_text(title)}")
-        title = ""
-    mode = data.get("mode", "product")
-    if mode not in MODES:
-        errors.append(f"mode: {_value_text(mode)} is not one of {list(MODES)}"
-                      f"{_suggest(mode, MODES) if isinstance(mode, str) else ''}")
-        mode = None
-    unset = data.get("unset", [])
-    if not isinstance(unset, list) or not all(isinstance(k, str) and _DOTTED.match(k) for k in unset):
-        errors.append(f"unset: expected an array of dotted keys, got {_value_text(unset)}")
-        unset = []
-    sets = data.get("set", {})
-    if not isinstance(sets, Mapping):
-        errors.append(f"set: expected a table of dotted keys, got {type(sets).__name__}")
-        sets = {}
-    for k in sets:
-        if not _DOTTED.match(k):
-            errors.append(f"set.{k!r}: not a dotted scenario key (like \"run.speed_kmh\")")
-    raw_axes = data.get("axes")
-    axes_in: list[tuple[str, list]] = []
-    if raw_axes is None:
-        errors.append("axes: required: a table of dotted scenario keys with arrays of values")
-    elif not isinstance(raw_axes, Mapping):
-        errors.append(f"axes: expected a table, got {type(raw_axes).__name__}")
-    elif not raw_axes:
-        errors.append("axes: empty; give at least one axis, e.g. \"run.speed_kmh\" = [30.0, 60.0]")
-    else:
-        for k, vals in raw_axes.items():
-            ak = f"axes.{json.dumps(k)}" if not re.match(r"^[A-Za-z0-9_]+$", k) else f"axes.{k}"
-            if not _DOTTED.match(k):
-                errors.append(f"{ak}: not a dotted scenario key (like \"run.speed_kmh\")")
-                continue
-            if k in sets:
-                errors.append(f"{ak}: also given in [set]; a key is either fixed or an axis")
-                continue
-            if not isinstance(vals, list):
-                errors.append(f"{ak}: expected an array of values, got {type(vals).__name__} {_value_text(vals)}")
-                continue
-            if not vals:
-                errors.append(f"{ak}: empty axis; give at least one value")
-                continue
-            vals = [_resolve_paths(k, v, bdir) for v in vals]
-            if mode == "product":
-                keys = [json.dumps(v, sort_keys=True, default=str) for v in vals]
-                dup = sorted({vals[i] if not isinstance(vals[i], (dict, list)) else keys[i]
-                              for i in range(len(vals)) if keys.index(keys[i]) != i}, key=str)
-                if dup:
-                    errors.append(f"{ak}: repeated value(s) {dup}; each value once (product mode)")
-                    continue
-            axes_in.append((k, vals))
-        if mode == "zip" and axes_in:
-            lens = {k: len(v) for k, v in axes_in}
-            if len(set(lens.values())) > 1:
-                errors.append(f"axes: zip mode needs axes of equal length, got {lens}")
-                mode = None
-    base = _load_base(data, bdir, errors)
+    ctx = StudyContext(bdir)
+    spec = parse_dataclass(StudyFile, data, "", ctx)
+    # after errors of its own keys the study goes on with what parsed (every problem reported at once)
+    f = {fl.name: getattr(spec, fl.name) for fl in fields(StudyFile)} if ok(spec) else ctx.fields
+    errors = list(ctx.errors)
+    title = f["title"] if ok(f["title"]) else ""
+    mode = f["mode"] if ok(f["mode"]) else None
+    unset = f["unset"] if ok(f["unset"]) else ()
+    sets = dict(f["set"]) if ok(f["set"]) else {}
+    axes_in = list(f["axes"])
+    base = _load_base(f["base"], bdir, errors) if ok(f["base"]) and f["base"] is not None else None
     fixed: dict[str, Any] = {k: None for k in unset}
-    fixed.update({k: _resolve_paths(k, v, bdir) for k, v in sets.items()})
+    fixed.update(sets)
     if base is None or mode is None or not axes_in:
         raise StudyError(errors or ["no valid base scenario"], source)
     # the base with [set] need not be complete alone (an axis may give a required key)
