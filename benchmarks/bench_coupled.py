@@ -41,10 +41,8 @@ or ``python benchmarks/bench_coupled.py --baseline 41a103e [--rounds 5] [--steps
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -52,11 +50,13 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from cosim.build import build_simulation  # noqa: E402
 from cosim.config import load_builtin, override  # noqa: E402
 from pavement.explicit import stable_time_step  # noqa: E402
 from pavement.mesh import preset_mesh  # noqa: E402
+from tree_compare import export_tree, run_child  # noqa: E402
 
 MODEL3_SECONDS = 200.0 / (60.0 / 3.6)  # the truck crossing the 200 m Model 3 at 60 km/h [s]
 
@@ -169,27 +169,11 @@ print("RESULT " + json.dumps({{"step": step, "exchange": exch, "pavement": pav, 
 """
 
 
-def export_tree(ref: str, dest: Path) -> Path:
-    """The source tree of git commit ``ref`` in ``dest`` (``git archive``; kept for later runs)."""
-    if not (dest / "cosim").is_dir():
-        dest.mkdir(parents=True, exist_ok=True)
-        root = Path(__file__).resolve().parents[1]
-        archive = subprocess.run(["git", "-C", str(root), "archive", ref], check=True, capture_output=True).stdout
-        subprocess.run(["tar", "-x", "-C", str(dest)], input=archive, check=True)
-    return dest
-
-
 def measure_tree(tree: Path, steps: int, threads: int, mesh: str, batches: int = 5) -> dict:
     """Per-step times [s] of ``batches`` batches of ``steps`` coupled demo steps with the code of ``tree``
     (a child process): ``step`` (whole coupled step), ``exchange`` (its exchange, ``Coupling.timers``),
     ``exchange_alone`` (1000 exchanges repeated at one step, warm caches)."""
-    code = _CHILD.format(tree=str(tree), threads=threads, mesh=mesh, steps=steps, batches=batches)
-    env = dict(os.environ, PYTHONPATH=str(tree))
-    r = subprocess.run([sys.executable, "-c", code], cwd=str(tree), env=env, capture_output=True, text=True)
-    lines = [ln for ln in r.stdout.splitlines() if ln.startswith("RESULT ")]
-    if r.returncode != 0 or not lines:
-        raise RuntimeError(f"measurement in {tree} failed:\n{r.stderr[-3000:]}")
-    return json.loads(lines[-1][7:])
+    return run_child(tree, _CHILD.format(tree=str(tree), threads=threads, mesh=mesh, steps=steps, batches=batches))
 
 
 def compare(ref: str, base_dir: Path, rounds: int, steps: int, threads: int, mesh: str) -> dict:

@@ -15,6 +15,22 @@ same mesh with the asphalt of :func:`pavement.materials.table1_viscoelastic_laye
 (3 Prony terms; Maxwell branch forces of the asphalt slabs each step) and
 prints its ratio to the elastic run of the same settings. The machine is
 shared: the load average is printed with the results.
+
+Before/after comparison (``--baseline REF``): the step of this tree and of the
+commit ``REF`` (exported once with ``git archive`` into ``--baseline-dir``), side
+by side in one run: ``--rounds`` rounds, each one child process per tree in
+alternating order (so a change of the machine's load hits both). Each child
+builds the 80 x 40 x 54 box once per case (fixed boundary, energy off; absorbing
+boundary, energy on; the viscoelastic asphalt; band damping with subcycling),
+takes ``--steps`` steps per batch (5 batches) and times the internal-force pass
+alone (:meth:`ExplicitSolver.internal_forces`: the element kernel over every
+slab, no update). It also hashes the final state, so the table says whether
+both trees computed the same bits. The minimum over batches is the robust
+estimate of a cost on a loaded machine (load only adds time); the median is
+printed beside it. The first round (numba compiling into each tree's cache) is
+not counted.
+
+Usage: ``python benchmarks/bench_explicit.py --baseline 133ad84 [--rounds 5] [--steps 20] [--threads 1]``
 """
 
 from __future__ import annotations
@@ -30,12 +46,14 @@ import numba
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from pavement import kernels as K  # noqa: E402
 from pavement import runtime  # noqa: E402
 from pavement.explicit import ExplicitSolver  # noqa: E402
 from pavement.materials import table1_layers, table1_viscoelastic_layers  # noqa: E402
 from pavement.mesh import LayeredMesh, layered_mesh, preset_mesh  # noqa: E402
+from tree_compare import export_tree, run_child  # noqa: E402
 
 NAMES = ("asphalt", "base", "subbase", "subgrade")
 
@@ -132,10 +150,102 @@ def time_numba_forces(s: ExplicitSolver, steps: int, repeats: int):
     return s.mesh.n_elements * steps / best
 
 
+#: one measurement in a child process, with only the API both trees share (ExplicitSolver, step, internal_forces)
+_CHILD = """
+import hashlib, json, sys, time
+sys.path.insert(0, {tree!r})
+import numpy as np
+from cosim.config import load_builtin
+from pavement.explicit import ExplicitSolver
+from pavement.materials import table1_layers, table1_viscoelastic_layers
+from pavement.mesh import LayeredMesh
+z = np.linspace(-2.7, 0.0, 55)
+zc = 0.5 * (z[1:] + z[:-1])
+sl = np.clip(np.searchsorted(-np.array([0.0, -0.15, -0.49, -0.69]), -zc) - 1, 0, 3).astype(np.int64)
+mesh = LayeredMesh(x=np.linspace(0.0, 4.0, 81), y=np.linspace(-1.0, 1.0, 41), z=z, slab_layer=sl,
+                   layer_names=("asphalt", "base", "subbase", "subgrade"))
+cases = {{"fixed": (table1_layers()[:4], "fixed", False, "off"),
+          "absorbing+energy": (table1_layers()[:4], "absorbing", True, "off"),
+          "viscoelastic": (table1_viscoelastic_layers()[:4], "absorbing", True, "off"),
+          "band (subcycling auto)": (load_builtin("demo").pavement.build_layers(), "absorbing", True, "auto")}}
+out = {{}}
+for name, (layers, boundary, track, sc) in cases.items():
+    s = ExplicitSolver(mesh, layers, boundary=boundary, threads={threads}, track_energy=track, subcycling=sc)
+    nnz, nny, nnx = mesh.node_shape
+    s.f_surface[nny // 2 - 2:nny // 2 + 2, nnx // 2 - 2:nnx // 2 + 2] = -0.7e6 * 0.05 * 0.05
+    s.step(2)
+    times = []
+    for _ in range(5):
+        t0 = time.perf_counter()
+        s.step({steps})
+        times.append((time.perf_counter() - t0) / {steps})
+    m = hashlib.sha256(s.u.tobytes() + s.v.tobytes()).hexdigest()[:12]
+    out[name] = {{"step": times, "hash": m}}
+u = np.random.default_rng(0).standard_normal(s.u.shape) * 1e-6
+f = np.empty_like(u)
+s.internal_forces(u, out=f)
+times = []
+for _ in range(5):
+    t0 = time.perf_counter()
+    for _ in range({steps}):
+        s.internal_forces(u, out=f)
+    times.append((time.perf_counter() - t0) / {steps})
+out["internal forces"] = {{"step": times, "hash": hashlib.sha256(f.tobytes()).hexdigest()[:12]}}
+print("RESULT " + json.dumps({{"cases": out, "elements": mesh.n_elements}}))
+"""
+
+
+def measure_tree(tree: Path, steps: int, threads: int) -> dict:
+    """Per-step times [s] of 5 batches of ``steps`` steps per case with the code of ``tree`` (a child process)."""
+    return run_child(tree, _CHILD.format(tree=str(tree), threads=threads, steps=steps))
+
+
+def compare(ref: str, base_dir: Path, rounds: int, steps: int, threads: int) -> dict:
+    """Side-by-side timing of this tree and of commit ``ref``; prints and returns per case
+    ``(min before, min after, median before, median after, same bits)``."""
+    here = Path(__file__).resolve().parents[1]
+    trees = {"before": export_tree(ref, base_dir), "after": here}
+    data: dict[str, dict[str, list]] = {k: {} for k in trees}
+    hashes: dict[str, dict[str, str]] = {k: {} for k in trees}
+    print(f"load average {os.getloadavg()}, {os.cpu_count()} CPUs, {threads} thread(s); before = {ref} "
+          f"({trees['before']}), after = {here}")
+    for r in range(rounds + 1):
+        order = ("before", "after") if r % 2 == 0 else ("after", "before")
+        for name in order:
+            m = measure_tree(trees[name], steps, threads)
+            tag = "warm-up (not counted)" if r == 0 else f"round {r}"
+            print(f"  {tag:22s} {name:6s}: " + ", ".join(f"{c} {1e3 * min(v['step']):.2f} ms" for c, v in m["cases"].items())
+                  + f"  (load {os.getloadavg()[0]:.2f})", flush=True)
+            for c, v in m["cases"].items():
+                hashes[name][c] = v["hash"]
+                if r > 0:
+                    data[name].setdefault(c, []).extend(v["step"])
+    out = {}
+    print(f"\nover {rounds} rounds x 5 batches ({steps} steps each, {m['elements']} elements, per step):")
+    for c in data["before"]:
+        b, a = data["before"][c], data["after"][c]
+        same = hashes["before"][c] == hashes["after"][c]
+        out[c] = (min(b), min(a), float(np.median(b)), float(np.median(a)), same)
+        print(f"  {c:17s} min: before {1e3 * min(b):8.3f} ms, after {1e3 * min(a):8.3f} ms, after/before "
+              f"{min(a) / min(b):6.3f};  median: before {1e3 * np.median(b):8.3f} ms, after {1e3 * np.median(a):8.3f} ms,"
+              f" after/before {np.median(a) / np.median(b):6.3f};  same bits: {'yes' if same else 'NO'}")
+    return out
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="short run: two meshes of ~1.7e5 elements, fewer steps")
+    ap.add_argument("--baseline", default=None, help="git commit to compare with, side by side (e.g. 133ad84)")
+    ap.add_argument("--baseline-dir", default="/tmp/vpcosim-baseline", help="where the baseline tree is exported")
+    ap.add_argument("--rounds", type=int, default=5, help="rounds of the comparison (default 5)")
+    ap.add_argument("--steps", type=int, default=20, help="steps per batch of the comparison (default 20)")
+    ap.add_argument("--threads", type=int, default=1, help="threads of the comparison (default 1)")
     args = ap.parse_args(argv)
+    if args.baseline:
+        if args.rounds < 1 or args.steps < 1 or args.threads < 1:
+            raise SystemExit(f"--rounds={args.rounds}, --steps={args.steps}, --threads={args.threads}: each must be >= 1")
+        compare(args.baseline, Path(args.baseline_dir) / args.baseline, args.rounds, args.steps, args.threads)
+        return
     steps, repeats = (20, 3) if args.quick else (50, 5)
     meshes = [("box 80x40x54", box_80x40x54()), ("graded 10x4 m", graded_170k())]
     if not args.quick:

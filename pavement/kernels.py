@@ -645,6 +645,17 @@ def internal_forces(u, v, beta, ex_r, ex_h, ey_r, ey_h, rz, hz, lam, mu, c1, c2,
 # ---------------------------------------------------------------------------
 # central-difference update of node rows of one plane
 # ---------------------------------------------------------------------------
+@njit(inline="always")
+def _plane_inputs(u, kp, upd, loads):
+    """``(mz, cz, dt, fz, fc, has_fc, f0)`` of node plane ``kp`` from the groups ``upd`` and ``loads``
+    (:func:`plane_update`): its factors ``Mz``, ``Cz``, the step, its external nodal forces ``fz``
+    (3, nny * nnx) (the surface forces on the top plane, else zeros), the constant forces and the
+    zero row ``f0`` that stands in for them when ``has_fc`` is False."""
+    fzs, fc, has_fc, zero_plane = loads
+    fz = fzs if kp == u.shape[1] - 1 else zero_plane
+    return upd[2][kp], upd[3][kp], upd[4], fz, fc, has_fc, zero_plane[0]
+
+
 @njit(cache=True, fastmath=_FM_RED)
 def plane_update(u, v, kp, p0, p1, upd, parts, loads, trib, energy):
     """Central-difference update of node plane ``kp`` at plane positions ``p0 <= p < p1``.
@@ -686,12 +697,8 @@ def plane_update(u, v, kp, p0, p1, upd, parts, loads, trib, energy):
     """
     qa = upd[0][kp]
     qb = upd[1][kp]
-    cz = upd[3][kp]
-    dt = upd[4]
+    _mz, cz, dt, fz, fc, has_fc, fzero = _plane_inputs(u, kp, upd, loads)
     t0, t1, b0, b1 = parts
-    fzs, fc, has_fc, zero_plane = loads
-    fz = fzs if kp == u.shape[1] - 1 else zero_plane
-    fzero = zero_plane[0]
     inv_mxy, _mxy, emxy, emask = trib
     track, eacc = energy
     n = p1 - p0
@@ -761,13 +768,8 @@ def coef_update(u, v, kp, p0, n, coef, upd, parts, loads, trib, energy):
     ``W_int`` (elastic + spring + beta part), ``W_ext`` (applied + boundary
     forces), ``D_alpha``, absorbed ``A``.
     """
-    mz = upd[2][kp]
-    cz = upd[3][kp]
-    dt = upd[4]
+    mz, cz, dt, fz, fc, has_fc, fzero = _plane_inputs(u, kp, upd, loads)
     t0, t1, b0, b1 = parts
-    fzs, fc, has_fc, zero_plane = loads
-    fz = fzs if kp == u.shape[1] - 1 else zero_plane
-    fzero = zero_plane[0]
     mxy = trib[1]
     track, eacc = energy
     mx = mxy[p0:]
@@ -826,12 +828,8 @@ def xend_update(u, v, kp, ja, jb, coef, upd, parts, loads, trib, energy, scratch
     ``scratch`` (nny, 2, 6)) because :func:`plane_update` overwrites these nodes
     afterwards; see :func:`apply_xend_scratch`.
     """
-    mz = upd[2][kp]
-    cz = upd[3][kp]
-    dt = upd[4]
+    mz, cz, dt, fz, fc, has_fc, _f0 = _plane_inputs(u, kp, upd, loads)
     t0, t1, b0, b1 = parts
-    fzs, fc, has_fc, zero_plane = loads
-    fz = fzs if kp == u.shape[1] - 1 else zero_plane
     mxy = trib[1]
     track, eacc = energy
     nnx = u.shape[3]
