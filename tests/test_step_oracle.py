@@ -83,15 +83,10 @@ class Oracle:
         self.w[:, self.planes] = self.beta_w * vp + self.c_w * np.einsum("j,jcknm->cknm", self.g, self.q)
 
 
-def test_fused_step_with_every_single_rate_feature_matches_the_numpy_oracle():
-    """40 steps from a preloaded, moving start: u, v and the histories of the solver equal the oracle's to
-    round-off (1e-10 of the largest value: the kernels sum the same terms in another order, the oracle runs
-    the beta term as separate passes of the element forces, which are linear in the moduli). The start is
-    off equilibrium (random u and v), so every term is active from the first step, and the check that
-    each term matters keeps the test meaningful: dropping the beta pass, the springs or the histories'
-    field moves the result by more than 1e-6."""
+def _preloaded(track_energy=True):
+    """The solver on a small graded box, started off equilibrium from a preloaded state; returns it and f_ext."""
     mesh = layered_mesh(1.6, 1.0, (0.15, 0.34, 0.2, 0.5), h_fine=0.12, h_max=0.3, growth=1.3)
-    s = ExplicitSolver(mesh, _layers(), boundary="absorbing", threads=1, track_energy=True)
+    s = ExplicitSolver(mesh, _layers(), boundary="absorbing", threads=1, track_energy=track_energy)
     ve = s.viscoelastic
     assert ve is not None and ve.fused and s._use_w.any() and (s._beta_k[~s._use_w] > 0).any()
     assert s.springs and s.subcycling_plan is None
@@ -108,14 +103,30 @@ def test_fused_step_with_every_single_rate_feature_matches_the_numpy_oracle():
     s.v[...] = 1e-4 * rng.standard_normal(s.v.shape)
     s.u[...] = u0 + 1e-6 * rng.standard_normal(s.u.shape)  # off equilibrium, springs anchored at u0
     ve.refresh_field(s.v)
+    return s, f_ext
+
+
+def _assert_matches(s, oracle):
+    """u, v and the histories equal the oracle's to 1e-10 of their largest value."""
+    for name, got, ref in (("u", s.u, oracle.u), ("v", s.v, oracle.v), ("q", s.viscoelastic.Q, oracle.q)):
+        scale = np.abs(ref).max()
+        assert scale > 0 and np.abs(got - ref).max() < 1e-10 * scale, name
+
+
+def test_fused_step_with_every_single_rate_feature_matches_the_numpy_oracle():
+    """40 steps from a preloaded, moving start: u, v and the histories of the solver equal the oracle's to
+    round-off (1e-10 of the largest value: the kernels sum the same terms in another order, the oracle runs
+    the beta term as separate passes of the element forces, which are linear in the moduli). The start is
+    off equilibrium (random u and v), so every term is active from the first step, and the check that
+    each term matters keeps the test meaningful: dropping the beta pass of either field, the springs, the
+    static boundary forces or the dashpots moves the result by more than 1e-6."""
+    s, f_ext = _preloaded()
     oracle = Oracle(s, f_ext)
     assert np.abs(oracle.fb).max() > 0 and np.abs(oracle.ks).max() > 0 and np.abs(oracle.cd).max() > 0
     for _ in range(40):
         oracle.step()
     s.step(40)
-    for name, got, ref in (("u", s.u, oracle.u), ("v", s.v, oracle.v), ("q", ve.Q, oracle.q)):
-        scale = np.abs(ref).max()
-        assert scale > 0 and np.abs(got - ref).max() < 1e-10 * scale, name
+    _assert_matches(s, oracle)
     assert np.abs(s._eacc).max() > 0  # the energy increments were accumulated on the way
 
     # the comparison tests the plumbing only if each term matters: dropping one (one step from the same
@@ -127,3 +138,22 @@ def test_fused_step_with_every_single_rate_feature_matches_the_numpy_oracle():
         setattr(o, name, 0.0 * getattr(o, name))
         o.step()
         assert np.abs(o.v - base.v).max() > 1e-6 * np.abs(base.v).max(), name
+
+
+def test_replaced_arrays_reach_the_kernel():
+    """The argument groups hold the solver's arrays: what replaces an array (a new ``dt`` with its update
+    factors, new constant forces, energy tracking switched) must reach the next step (a stale group would
+    step with the old ``dt`` or forces: far off the oracle, or leave ``eacc`` unchanged)."""
+    s, f_ext = _preloaded(track_energy=False)
+    s.step(3)
+    assert not np.abs(s._eacc).any()  # tracking off: nothing accumulated
+    s.dt = 0.6 * s.dt
+    f_ext = 2.0 * f_ext
+    s.f_ext = f_ext
+    s.track_energy = True
+    oracle = Oracle(s, f_ext)
+    for _ in range(10):
+        oracle.step()
+    s.step(10)
+    _assert_matches(s, oracle)
+    assert np.abs(s._eacc).max() > 0
