@@ -177,9 +177,7 @@ def test_fmu_slave_is_a_real_module_and_the_exported_script():
 MAX_KERNEL_ARGS = 15
 #: kernels allowed above the limit for now, with the reason (each one is a debt to pay; an entry at or below
 #: the limit fails the test too, so the list cannot go stale)
-ALLOWED_LONG_KERNELS: dict[tuple[str, str], str] = {
-    ("pavement/farfield.py", "pre_step"): "the far field's own module, grouped by its owner (issue 10 follow-up)",
-}
+ALLOWED_LONG_KERNELS: dict[tuple[str, str], str] = {}
 
 
 def _kernel_arg_counts(path: Path) -> list[tuple[int, str, int]]:
