@@ -619,6 +619,7 @@ class ExplicitSolver:
         self.stable_dt = self.safety * self.critical_dt
         self.time = 0.0
         self.n_steps = 0
+        self._e_transfer = 0.0  # energy brought in by moving-window shifts (shift_columns)
         self._dt = 0.0
         self._sc = None  # the SubcyclingPlan in use, else None
         self._sc_phase = 0
@@ -1163,23 +1164,149 @@ class ExplicitSolver:
             self._ve.reset()
             self._ve.refresh_field(self.v)
         self.f_ext = f_const
-        if self.boundary in ("absorbing", "farfield"):
-            r = self.internal_forces(self.u)
-            r[:, -1] -= self._fzs.reshape(3, *r.shape[2:])
-            if self.f_ext is not None:
-                r -= self.f_ext
-            self._scatter_boundary(3, r)
-            self._scatter_boundary(4, self.u)
-            if self._ffc is not None:
-                # f_b = fb0 - K_far u: fb0 = r + K_far u0 (~0 when u0 is the far-field static state)
-                bn = self._ffc.bnodes
-                ub = self.u.reshape(3, -1)[:, bn]
-                self._ff_fb0[...] = (r.reshape(3, -1)[:, bn] - self._ffc.forces(ub, mats=self._ff_data)).T
-                self._ff_ub_prev[...] = ub.T
-                self._ff_work[:] = 0.0
+        self.set_static_reference(self.u)
+        if self._ffc is not None:
+            self._ff_ub_prev[...] = self.u.reshape(3, -1)[:, self._ffc.bnodes].T
+            self._ff_work[:] = 0.0
         self.time = 0.0
         self.n_steps = 0
+        self._e_transfer = 0.0
         self._reset_energy()
+
+    def set_static_reference(self, u0: NDArray, f_surface_static: NDArray | None = None) -> None:
+        """Boundary constants that make ``u0`` an equilibrium (absorbing and far-field boundaries).
+
+        The reactions ``K u0 - f_surface - f_ext`` at the boundary nodes become their constant
+        forces ``f_b`` (far field: ``fb0 = r + K_far u0``, the far field's own force added each
+        step), and the springs are anchored at ``u0``. The state (``u``, ``v``, histories, time,
+        energies) is left as it is. :meth:`set_initial_state` calls it with the initial state;
+        :mod:`pavement.window` calls it after each shift with the window's part of the static
+        background.
+
+        Parameters
+        ----------
+        u0 : ndarray (3, nnz, nny, nnx)
+            Static displacement [m].
+        f_surface_static : ndarray (3, nny, nnx), optional
+            Surface nodal forces [N] (x, y, z) ``u0`` is in equilibrium with; default the current
+            :attr:`f_surface_xy` and :attr:`f_surface`.
+        """
+        if self.boundary not in ("absorbing", "farfield"):
+            return
+        u0 = np.ascontiguousarray(u0, dtype=float)
+        if u0.shape != self.u.shape:
+            raise ValueError(f"u0 must have shape {self.u.shape}, got {u0.shape}")
+        nnz, nny, nnx = self.mesh.node_shape
+        fs = self._fzs.reshape(3, nny, nnx) if f_surface_static is None else np.asarray(f_surface_static, dtype=float)
+        if fs.shape != (3, nny, nnx):
+            raise ValueError(f"f_surface_static must have shape {(3, nny, nnx)}, got {fs.shape}")
+        r = self.internal_forces(u0)
+        r[:, -1] -= fs
+        if self.f_ext is not None:
+            r -= self.f_ext
+        self._scatter_boundary(3, r)
+        self._scatter_boundary(4, u0)
+        if self._ffc is not None:
+            # f_b = fb0 - K_far u: fb0 = r + K_far u0 (~0 when u0 is the far-field static state)
+            bn = self._ffc.bnodes
+            ub = u0.reshape(3, -1)[:, bn]
+            self._ff_fb0[...] = (r.reshape(3, -1)[:, bn] - self._ffc.forces(ub, mats=self._ff_data)).T
+
+    # ------------------------------------------------------------------ moving-window hooks (pavement.window)
+    @property
+    def shift_quantum(self) -> int:
+        """Element columns of the smallest :meth:`shift_columns` that keeps the far field's coarse cells
+        aligned with the physical grid (the coarse x-line spacing; 1 without a far field)."""
+        if self._ffc is None:
+            return 1
+        lx = self._ffc.lines[0]
+        return int(lx[1] - lx[0]) if lx.size > 2 else 1
+
+    def shift_columns(self, s: int, u_fill: NDArray, v_fill: NDArray | None = None) -> float:
+        """Translate the state ``s`` whole element columns: node column ``i + s`` moves to ``i``.
+
+        For a window moving along +x (``s > 0``; ``s < 0`` moves it back) on a mesh uniform along x,
+        whose constants are translation invariant. Everything held per node is moved: ``u``, ``v``,
+        the branch histories and the fused field ``W``, the surface loads, the far field's ``u_{n-1}``,
+        the subcycling interface planes and the boundary constants (``f_b``, ``u_ref``: the caller
+        re-derives them with :meth:`set_static_reference`). The ``|s|`` entering node columns get
+        ``u_fill`` and ``v_fill`` (default at rest), relaxed histories and no surface load. The energy change of the
+        solver's content (kinetic + strain + branch-stored) is added to the ``window_transfer`` term
+        of :meth:`energies`, so the balance stays closed (with ``track_energy``).
+
+        Parameters
+        ----------
+        s : int
+            Columns, ``0 < |s| < nnx``.
+        u_fill : ndarray (3, nnz, nny, |s|)
+            Displacement [m] of the entering node columns (the last ``s`` for ``s > 0``, the first
+            ``|s|`` for ``s < 0``).
+        v_fill : ndarray (3, nnz, nny, |s|), optional
+            Their velocity [m/s] (default 0).
+
+        Returns
+        -------
+        float
+            The energy change [J] (0 without ``track_energy``).
+        """
+        nnz, nny, nnx = self.mesh.node_shape
+        s = int(s)
+        if not (0 < abs(s) < nnx):
+            raise ValueError(f"shift s={s} must satisfy 0 < |s| < {nnx} (node columns)")
+        if self._sc is not None and self._sc_phase != 0:
+            raise ValueError(f"shift_columns needs synchronised rate groups (cycle_phase is {self._sc_phase})")
+        if self.f_ext is not None:
+            raise ValueError("shift_columns needs f_ext=None (a constant nodal force field is not translated)")
+        u_fill = np.asarray(u_fill, dtype=float)
+        if u_fill.shape != (3, nnz, nny, abs(s)):
+            raise ValueError(f"u_fill must have shape {(3, nnz, nny, abs(s))}, got {u_fill.shape}")
+        e0 = self._content_energy() if self.track_energy else (0.0, 0.0)
+        new = slice(nnx - s, nnx) if s > 0 else slice(0, -s)
+
+        def roll(a, fill=0.0):
+            a[...] = np.roll(a, -s, axis=-1)
+            a[..., new] = fill
+
+        ffu = None
+        if self._ffc is not None:
+            ffu = np.zeros((3, nnz * nny * nnx))
+            ffu[:, self._ffc.bnodes] = self._ff_ub_prev.T
+            ffu = ffu.reshape(3, nnz, nny, nnx)
+        fb, ur = self._boundary_field(3), self._boundary_field(4)
+        ve_state = self._ve.get_state() if self._ve is not None else None
+        roll(self.u, u_fill)
+        roll(self.v, 0.0 if v_fill is None else np.asarray(v_fill, dtype=float))
+        roll(fb)
+        roll(ur, u_fill)
+        self._scatter_boundary(3, fb)
+        self._scatter_boundary(4, ur)
+        roll(self._fzs.reshape(3, nny, nnx))
+        if ffu is not None:
+            roll(ffu, u_fill if v_fill is None else u_fill - self._dt * np.asarray(v_fill, dtype=float))
+            self._ff_ub_prev[...] = ffu.reshape(3, -1)[:, self._ffc.bnodes].T
+        if self._sc is not None:
+            roll(self._sc_iu0)
+            roll(self._sc_iu1)
+        if ve_state is not None:
+            roll(ve_state["ve_Q"])
+            if "ve_W" in ve_state:
+                roll(ve_state["ve_W"])
+            self._ve.set_state(ve_state, self.v)
+            if self._ve_sep:
+                self._apply_branch_forces()
+        if not self.track_energy:
+            return 0.0
+        e1 = self._content_energy()
+        de = (e1[0] - e0[0]) + (e1[1] - e0[1])
+        self._e_transfer += de
+        # the dissipations are derived from the internal work less the stored energies (energies()): the
+        # reference moves with the stored energy the shift brought, so they stay what the steps dissipated
+        self._se_ref += e1[1] - e0[1]
+        return de
+
+    def _content_energy(self) -> tuple[float, float]:
+        """Kinetic and stored (strain + branch-stored) energy of the current state [J]."""
+        return self._kinetic(), self._strain_shadow() + (0.0 if self._ve is None else self._ve.stored_energy())
 
     def surface_uz(self) -> NDArray[np.float64]:
         """View (nny, nnx) of the surface nodes' vertical displacement at ``t_n`` [m]."""
@@ -1203,6 +1330,7 @@ class ExplicitSolver:
             "boundary_coef": np.concatenate([g[3:].ravel() for g in self._group_views()]),
             "eacc": self._eacc.copy(),
             "energy_ref": np.array([self._e0, self._se_ref, self._emax]),
+            "energy_transfer": np.array(self._e_transfer),
             **({} if self._ve is None else self._ve.get_state()),
             **({} if self._ffc is None else {"ff_fb0": self._ff_fb0.copy(), "ff_u_prev": self._ff_ub_prev.copy(),
                                              "ff_work": self._ff_work.copy(), "ff_pole": self._ff_pole.copy()}),
@@ -1251,6 +1379,8 @@ class ExplicitSolver:
             pos += n
         self._eacc[...] = state["eacc"]
         self._e0, self._se_ref, self._emax = (float(x) for x in state["energy_ref"])
+        # states written before the moving window existed carry no transfer term
+        self._e_transfer = float(state["energy_transfer"]) if "energy_transfer" in state else 0.0
         if self._ffc is not None:
             if "ff_fb0" not in state:
                 raise ValueError("state has no far-field entries ('ff_fb0') but this model has boundary='farfield'")
@@ -1318,8 +1448,10 @@ class ExplicitSolver:
         boundary, so it is reported as a transfer, not as strain energy), ``damping`` = ``damping_alpha`` + ``damping_beta``,
         ``absorbed`` (dashpots), ``internal_work`` (work of the internal and
         spring forces), ``initial`` (energy of the reference state), ``total``
-        = kinetic + strain + damping + absorbed, ``balance_error`` = total -
-        external_work - initial and ``balance_error_rel`` (relative to the
+        = kinetic + strain + damping + absorbed, ``window_transfer`` (the energy
+        change of the content at the shifts of a moving window, :meth:`shift_columns`; 0
+        otherwise), ``balance_error`` = total - external_work - initial - window_transfer
+        and ``balance_error_rel`` (relative to the
         largest energy seen by this method).
 
         The work integrals are accumulated each step with the mid-step
@@ -1373,9 +1505,9 @@ class ExplicitSolver:
             total = ke + se + dal + dbeta + dab
         if self._ffc is not None:
             total += eff
-        bal = total - wext - self._e0
+        bal = total - wext - self._e0 - self._e_transfer
         if math.isfinite(total):
-            self._emax = max(self._emax, abs(total), abs(wext + self._e0), ke + abs(se))
+            self._emax = max(self._emax, abs(total), abs(wext + self._e0 + self._e_transfer), ke + abs(se))
         rel = abs(bal) / self._emax if self._emax > 0 else 0.0
         return {
             "kinetic": ke,
@@ -1392,6 +1524,7 @@ class ExplicitSolver:
             "total": total,
             "balance_error": bal,
             "balance_error_rel": rel,
+            "window_transfer": self._e_transfer,
             **({} if self._ffc is None else {"far_field": eff}),
         }
 
