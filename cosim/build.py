@@ -25,7 +25,7 @@ from pavement.runtime import available_memory
 logger = logging.getLogger(__name__)
 
 __all__ = ["Simulation", "StaticStart", "OutputPlan", "plane_layer", "build_simulation", "build_vehicle", "apply_param_overrides",
-           "available_memory", "static_solver", "track_width"]
+           "available_memory", "static_solver", "track_width", "pavement_fields"]
 
 #: lateral clearance between a tyre's edge and the mesh side [m]
 SIDE_MARGIN = 0.3
@@ -345,13 +345,17 @@ def build_simulation(scn: Scenario, *, check_memory: bool = True, static_analysi
 
         xy0 = np.asarray(vehicle.contact_xy(0.0), float)
         pole = load_centroid(xy0, vehicle.static_equilibrium(np.zeros(len(xy0))))
-    pavement = ExplicitSolver(mesh, layers, boundary=boundary, springs=scn.pavement.boundary != "dashpots",
-                              formulation=scn.solver.formulation,
-                              safety=scn.solver.safety, dt=None, threads=threads, track_energy=True, pole=pole,
-                              dt_estimate=scn.solver.dt_estimate,
-                              subcycling=scn.solver.subcycling, max_ratio=scn.solver.max_ratio,
-                              # band-damping histories in single precision: half the memory of 3 mechanisms
-                              history_dtype=history_dtype)
+    solver_kw = dict(boundary=boundary, springs=scn.pavement.boundary != "dashpots",
+                     formulation=scn.solver.formulation,
+                     safety=scn.solver.safety, dt=None, threads=threads, track_energy=True, pole=pole,
+                     dt_estimate=scn.solver.dt_estimate,
+                     subcycling=scn.solver.subcycling, max_ratio=scn.solver.max_ratio,
+                     # band-damping histories in single precision: half the memory of 3 mechanisms
+                     history_dtype=history_dtype)
+    if scn.solver.window is None:
+        pavement = ExplicitSolver(mesh, layers, **solver_kw)
+    else:
+        pavement = _moving_window(scn, mesh, layers, vehicle, solver_kw)
     stable = pavement.stable_dt  # the one stable step: the solver's own (its boundary springs included)
     if dt is not None:
         if dt > stable * (1.0 + 1e-12):
@@ -403,6 +407,37 @@ def build_simulation(scn: Scenario, *, check_memory: bool = True, static_analysi
                       static, plan, output, scn.solver.formulation)
 
 
+def _moving_window(scn: Scenario, mesh, layers, vehicle, solver_kw: dict):
+    """The :class:`pavement.window.MovingWindow` of ``[solver.window]``, its errors naming the keys."""
+    from pavement.window import MovingWindow
+
+    win = scn.solver.window
+    if solver_kw["boundary"] not in ("farfield", "absorbing") or solver_kw["boundary"] == "absorbing" and solver_kw["springs"]:
+        raise ScenarioError([f"solver.window: needs pavement.boundary = \"farfield\" or \"dashpots\" (its cut planes "
+                             f"absorb), got {scn.pavement.boundary!r}"], "scenario")
+    xs = np.asarray(vehicle.contact_xy(0.0), dtype=float)[:, 0]
+    try:
+        return MovingWindow(mesh, layers, ahead=win.ahead, behind=win.behind, x_front=float(xs.max()),
+                            x_rear=float(xs.min()), **solver_kw)
+    except ValueError as exc:
+        msg = str(exc)
+        raise ScenarioError([msg if msg.startswith("solver.window") else f"solver.window: {msg}"], "scenario") from None
+
+
+def pavement_fields(pavement) -> tuple:
+    """``(u, v, branch histories or None)`` of the whole mesh at the pavement's current time, for outputs.
+
+    An :class:`~pavement.explicit.ExplicitSolver` gives its own arrays (``u`` synchronised over
+    subcycled groups); a :class:`~pavement.window.MovingWindow` its background with the window in it
+    (velocity and histories 0 outside the window).
+    """
+    if hasattr(pavement, "full_u"):
+        return pavement.full_u(), pavement.full_v(), pavement.full_branches()
+    u = pavement.synchronized_u() if hasattr(pavement, "synchronized_u") else pavement.u
+    ve = getattr(pavement, "viscoelastic", None)
+    return u, pavement.v, None if ve is None else ve.Q
+
+
 def static_solver(sim: Simulation, analysis: str):
     """``f_surface -> (u, reactions)`` for the coupled static iteration.
 
@@ -421,13 +456,26 @@ def static_solver(sim: Simulation, analysis: str):
     ff = getattr(sim.pavement, "far_field", None)
     # the dynamic start uses the explicit model's own (coarse) far field, so that it is its equilibrium;
     # cosim static (the comparison with layered theory) the exact infinite elements
-    op = sim.pavement.far_field_operator() if ff is not None and analysis == "dynamic" else None
+    window = hasattr(sim.pavement, "full_u")
+    pole = None if ff is None else ff.pole[:2]
+    op = None
+    if ff is not None and analysis == "dynamic":
+        if window:
+            # the window's far field covers the window only: the static start is the full mesh's, with the
+            # far field a full-mesh solver would have (the window re-derives its reactions from this state)
+            from pavement.window import full_far_field_operator
+
+            pole = (sim.pavement.far_field_pole, ff.pole[1])
+            op = full_far_field_operator(sim.mesh, sim.layers, pole)
+        else:
+            op = sim.pavement.far_field_operator()
     solver = StaticSolver(sim.mesh, layers, boundary="table2" if ff is None else "farfield", analysis=analysis,
-                          formulation=sim.formulation, pole=None if ff is None else ff.pole[:2],
-                          far_field_operator=op)
+                          formulation=sim.formulation, pole=pole, far_field_operator=op)
     last: list = [None]
 
     def solve(f_surface):
+        if window:  # the coupling's loads are the window's: placed into the full mesh
+            f_surface = sim.pavement.pad(f_surface)
         res = solver.solve(f_surface, x0=last[0])
         last[0] = res.u
         logger.info("static solve: %s", {k: v for k, v in res.info.items() if isinstance(v, (int, float, str))})
@@ -483,11 +531,10 @@ class ProbeRecorder:
     def values(self, pavement) -> dict[str, float]:
         out: dict[str, float] = {}
         # every node at the current time (with subcycling, coarse-group planes of ``u`` run ahead mid-cycle)
-        u = pavement.synchronized_u() if hasattr(pavement, "synchronized_u") else pavement.u
+        u, v, q = pavement_fields(pavement)
         for idx, ps in self._sets:
             qs = sorted({self.quantities[i] for i in idx})
-            ve = getattr(pavement, "viscoelastic", None)
-            vals = quantity_values(ps, u, pavement.v, qs, None if ve is None else ve.Q)
+            vals = quantity_values(ps, u, v, qs, q)
             for j, i in enumerate(idx):
                 out[self.names[i]] = float(vals[j, qs.index(self.quantities[i])])
         return out

@@ -66,6 +66,10 @@ Schema (SI units; defaults in brackets; "req." = required)
                     a 1.3-1.4x longer step on large meshes; pavement.explicit.ExplicitSolver)
       subcycling = "off" | "auto" (multi-time-stepping: groups of z-slabs take integer multiples of dt,
                    pavement.explicit.subcycling_plan), max_ratio = 4 (1..64; largest multiple)
+      [solver.window]  (absent: off) ahead, behind [m] (req., > 0): a moving active window (pavement.window): only
+                       [x_rear - behind, x_front + ahead] is computed; needs a mesh uniform along x (fine_x over the
+                       whole length), boundary "farfield" or "dashpots"; probes outside it read the static state
+                       ahead / the frozen state behind
     [vehicle]
       kind = "exudyn" | "fmu" | "quarter_car";  model = "truck" | "half_truck" | "quarter_car" (exudyn)
       preset = "eq1168g1";  load = "standard" | "overload"
@@ -180,6 +184,7 @@ __all__ = [
     "MeshConfig",
     "PavementConfig",
     "SolverConfig",
+    "WindowConfig",
     "TyreConfig",
     "FmuContactConfig",
     "FmuOptionsConfig",
@@ -532,6 +537,16 @@ def _plane_table(mesh_layers: Sequence[tuple[str, float]]) -> dict[str, float]:
 
 # =========================================================================== solver, vehicle
 @dataclass(frozen=True)
+class WindowConfig:
+    """Moving active window (:mod:`pavement.window`): the explicit solver computes only around the vehicle."""
+
+    ahead: float = spec_field(Num(lo=0.0, lo_open=True, unit="m"), required=True,
+                              doc="length kept ahead of the front-most contact [m] (> 0)")
+    behind: float = spec_field(Num(lo=0.0, lo_open=True, unit="m"), required=True,
+                               doc="length kept behind the rear-most contact [m] (> 0)")
+
+
+@dataclass(frozen=True)
 class SolverConfig:
     """Explicit pavement solver."""
 
@@ -544,6 +559,7 @@ class SolverConfig:
     dt_estimate: str = spec_field(Choice(("element", "global")), "element")
     subcycling: str = spec_field(Choice(("off", "auto")), "off")
     max_ratio: int = spec_field(Num(integer=True, lo=1, hi=64), 4)
+    window: WindowConfig | None = spec_field(Table(WindowConfig))
 
 
 @dataclass(frozen=True)

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.build import Simulation, build_simulation, static_solver
+from cosim.build import Simulation, build_simulation, pavement_fields, static_solver
 from cosim.config import Scenario, ScenarioError, load_scenario, save_resolved, scenario_fingerprint
 from cosim.runner import RunSummary, simulate
 from cosim.static_report import StaticReport, static_analysis  # noqa: F401 - re-exported (cosim static)
@@ -78,15 +78,14 @@ def _callbacks(sim: Simulation, writer, out_dir: Path, ident=None):
         series = VtkSeries(out_dir, sim.mesh, sim.layers)
 
     def snapshot(coupling, n):
-        ve = coupling.pavement.viscoelastic
-        pav = coupling.pavement  # every node at the current time (subcycled coarse planes run ahead mid-cycle)
-        u_now = pav.synchronized_u() if hasattr(pav, "synchronized_u") else pav.u
+        # every node at the current time (subcycled coarse planes run ahead mid-cycle; a moving window's
+        # background outside it)
+        u_now, v_now, q_now = pavement_fields(coupling.pavement)
         for plane, ps in samplers.items():
-            for f, arr in ps.fields(u_now, coupling.pavement.v, sim.output.snapshot_fields,
-                                    None if ve is None else ve.Q).items():
+            for f, arr in ps.fields(u_now, v_now, sim.output.snapshot_fields, q_now).items():
                 writer.write_snapshot(plane, coupling.time, f, arr)
         if series is not None:
-            series.write(n, coupling.time, u_now, coupling.pavement.v, None if ve is None else ve.Q)
+            series.write(n, coupling.time, u_now, v_now, q_now)
 
     def checkpoint(coupling, n):
         from cosim.checkpoint import save_checkpoint

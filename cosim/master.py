@@ -181,6 +181,8 @@ class Coupling:
         self.timers = {"pavement": 0.0, "vehicle": 0.0, "coupling": 0.0}
         #: the pavement's far field follows the load (boundary="farfield"): its pole is set every step
         self._moving_pole = getattr(pavement, "far_field_pole", None) is not None
+        #: a moving window (pavement.window.MovingWindow): shifted between steps with the contacts
+        self._window = callable(getattr(pavement, "shift_to", None))
         self._exchanged: int | None = None
         self._force_causality = vehicle.causality == "force"
         self._grid = (np.ascontiguousarray(mesh.x, dtype=float), np.ascontiguousarray(mesh.y, dtype=float))
@@ -386,6 +388,10 @@ class Coupling:
         kx.sample_field(self._ic, int(self._pi[kx.I_M]), self._w, np.ascontiguousarray(field, dtype=float), out)
         return out
 
+    def _window_part(self, u: NDArray[np.float64]) -> NDArray[np.float64]:
+        """A full-mesh field's columns of a moving window (the static solve is the full mesh's), else itself."""
+        return self.pavement.columns_of(u) if self._window else u
+
     def _apply_pavement_load(self, fz: NDArray[np.float64]) -> None:
         """``-fz`` spread over the current patches into ``pavement.f_surface`` (static iteration)."""
         pi, fc = self._pi, self._fc
@@ -430,7 +436,7 @@ class Coupling:
             self._layout(t, forces)
             self._apply_pavement_load(forces)
             u, reactions = static_solve(self._static_load())
-            zs = self._sample_surface(u[2, -1])
+            zs = self._sample_surface(self._window_part(u)[2, -1])
             if self.road is not None:
                 self.road_z[:] = self.road.height(self.xy[:, 0], self.track)
                 zs += self.road_z
@@ -539,10 +545,28 @@ class Coupling:
         if self._moving_pole:
             self.pavement.far_field_pole = centroid_x(self.xy, self.f_now, self.pavement.far_field_pole)
         self.pavement.step(1)
+        if self._window:
+            self._shift_window()
         t3 = _time.perf_counter()
         self.n += 1
         self.timers["vehicle"] += t2 - t1
         self.timers["pavement"] += t3 - t2
+
+    def _shift_window(self) -> None:
+        """Move a moving window with the contacts of the last exchange (hysteresis in the window).
+
+        The window moves the surface loads with the nodes; its grid changes, so the exchange's grid
+        and its list of loaded nodes are renewed (the next exchange clears the whole surface load).
+        """
+        xs = self.xy[:, 0]
+        if self.pavement.shift_to(float(xs.max()), float(xs.min())):
+            self._refresh_grid()
+
+    def _refresh_grid(self) -> None:
+        mesh = self.pavement.mesh
+        self._grid = (np.ascontiguousarray(mesh.x, dtype=float), np.ascontiguousarray(mesh.y, dtype=float))
+        self._args = None
+        self.reset_surface_load()
 
     def step(self) -> None:
         """One coupled explicit step ``t_n -> t_{n+1}`` (:meth:`exchange` then :meth:`advance`)."""
@@ -579,6 +603,8 @@ class Coupling:
         self.reset_surface_load()  # the restored surface load was not written by this object
         self.reset_chatter_guard()
         self._args = None  # the pavement's arrays may have been replaced
+        if self._window:
+            self._refresh_grid()  # the restored window may stand elsewhere
         fc = self._fc
         self.f_now[:] = state["f_now"]
         self.f_prev[:] = state["f_prev"]

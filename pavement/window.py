@@ -44,11 +44,12 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
+from pavement import farfield as _ff
 from pavement.explicit import ExplicitSolver
 from pavement.materials import Layer
 from pavement.mesh import LayeredMesh
 
-__all__ = ["MovingWindow", "window_columns", "UNIFORM_RTOL"]
+__all__ = ["MovingWindow", "window_columns", "full_far_field_operator", "UNIFORM_RTOL"]
 
 logger = logging.getLogger(__name__)
 
@@ -82,6 +83,26 @@ def window_columns(h: float, ahead: float, behind: float, span: float, quantum: 
         Columns of one shift (the hysteresis).
     """
     return int(math.ceil((ahead + behind + span) / h - 1e-9)) + int(quantum)
+
+
+def full_far_field_operator(full_mesh: LayeredMesh, layers: Sequence[Layer], pole: tuple[float, float] | None = None,
+                            fraction: float = _ff.COARSE_FRACTION):
+    """``op(ub (nb, 3)) -> K_far ub (nb, 3)`` [N]: the explicit far field a full-mesh solver would have.
+
+    For the static start of a windowed run (:class:`pavement.static.StaticSolver`,
+    ``far_field_operator=``): the same coarse far field, pole and long-term moduli as
+    :meth:`ExplicitSolver.far_field_operator` of an :class:`ExplicitSolver` on ``full_mesh``, without
+    building that solver (nodes: ``far_field(full_mesh).boundary_nodes()``).
+    """
+    p0 = _ff.default_pole(full_mesh) if pole is None else (float(pole[0]), float(pole[1]))
+    px = _ff.clamp_pole(full_mesh, p0[0])
+    ffc = _ff.CoarseFarField.of(full_mesh, tuple(ly.long_term() for ly in layers), p0[1], fraction)
+    mats = ffc.matrices(px)
+
+    def op(ub):
+        return -ffc.forces(np.asarray(ub).T, mats=mats).T
+
+    return op
 
 
 class MovingWindow:
@@ -139,27 +160,26 @@ class MovingWindow:
         self.ahead, self.behind = float(ahead), float(behind)
         self.span = float(x_front - x_rear)
         nx = full_mesh.shape[2]
-        # the quantum needs the far field's coarse lines of a window mesh: build with a provisional length
-        q0 = 1 if shift is None else int(shift)
-        if q0 < 1:
+        if shift is not None and not (isinstance(shift, (int, np.integer)) and shift >= 1):
             raise ValueError(f"shift={shift!r} must be an integer >= 1 (element columns)")
-        nwc = window_columns(h, self.ahead, self.behind, self.span, q0)
-        for _ in range(2):
-            if nwc > nx:
-                raise ValueError(f"solver.window: ahead + behind + the vehicle's span ({self.ahead:g} + {self.behind:g} + "
-                                 f"{self.span:g} m) plus one shift needs {nwc} element columns of {h:g} m; the mesh has "
-                                 f"{nx} ({nx * h:g} m)")
-            i0 = self._start_column(x_rear, nwc)
-            sub = self._sub_mesh(i0, nwc)
-            solver = ExplicitSolver(sub, layers, boundary=boundary, **solver_kw)
-            q = solver.shift_quantum if shift is None else int(shift)
-            if q % solver.shift_quantum:
-                raise ValueError(f"shift={shift!r} must be a multiple of the far field's coarse cell "
-                                 f"({solver.shift_quantum} columns)")
-            want = window_columns(h, self.ahead, self.behind, self.span, q)
-            if want <= nwc or nwc == nx:
-                break
-            nwc = min(want, nx)
+        # the far field's coarse x spacing (at most half the depth) from a short probe window: cheap to build
+        n_probe = min(nx, 4 * int(math.ceil(0.5 * full_mesh.depth / h)) + 2)
+        quantum = ExplicitSolver(self._sub_mesh(0, n_probe), layers, boundary=boundary,
+                                 **dict(solver_kw, threads=1, dt=None)).shift_quantum
+        q = quantum if shift is None else int(shift)
+        if q % quantum:
+            raise ValueError(f"shift={shift!r} must be a multiple of the far field's coarse cell ({quantum} columns)")
+        nwc = window_columns(h, self.ahead, self.behind, self.span, q)
+        if nwc > nx:
+            raise ValueError(f"solver.window: ahead + behind + the vehicle's span ({self.ahead:g} + {self.behind:g} + "
+                             f"{self.span:g} m) plus one shift needs {nwc} element columns of {h:g} m; the mesh has "
+                             f"{nx} ({nx * h:g} m)")
+        i0 = self._start_column(x_rear, nwc)
+        sub = self._sub_mesh(i0, nwc)
+        solver = ExplicitSolver(sub, layers, boundary=boundary, **solver_kw)
+        if solver.shift_quantum != quantum:
+            raise AssertionError(f"far-field coarse spacing {solver.shift_quantum} of the window differs from the "
+                                 f"probe's {quantum}")
         self.solver = solver
         self.quantum = q
         self.n_columns = nwc
@@ -172,6 +192,7 @@ class MovingWindow:
         self.background = np.zeros((3, nnz, nny, nnx))
         self._us = np.zeros(solver.u.shape)            # static background in the window
         self._fs_full = np.zeros((3, nny, nnx))         # static surface loads of the full mesh
+        self._v_full = self._q_full = None               # output buffers (full_v, full_branches), on first use
         logger.info("moving window: %d of %d element columns (%.2f of %.2f m), shift %d columns (%.3g m), "
                     "first node column %d", nwc, nx, nwc * h, nx * h, q, q * h, i0)
 
@@ -321,7 +342,8 @@ class MovingWindow:
 
     def memory_bytes(self) -> int:
         """Bytes of the window solver and the background arrays."""
-        return int(self.solver.memory_bytes() + self.background.nbytes + self._us.nbytes + self._fs_full.nbytes)
+        extra = sum(a.nbytes for a in (self._v_full, self._q_full) if a is not None)
+        return int(self.solver.memory_bytes() + self.background.nbytes + self._us.nbytes + self._fs_full.nbytes + extra)
 
     # ------------------------------------------------------------------ state
     def set_initial_state(self, u0: NDArray, f_const: NDArray | None = None) -> None:
@@ -345,10 +367,34 @@ class MovingWindow:
         self.solver.set_initial_state(self._us.copy())
 
     def full_u(self) -> NDArray[np.float64]:
-        """Displacement of the full mesh [m]: the background with the window's current state in it."""
-        out = self.background.copy()
-        out[..., self.columns()] = self.solver.synchronized_u()
-        return out
+        """Displacement of the full mesh [m]: the background with the window's current state in it.
+
+        The window's columns of :attr:`background` are not otherwise used (what enters comes from
+        ahead of the window, what leaves is written at the shift), so the window's state is written
+        into them in place and the background itself is returned (valid until the next step).
+        """
+        self.background[..., self.columns()] = self.solver.synchronized_u()
+        return self.background
+
+    def full_v(self) -> NDArray[np.float64]:
+        """Velocity of the full mesh [m/s] at ``t_{n-1/2}``: the window's, 0 outside (a buffer, valid until the next step)."""
+        if self._v_full is None:
+            self._v_full = np.zeros(self.background.shape)
+        self._v_full[...] = 0.0
+        self._v_full[..., self.columns()] = self.solver.v
+        return self._v_full
+
+    def full_branches(self) -> NDArray | None:
+        """Branch histories ``Q`` of the full mesh (relaxed, 0, outside the window), or None without branches."""
+        ve = self.solver.viscoelastic
+        if ve is None:
+            return None
+        shape = ve.Q.shape[:-1] + (self.background.shape[-1],)
+        if self._q_full is None:
+            self._q_full = np.zeros(shape, dtype=ve.Q.dtype)
+        self._q_full[...] = 0.0
+        self._q_full[..., self.columns()] = ve.Q
+        return self._q_full
 
     def shift_to(self, x_front: float, x_rear: float) -> int:
         """Move the window for contacts at ``x_front`` (front-most) and ``x_rear`` (rear-most) [m].
@@ -410,6 +456,17 @@ class MovingWindow:
         j = np.arange(1, abs(s) + 1) if s > 0 else np.arange(abs(s), 0, -1)
         f = d / (d + j * self.h)
         return u[..., end:end + 1] * f, sv.v[..., end:end + 1] * f
+
+    def columns_of(self, field: NDArray) -> NDArray:
+        """The window's node columns of a full-mesh field (..., nnx_full) (a view)."""
+        return field[..., self.columns()]
+
+    def pad(self, field: NDArray) -> NDArray[np.float64]:
+        """A window field (..., nnx_window) placed into zeros of the full mesh's columns (..., nnx_full)."""
+        field = np.asarray(field, dtype=float)
+        out = np.zeros(field.shape[:-1] + (self.full_mesh.node_shape[2],))
+        out[..., self.columns()] = field
+        return out
 
     def get_state(self) -> dict[str, NDArray]:
         """The window solver's state, the window position, the background and the static reference."""

@@ -172,10 +172,17 @@ def test_window_energy_balance(crossing):
 def test_background_keeps_what_the_window_left(crossing):
     """full_u: the window's state in its columns, the background elsewhere."""
     win = crossing["win"]
+    before = win.background.copy()
     fu = win.full_u()
     cols = win.columns()
     assert np.array_equal(fu[..., cols], win.u)
-    assert np.array_equal(fu[..., :cols.start], win.background[..., :cols.start])
+    outside = np.ones(fu.shape[-1], dtype=bool)
+    outside[cols] = False
+    assert np.array_equal(fu[..., outside], before[..., outside])
+    fv = win.full_v()
+    assert np.array_equal(fv[..., cols], win.v) and not fv[..., outside].any()
+    fq = win.full_branches()
+    assert np.array_equal(fq[..., cols], win.viscoelastic.Q) and not fq[..., outside].any()
     assert win.memory_bytes() > win.background.nbytes
 
 
