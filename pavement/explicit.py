@@ -1228,8 +1228,8 @@ class ExplicitSolver:
         For a window moving along +x (``s > 0``; ``s < 0`` moves it back) on a mesh uniform along x,
         whose constants are translation invariant. Everything held per node is moved: ``u``, ``v``,
         the branch histories and the fused field ``W``, the surface loads, the far field's ``u_{n-1}``,
-        the subcycling interface planes and the boundary constants (``f_b``, ``u_ref``: the caller
-        re-derives them with :meth:`set_static_reference`). The ``|s|`` entering node columns get
+        the subcycling interface planes and the boundary constants (``f_b``, ``u_ref``, the far
+        field's ``fb0``; the caller re-derives them with :meth:`set_static_reference`). The ``|s|`` entering node columns get
         ``u_fill`` and ``v_fill`` (default at rest), relaxed histories and no surface load. The energy change of the
         solver's content (kinetic + strain + branch-stored) is added to the ``window_transfer`` term
         of :meth:`energies`, so the balance stays closed (with ``track_energy``).
@@ -1267,11 +1267,14 @@ class ExplicitSolver:
             a[...] = np.roll(a, -s, axis=-1)
             a[..., new] = fill
 
-        ffu = None
+        ffu = ffb = None
         if self._ffc is not None:
             ffu = np.zeros((3, nnz * nny * nnx))
             ffu[:, self._ffc.bnodes] = self._ff_ub_prev.T
             ffu = ffu.reshape(3, nnz, nny, nnx)
+            ffb = np.zeros((3, nnz * nny * nnx))
+            ffb[:, self._ffc.bnodes] = self._ff_fb0.T
+            ffb = ffb.reshape(3, nnz, nny, nnx)
         fb, ur = self._boundary_field(3), self._boundary_field(4)
         ve_state = self._ve.get_state() if self._ve is not None else None
         roll(self.u, u_fill)
@@ -1284,6 +1287,8 @@ class ExplicitSolver:
         if ffu is not None:
             roll(ffu, u_fill if v_fill is None else u_fill - self._dt * np.asarray(v_fill, dtype=float))
             self._ff_ub_prev[...] = ffu.reshape(3, -1)[:, self._ffc.bnodes].T
+            roll(ffb)
+            self._ff_fb0[...] = ffb.reshape(3, -1)[:, self._ffc.bnodes].T
         if self._sc is not None:
             roll(self._sc_iu0)
             roll(self._sc_iu1)

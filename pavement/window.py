@@ -22,9 +22,11 @@ Window ends
 -----------
 The cut planes ``x = x_a, x_b`` carry the inner solver's own boundary (``boundary="farfield"``: the
 infinite elements of the x-ends and Lysmer dashpots; ``"absorbing"``: the dashpots) holding the
-static reaction of the cut: after every shift the boundary constants are re-derived
-(:meth:`ExplicitSolver.set_static_reference`) so that the window's part of the static background
-``u_s`` is an equilibrium; the dynamic part ``u - u_s`` sees dashpots (outgoing waves) and, with
+static reaction of the cut. After every shift the boundary constants are re-derived
+(:meth:`ExplicitSolver.set_static_reference`): with the far field from the unloaded state (they vanish,
+the boundary forces are the far field's own ``-K_far u`` as in a full model whose static start is an
+equilibrium of the same far field, so the far field of the cut planes is a half-space beyond them);
+with dashpots so that the window's part of the static background ``u_s`` stays an equilibrium; the dynamic part ``u - u_s`` sees dashpots (outgoing waves) and, with
 the far field, the quasi-static stiffness of a half-space beyond the cut. The bottom and the y
 sides are those of the full model. Measured against the full model in ``tests/test_window.py`` and
 docs/window.md.
@@ -176,6 +178,14 @@ class MovingWindow:
                              f"{nx} ({nx * h:g} m)")
         i0 = self._start_column(x_rear, nwc)
         sub = self._sub_mesh(i0, nwc)
+        if boundary == "farfield" and nwc < nx:
+            # the far field keeps its pole this far from the window's ends (pavement.farfield.pole_range): the
+            # load centroid, between the rear and the front contact, must lie in that range
+            margin = _ff.pole_range(sub)[0] - float(sub.x[0])
+            for name, val in (("ahead", self.ahead), ("behind", self.behind)):
+                if val < margin - 1e-9:
+                    raise ValueError(f"solver.window.{name}={val:g} m must be >= {margin:g} m: the far field's pole (the "
+                                     f"load centroid) must stay max(depth, half width) = {margin:g} m from the window's ends")
         solver = ExplicitSolver(sub, layers, boundary=boundary, **solver_kw)
         if solver.shift_quantum != quantum:
             raise AssertionError(f"far-field coarse spacing {solver.shift_quantum} of the window differs from the "
@@ -186,6 +196,8 @@ class MovingWindow:
         self.i0 = i0
         self._x_local0 = float(sub.x[0])
         self.shifts = 0
+        #: reference of the boundary constants after a shift: "unloaded" (far field) or "static" (dashpots)
+        self.reference = "unloaded" if boundary == "farfield" else "static"
         #: entering columns take the extrapolated velocity too (else they enter at rest)
         self.fill_velocity = True
         nnz, nny, nnx = full_mesh.node_shape
@@ -436,15 +448,25 @@ class MovingWindow:
             self._us[..., :-s] = static
         self.i0 += s
         self.shifts += 1
-        sv.set_static_reference(self._us, self._fs_full[..., self.columns()])
-        if pole is not None:
+        if pole is not None:  # the same physical pole in the new frame, before the far field's constants are derived
             self.far_field_pole = pole
+        # one reference field for every boundary node (re-deriving only the ends and moving the interior's
+        # constants left a seam: 1.5 % drift of a static state). With the far field: the unloaded state, so
+        # that the boundary forces are the far field's own, -K_far u, as in a full model whose static start
+        # is in equilibrium with the same far field (its constant forces vanish); holding the start's
+        # reactions instead held the start's deflection basin at the rear cut (13-21 % of the peak
+        # deflection at the probes, docs/window.md). Dashpots: the static background's reactions.
+        if self.reference == "unloaded":
+            sv.set_static_reference(np.zeros_like(self._us), np.zeros((3,) + self._us.shape[2:]))
+        else:
+            sv.set_static_reference(self._us, self._fs_full[..., self.columns()])
 
     def _extrapolate(self, s: int, x_load: float) -> tuple[NDArray, NDArray]:
-        """State of the ``|s|`` entering node columns: the end plane's ``u``, ``v`` decaying as ``d / r``.
+        """State of the ``|s|`` entering node columns: the background plus the end plane's deviation from
+        its static reference (``u - u_s``, and ``v``) decaying as ``d / r``.
 
         ``d`` is the end plane's distance from the load, ``r`` the column's: the decay of the far
-        field's mapped elements along their rays (1/r, Boussinesq).
+        field's mapped elements along their rays (1/r, Boussinesq). Called before the shift.
         """
         sv = self.solver
         u = sv.synchronized_u()
@@ -455,7 +477,10 @@ class MovingWindow:
         d = max(abs(xe - x_load), self.h)
         j = np.arange(1, abs(s) + 1) if s > 0 else np.arange(abs(s), 0, -1)
         f = d / (d + j * self.h)
-        return u[..., end:end + 1] * f, sv.v[..., end:end + 1] * f
+        ge = self.i0 + end  # the end plane's column in the full mesh
+        enter = slice(ge + 1, ge + 1 + s) if s > 0 else slice(ge + s, ge)
+        dev = u[..., end:end + 1] - self._us[..., end:end + 1]
+        return self.background[..., enter] + dev * f, sv.v[..., end:end + 1] * f
 
     def columns_of(self, field: NDArray) -> NDArray:
         """The window's node columns of a full-mesh field (..., nnx_full) (a view)."""

@@ -292,15 +292,115 @@ def test_bad_windows_raise_clear_errors():
     graded = layered_mesh(12.0, 3.0, (0.15, 0.34, 0.20, 2.00), h_fine=0.25, h_max=0.6, growth=1.5,
                           fine_x=[(2.0, 4.0)])
     with pytest.raises(ValueError, match="uniform along x"):
-        MovingWindow(graded, layers, ahead=2.0, behind=2.0, x_front=3.0, x_rear=1.0)
+        MovingWindow(graded, layers, ahead=3.0, behind=3.0, x_front=3.0, x_rear=1.0)
+    with pytest.raises(ValueError, match=r"solver.window.ahead=2 m must be >= 2.69 m: the far field's pole"):
+        MovingWindow(mesh, layers, ahead=2.0, behind=3.0, x_front=3.0, x_rear=1.0)
     with pytest.raises(ValueError, match="springs=False or a spring_radius"):
-        MovingWindow(mesh, layers, ahead=2.0, behind=2.0, x_front=3.0, x_rear=1.0, boundary="absorbing")
+        MovingWindow(mesh, layers, ahead=3.0, behind=3.0, x_front=3.0, x_rear=1.0, boundary="absorbing")
     with pytest.raises(ValueError, match="boundary in"):
-        MovingWindow(mesh, layers, ahead=2.0, behind=2.0, x_front=3.0, x_rear=1.0, boundary="fixed")
-    w = MovingWindow(mesh, layers, ahead=2.0, behind=2.0, x_front=3.0, x_rear=1.0)
+        MovingWindow(mesh, layers, ahead=3.0, behind=3.0, x_front=3.0, x_rear=1.0, boundary="fixed")
+    w = MovingWindow(mesh, layers, ahead=3.0, behind=3.0, x_front=3.0, x_rear=1.0)
     with pytest.raises(ValueError, match="shape"):
         w.set_initial_state(np.zeros(w.u.shape))
     with pytest.raises(ValueError, match="f_const"):
         w.set_initial_state(np.zeros(w.background.shape), np.zeros(w.background.shape))
     with pytest.raises(ValueError, match="multiple of the far field's coarse cell"):
-        MovingWindow(mesh, layers, ahead=2.0, behind=2.0, x_front=3.0, x_rear=1.0, shift=2)
+        MovingWindow(mesh, layers, ahead=3.0, behind=3.0, x_front=3.0, x_rear=1.0, shift=2)
+
+
+# ---------------------------------------------------------------------------
+# coupled: the demo truck over a 24 m box, windowed against the full model
+# ---------------------------------------------------------------------------
+CPL_MESH = {"preset": "demo", "x_range": [0.0, 30.0], "h_fine": 0.25, "h_max": 1.0, "h_surface": 0.15,
+            "h_max_z": 1.0, "growth": 1.5, "soil_extension": 0.0}
+CPL_PROBES = [{"name": "d_front", "x": 12.0, "y": -1.095, "quantity": "uz"},
+              {"name": "d_mid", "x": 9.0, "y": -1.095, "quantity": "uz"},
+              {"name": "d_late", "x": 15.0, "y": -1.095, "quantity": "uz"},
+              {"name": "ezz_base", "x": 12.0, "y": -1.095, "z": -0.15, "quantity": "ezz", "layer": "base"}]
+CPL_WINDOW = {"ahead": 4.0, "behind": 5.0}
+
+
+def _cpl_case(window: bool, **extra):
+    from cosim.config import load_builtin, override
+
+    sets = {"pavement.mesh": CPL_MESH, "run.duration": 0.4, "run.x_start": 8.0, "solver.dt": 5e-5,
+            "output.snapshot_times": [], "output.snapshot_planes": [], "output.sample_every": 5,
+            "probes": CPL_PROBES, **extra}
+    if window:
+        sets.setdefault("solver.window", CPL_WINDOW)
+    return override(load_builtin("demo"), sets)
+
+
+def _run_pair(base, cases):
+    import xarray as xr
+
+    from cosim.jobs import run_scenario
+
+    out = {}
+    for key, scn in cases.items():
+        run_scenario(scn, base / str(key), progress=False)
+        with xr.open_dataset(base / str(key) / "results.nc") as ds:
+            out[key] = ds.load()
+    return out
+
+
+@pytest.mark.slow
+def test_coupled_window_matches_full_model(tmp_path):
+    """EQ1168G1 at 60 km/h on a class C road (demo scenario: band damping, far field, coupled static start),
+    0.4 s over a 30 m box, window 4 m ahead / 5 m behind (61 of 120 columns, 4 shifts): probe histories and
+    the truck against the full model. Tolerances (measured in brackets), of each signal's peak: surface
+    deflections 2 % [0.6-1.65 %; the largest at the probe 15 m, 1 m ahead of the front axle], base strain
+    under the front axle 1.5 % [0.6 %], body vertical acceleration 1e-3 [1e-4], contact forces 1e-4 [< 1e-5].
+    ~100 s (two coupled runs)."""
+    rough = {"road.roughness": "C"}
+    res = _run_pair(tmp_path, {False: _cpl_case(False, **rough), True: _cpl_case(True, **rough)})
+    full, win = res[False], res[True]
+    assert full["step"].size == win["step"].size
+    for name, tol in (("probe_d_front", 0.02), ("probe_d_mid", 0.02), ("probe_d_late", 0.02),
+                      ("probe_ezz_base", 0.015), ("cg_az", 1e-3), ("contact_force", 1e-4)):
+        a, b = np.asarray(full[name].values, float), np.asarray(win[name].values, float)
+        assert np.max(np.abs(a - b)) <= tol * np.max(np.abs(a)), name
+    assert float(win["energy_window_transfer"].values[-1]) != 0.0  # the window did move
+    assert np.all(np.abs(win["energy_balance_error_rel"].values) < 1e-9)
+
+
+@pytest.mark.integration
+def test_coupled_window_resume_bit_identical(tmp_path):
+    """A windowed coupled run stopped after its first shift and resumed from its checkpoint gives the
+    uninterrupted windowed results bit for bit (window position, background and static reference are in
+    the state; the coupling renews its grid). No static start (the cheap variant: the start is tested above)."""
+    import xarray as xr
+
+    from cosim.jobs import resume_run, run_scenario
+
+    extra = {"run.duration": 0.13, "static.enabled": False, "solver.window": {"ahead": 4.0, "behind": 3.0}}
+    ref = _run_pair(tmp_path, {"ref": _cpl_case(True, **extra)})["ref"]
+    scn = _cpl_case(True, **extra, **{"checkpoint.every": 1000})
+    run_scenario(scn, tmp_path / "r", progress=False, stop_after_steps=2100)
+    resume_run(tmp_path / "r", progress=False)
+    with xr.open_dataset(tmp_path / "r" / "results.nc") as r:
+        assert float(r["energy_window_transfer"].values[-1]) != float(r["energy_window_transfer"].values[0])
+        for v in ("contact_force", "cg_az", "probe_d_front", "probe_d_late", "probe_ezz_base", "pavement_load",
+                  "energy_window_transfer"):
+            assert np.array_equal(r[v].values, ref[v].values), v
+
+
+def test_scenario_window_errors_name_the_key():
+    from cosim.build import build_simulation
+    from cosim.config import ScenarioError
+
+    with pytest.raises(ScenarioError, match=r"solver.window.ahead = 0.0: must be a finite number > 0"):
+        _cpl_case(True, **{"solver.window": {"ahead": 0.0, "behind": 3.0}})
+    with pytest.raises(ScenarioError, match=r"solver.window.behind.*missing required key"):
+        _cpl_case(True, **{"solver.window": {"ahead": 2.0}})
+    with pytest.raises(ScenarioError, match=r"solver.window.*unknown key"):
+        _cpl_case(True, **{"solver.window": {"ahead": 2.0, "behind": 2.0, "front": 1.0}})
+    with pytest.raises(ScenarioError, match=r"solver.window needs a mesh uniform along x"):
+        build_simulation(_cpl_case(True, **{"pavement.mesh": dict(CPL_MESH, fine_x=[[5.0, 12.0]])}))
+    with pytest.raises(ScenarioError, match=r"solver.window: .*needs \d+ element columns"):
+        build_simulation(_cpl_case(True, **{"solver.window": {"ahead": 20.0, "behind": 8.0}}))
+    with pytest.raises(ScenarioError, match=r"solver.window.behind=3 m must be >= 5.38 m: the far field's pole"):
+        build_simulation(_cpl_case(True, **{"pavement.mesh": dict(CPL_MESH, soil_extension=2.69),
+                                            "solver.window": {"ahead": 6.0, "behind": 3.0}}))
+    with pytest.raises(ScenarioError, match=r"solver.window: needs pavement.boundary"):
+        build_simulation(_cpl_case(True, **{"pavement.boundary": "fixed"}))
