@@ -154,6 +154,7 @@ _ENERGY_LONG_NAMES = {
     "internal_work": "work of the internal and boundary-spring forces",
     "initial": "energy of the reference (static) state",
     "total": "total energy: kinetic + strain + viscoelastic stored + damping + absorbed + far field",
+    "window_transfer": "energy brought in by the shifts of a moving window (pavement.window): content entering less leaving",
     "balance_error": "energy balance error: total - external_work - initial",
     "balance_error_rel": "energy balance error relative to the largest energy so far",
 }

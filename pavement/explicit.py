@@ -620,6 +620,8 @@ class ExplicitSolver:
         self.time = 0.0
         self.n_steps = 0
         self._e_transfer = 0.0  # energy brought in by moving-window shifts (shift_columns)
+        #: a moving window's solver (pavement.window): energies() reports ``window_transfer``
+        self.moving = False
         self._dt = 0.0
         self._sc = None  # the SubcyclingPlan in use, else None
         self._sc_phase = 0
@@ -1453,9 +1455,9 @@ class ExplicitSolver:
         boundary, so it is reported as a transfer, not as strain energy), ``damping`` = ``damping_alpha`` + ``damping_beta``,
         ``absorbed`` (dashpots), ``internal_work`` (work of the internal and
         spring forces), ``initial`` (energy of the reference state), ``total``
-        = kinetic + strain + damping + absorbed, ``window_transfer`` (the energy
-        change of the content at the shifts of a moving window, :meth:`shift_columns`; 0
-        otherwise), ``balance_error`` = total - external_work - initial - window_transfer
+        = kinetic + strain + damping + absorbed, ``window_transfer`` (a moving window's
+        solver only, :attr:`moving`: the energy change of the content at its shifts,
+        :meth:`shift_columns`), ``balance_error`` = total - external_work - initial - window_transfer
         and ``balance_error_rel`` (relative to the
         largest energy seen by this method).
 
@@ -1529,7 +1531,7 @@ class ExplicitSolver:
             "total": total,
             "balance_error": bal,
             "balance_error_rel": rel,
-            "window_transfer": self._e_transfer,
+            **({"window_transfer": self._e_transfer} if self.moving else {}),
             **({} if self._ffc is None else {"far_field": eff}),
         }
 

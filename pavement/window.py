@@ -191,6 +191,7 @@ class MovingWindow:
             raise AssertionError(f"far-field coarse spacing {solver.shift_quantum} of the window differs from the "
                                  f"probe's {quantum}")
         self.solver = solver
+        solver.moving = True
         self.quantum = q
         self.n_columns = nwc
         self.i0 = i0

@@ -99,7 +99,8 @@ def test_full_length_window_is_the_full_model():
     assert win.shifts == 0
     assert np.array_equal(win.u, full.u) and np.array_equal(win.v, full.v)
     assert np.array_equal(win.full_u(), full.u)
-    assert win.energies() == full.energies()
+    ew = win.energies()
+    assert ew.pop("window_transfer") == 0.0 and ew == full.energies()
 
 
 @pytest.fixture(scope="module")
