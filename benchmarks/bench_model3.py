@@ -15,11 +15,16 @@ rounds (every case sees the same machine load):
 * ``band_global`` the default damping with ``solver.dt_estimate = "global"``
                (the mesh's own highest frequency instead of the element bound);
 * ``band_sc2``, ``band_sc4``, ``band_sc6`` the default damping with
-               multi-time-stepping (``solver.subcycling = "auto"``, ``max_ratio`` 2, 4, 6).
+               multi-time-stepping (``solver.subcycling = "auto"``, ``max_ratio`` 2, 4, 6);
+* ``band_window``, ``band_sc4_window`` the default damping (without, with
+               subcycling ``max_ratio`` 4) on a moving active window 10 m ahead of the
+               front axle and 12 m behind the rear one (``[solver.window]``,
+               :mod:`pavement.window`): only its elements are stepped.
 
 Element-steps/s count the work actually done: with subcycling a fine step
 computes ``plan.cost`` of the ``nz`` element slabs (each coarse slab once per
-its group's step), so it is ``elements x cost / nz`` element-steps.
+its group's step), so it is ``elements x cost / nz`` element-steps, with a window
+of the window's elements. Bytes per element are per element of the full model.
 
 For each it prints the time step, wall time, coupled steps/s, pavement
 element-steps/s, the time split, the bytes per element (the solver's arrays;
@@ -39,6 +44,7 @@ the mesh, about 12 s of simulated time; hours of wall time on 2 cores.
 Usage::
 
     python benchmarks/bench_model3.py [--steps 300] [--rounds 5] [--threads 0] [--cases band,rayleigh,none,band_global]
+    python benchmarks/bench_model3.py --cases band,band_window,band_sc4,band_sc4_window
     python benchmarks/bench_model3.py --full --out model3-run
 """
 
@@ -72,6 +78,9 @@ CASES = {
     "band_sc2": {"pavement.damping": "band", "solver.subcycling": "auto", "solver.max_ratio": 2},
     "band_sc4": {"pavement.damping": "band", "solver.subcycling": "auto", "solver.max_ratio": 4},
     "band_sc6": {"pavement.damping": "band", "solver.subcycling": "auto", "solver.max_ratio": 6},
+    "band_window": {"pavement.damping": "band", "solver.window": {"ahead": 10.0, "behind": 12.0}},
+    "band_sc4_window": {"pavement.damping": "band", "solver.subcycling": "auto", "solver.max_ratio": 4,
+                        "solver.window": {"ahead": 10.0, "behind": 12.0}},
 }
 
 
@@ -94,7 +103,8 @@ def _load() -> str:
 
 def warm_up(name: str, threads: int) -> None:
     """Imports and compiled kernels of a case, on the small mesh: kept out of the traced memory and the timing."""
-    scn = override(model3_scenario(threads, CASES[name]), {"pavement.mesh": {"preset": "small"}, "run.duration": 0.1})
+    changes = {k: v for k, v in CASES[name].items() if k != "solver.window"}  # the small mesh is shorter than a window
+    scn = override(model3_scenario(threads, changes), {"pavement.mesh": {"preset": "small"}, "run.duration": 0.1})
     start_from_wheel_loads(build_simulation(scn), 3)
 
 
@@ -111,8 +121,9 @@ def build_case(name: str, threads: int, warmup: int):
     tracemalloc.stop()
     c = start_from_wheel_loads(sim, warmup)
     n_el = sim.mesh.n_elements
+    solver = getattr(sim.pavement, "solver", sim.pavement)  # a moving window's own solver
     info = {
-        "name": name, "elements": n_el, "dt": sim.dt, "threads": sim.pavement.threads, "build_s": build_s,
+        "name": name, "elements": n_el, "stepped": solver.mesh.n_elements, "dt": sim.dt, "threads": sim.pavement.threads, "build_s": build_s,
         "solver_B": sim.pavement.memory_bytes() / n_el, "traced_B": traced / n_el, "traced_peak_B": traced_peak / n_el,
         "rss_MiB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
         "fused": None if sim.pavement.viscoelastic is None else sim.pavement.viscoelastic.describe(),
@@ -142,7 +153,8 @@ def finish(sim, info: dict) -> dict:
     n_el = info["elements"]
     tm = info["timers"]
     info["per_step_s"] = info["wall_s"] / info["steps"]
-    work = n_el if info["plan"] is None else n_el * info["plan"].cost / info["nz"]  # element-steps per fine step
+    st = info["stepped"]
+    work = st if info["plan"] is None else st * info["plan"].cost / info["nz"]  # element-steps per fine step
     info["work_per_step"] = work
     info["element_steps_per_s"] = work * info["steps"] / tm["pavement"]
     info["coupled_element_steps_per_s"] = work * info["steps"] / info["wall_s"]
@@ -155,8 +167,9 @@ def finish(sim, info: dict) -> dict:
 def report(m: dict) -> None:
     tm = m["timers"]
     tot = m["wall_s"]
-    print(f"\n[{m['name']}] {m['elements']} elements, dt = {m['dt']:.4g} s, {m['threads']} thread(s), "
-          f"build {m['build_s']:.1f} s; {m['fused'] or 'no branch histories'}")
+    print(f"\n[{m['name']}] {m['elements']} elements ({m['stepped']} stepped, {m['work_per_step']:.0f} element-steps "
+          f"per step), dt = {m['dt']:.4g} s, {m['threads']} thread(s), build {m['build_s']:.1f} s; "
+          f"{m['fused'] or 'no branch histories'}")
     if m["plan"] is not None:
         p = m["plan"]
         print(f"  subcycling: groups from node planes {p.first_plane}, steps {p.ratio} x dt, slabs {p.slabs}: "
@@ -218,7 +231,8 @@ def main(argv=None) -> int:
     if "band" in res:
         b = res["band"]
         print("\nsummary (same process, same machine state as printed above):")
-        for other in ("rayleigh", "none", "band_global", "band_sc2", "band_sc4", "band_sc6"):
+        for other in ("rayleigh", "none", "band_global", "band_sc2", "band_sc4", "band_sc6", "band_window",
+                      "band_sc4_window"):
             if other in res:
                 o = res[other]
                 ratios = sorted(rb / ro for rb, ro in zip(b["rounds"], o["rounds"], strict=True))

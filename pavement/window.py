@@ -455,7 +455,7 @@ class MovingWindow:
         # constants left a seam: 1.5 % drift of a static state). With the far field: the unloaded state, so
         # that the boundary forces are the far field's own, -K_far u, as in a full model whose static start
         # is in equilibrium with the same far field (its constant forces vanish); holding the start's
-        # reactions instead held the start's deflection basin at the rear cut (13-21 % of the peak
+        # reactions instead held the start's deflection basin at the rear cut (15-22 % of the peak
         # deflection at the probes, docs/window.md). Dashpots: the static background's reactions.
         if self.reference == "unloaded":
             sv.set_static_reference(np.zeros_like(self._us), np.zeros((3,) + self._us.shape[2:]))
