@@ -21,15 +21,14 @@ field's pole, :meth:`shift_to`) is translated by :attr:`offset`.
 Window ends
 -----------
 The cut planes ``x = x_a, x_b`` carry the inner solver's own boundary (``boundary="farfield"``: the
-infinite elements of the x-ends and Lysmer dashpots; ``"absorbing"``: the dashpots) holding the
-static reaction of the cut. After every shift the boundary constants are re-derived
-(:meth:`ExplicitSolver.set_static_reference`): with the far field from the unloaded state (they vanish,
-the boundary forces are the far field's own ``-K_far u`` as in a full model whose static start is an
-equilibrium of the same far field, so the far field of the cut planes is a half-space beyond them);
-with dashpots so that the window's part of the static background ``u_s`` stays an equilibrium; the dynamic part ``u - u_s`` sees dashpots (outgoing waves) and, with
-the far field, the quasi-static stiffness of a half-space beyond the cut. The bottom and the y
-sides are those of the full model. Measured against the full model in ``tests/test_window.py`` and
-docs/window.md.
+infinite elements of the x-ends and Lysmer dashpots; ``"absorbing"``: the dashpots). After every
+shift the boundary constants are re-derived (:meth:`ExplicitSolver.set_static_reference`): with the
+far field from the unloaded state (they vanish: the boundary forces are the far field's own
+``-K_far u``, as in a full model whose static start is an equilibrium of the same far field, and the
+x-end elements at the cut planes act as a half-space beyond them); with dashpots from the static
+background ``u_s``, which stays an equilibrium, its dynamic part ``u - u_s`` seeing the dashpots.
+The bottom and the y sides are those of the full model. Measured against the full model in
+``tests/test_window.py`` and docs/window.md.
 
 Outputs outside the window
 --------------------------
