@@ -45,7 +45,7 @@ Usage::
 
     python benchmarks/bench_model3.py [--steps 300] [--rounds 5] [--threads 0] [--cases band,rayleigh,none,band_global]
     python benchmarks/bench_model3.py --cases band,band_window,band_sc4,band_sc4_window
-    python benchmarks/bench_model3.py --full --out model3-run
+    python benchmarks/bench_model3.py --full --out model3-run [--window 5.5,5.5]
 """
 
 from __future__ import annotations
@@ -187,11 +187,16 @@ def report(m: dict) -> None:
           f"{m['best_projection_s'] / 60:.1f} min")
 
 
-def run_full(threads: int, out_dir: str) -> int:
+def run_full(threads: int, out_dir: str, window: tuple[float, float] | None = None) -> int:
     from cosim.jobs import run_scenario
 
-    scn = model3_scenario(threads, CASES["band"], full=True)
-    print(f"full Model 3 crossing: {scn.duration_s:.2f} s simulated, default damping, load {_load()}", flush=True)
+    changes = dict(CASES["band"])
+    if window is not None:
+        changes["solver.window"] = {"ahead": window[0], "behind": window[1]}
+    scn = model3_scenario(threads, changes, full=True)
+    where = "the whole mesh" if window is None else f"a moving window {window[0]:g} m ahead / {window[1]:g} m behind"
+    print(f"full Model 3 crossing: {scn.duration_s:.2f} s simulated, default damping, {where}, {threads} thread(s), "
+          f"load {_load()}", flush=True)
     t0 = time.perf_counter()
     summary = run_scenario(scn, out_dir)
     wall = time.perf_counter() - t0
@@ -210,9 +215,14 @@ def main(argv=None) -> int:
                     help="comma-separated subset of " + ",".join(CASES))
     ap.add_argument("--full", action="store_true", help="run the whole crossing (default damping) instead")
     ap.add_argument("--out", default="model3-run", help="output folder of --full")
+    ap.add_argument("--window", default=None, metavar="AHEAD,BEHIND",
+                    help="--full on a moving active window [m] (solver.window), e.g. 5.5,5.5")
     a = ap.parse_args(argv)
     if a.full:
-        return run_full(a.threads, a.out)
+        win = None if a.window is None else tuple(float(x) for x in a.window.split(","))
+        if win is not None and len(win) != 2:
+            ap.error("--window takes AHEAD,BEHIND in metres, e.g. 5.5,5.5")
+        return run_full(a.threads, a.out, win)
     cases = [c.strip() for c in a.cases.split(",") if c.strip()]
     bad = [c for c in cases if c not in CASES]
     if bad or a.steps < 1:
