@@ -239,7 +239,11 @@ def check_run_budget(sim, available: int | None = None) -> float:
     """:func:`check_wall_time` and :func:`check_static_memory` for a built :class:`cosim.build.Simulation`."""
     scn = sim.scenario
     every = scn.vehicle.fmu.step_multiple if scn.vehicle.kind == "fmu" else 1
-    est = check_wall_time(sim.n_steps, sim.mesh.n_elements, sim.pavement.threads, scn.run.max_hours, sim.dt,
+    from pavement.window import MovingWindow
+
+    # a moving window steps only its own elements (the rest of the mesh is a background field)
+    stepped = sim.pavement.mesh.n_elements if isinstance(sim.pavement, MovingWindow) else sim.mesh.n_elements
+    est = check_wall_time(sim.n_steps, stepped, sim.pavement.threads, scn.run.max_hours, sim.dt,
                           vehicle_kind=scn.vehicle.kind, vehicle_every=every)
     if scn.static.enabled:
         check_static_memory(sim.mesh, available)

@@ -405,3 +405,15 @@ def test_scenario_window_errors_name_the_key():
                                             "solver.window": {"ahead": 6.0, "behind": 3.0}}))
     with pytest.raises(ScenarioError, match=r"solver.window: needs pavement.boundary"):
         build_simulation(_cpl_case(True, **{"pavement.boundary": "fixed"}))
+
+
+def test_wall_time_estimate_counts_the_window_elements():
+    """The run-length guard (run.max_hours) estimates a windowed run from the elements it steps, not the full
+    mesh: the same closed form as a full run (cosim.runner.estimate_wall_seconds) with the window's count."""
+    from cosim.build import build_simulation
+    from cosim.runner import check_run_budget, estimate_wall_seconds
+
+    sim = build_simulation(_cpl_case(True, **{"static.enabled": False}))
+    n_win, n_full = sim.pavement.mesh.n_elements, sim.mesh.n_elements
+    assert n_win < n_full
+    assert check_run_budget(sim) == estimate_wall_seconds(sim.n_steps, n_win, sim.pavement.threads)
