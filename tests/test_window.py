@@ -312,7 +312,9 @@ def test_bad_windows_raise_clear_errors():
 # ---------------------------------------------------------------------------
 # coupled: the demo truck over a 24 m box, windowed against the full model
 # ---------------------------------------------------------------------------
-CPL_MESH = {"preset": "demo", "x_range": [0.0, 30.0], "h_fine": 0.25, "h_max": 1.0, "h_surface": 0.15,
+# 4 m wide (the demo preset was 4 m when these cases were measured; the demo is 8 m wide now): the window's
+# behind = 3 m must exceed the pole margin max(depth, half width)
+CPL_MESH = {"preset": "demo", "width": 4.0, "x_range": [0.0, 30.0], "h_fine": 0.25, "h_max": 1.0, "h_surface": 0.15,
             "h_max_z": 1.0, "growth": 1.5, "soil_extension": 0.0}
 CPL_PROBES = [{"name": "d_front", "x": 12.0, "y": -1.095, "quantity": "uz"},
               {"name": "d_mid", "x": 9.0, "y": -1.095, "quantity": "uz"},
